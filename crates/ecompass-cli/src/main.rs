@@ -1,0 +1,2 @@
+//! ecompass-cli placeholder.
+fn main() {}
