@@ -1,0 +1,299 @@
+//! The compass: raw readings in, attitude or a typed reason out.
+
+use crate::attitude::{attitude_vector, pitch_beyond, wrap_two_pi, Attitude};
+use crate::{c, AxisMap, Calibration, Real};
+use core::fmt;
+use nalgebra::Vector3;
+
+/// When a reading is trusted. Angles in radians, accelerations in g.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits<T> {
+    /// Smallest accepted |A| (below: free fall or low g, seed §4). Default 0.85 g.
+    pub accel_min: T,
+    /// Largest accepted |A| (above: high g). Default 1.15 g.
+    pub accel_max: T,
+    /// Largest accepted |pitch|; near ±90° roll and heading are undefined. Default 85°.
+    pub max_pitch: T,
+    /// Largest accepted relative deviation of |M| from the calibration's reference field.
+    /// Default 0.15 (15 %). Used only when the calibration has a [`Reference`](crate::Reference).
+    pub field_tolerance: T,
+    /// Largest accepted deviation of the dip angle from the reference dip. Default 6°. Used only
+    /// when the calibration has a reference.
+    pub dip_tolerance: T,
+}
+
+impl<T: Real> Default for Limits<T> {
+    fn default() -> Self {
+        Limits {
+            accel_min: c(0.85),
+            accel_max: c(1.15),
+            max_pitch: crate::radians(c::<T>(85.0)),
+            field_tolerance: c(0.15),
+            dip_tolerance: crate::radians(c::<T>(6.0)),
+        }
+    }
+}
+
+/// Why a reading gives no trustworthy heading. Angles in radians.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Invalid<T> {
+    /// A reading or the calibration output is NaN or infinite.
+    NonFinite,
+    /// |A| is outside the accepted window (free fall, low g or high g).
+    Acceleration {
+        /// The measured |A| in g.
+        magnitude: T,
+    },
+    /// |pitch| is too close to 90°: roll and heading are undefined.
+    NearVertical {
+        /// The measured pitch.
+        pitch: T,
+    },
+    /// The magnetic field has no horizontal component (|M| is zero or M is parallel to A).
+    NoHorizontalField {
+        /// Roll, still valid.
+        roll: T,
+        /// Pitch, still valid.
+        pitch: T,
+    },
+    /// |M| differs from the calibration's reference field: a magnetic disturbance.
+    FieldStrength {
+        /// |M| divided by the reference field.
+        ratio: T,
+        /// Roll, still valid.
+        roll: T,
+        /// Pitch, still valid.
+        pitch: T,
+    },
+    /// The dip angle differs from the calibration's reference dip: a magnetic disturbance.
+    Dip {
+        /// The measured dip.
+        dip: T,
+        /// Roll, still valid.
+        roll: T,
+        /// Pitch, still valid.
+        pitch: T,
+    },
+}
+
+impl<T: Real> Invalid<T> {
+    /// A short machine-readable name (`non_finite`, `acceleration`, `near_vertical`,
+    /// `no_horizontal_field`, `field_strength`, `dip`), as used in the CLI's `status` column.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Invalid::NonFinite => "non_finite",
+            Invalid::Acceleration { .. } => "acceleration",
+            Invalid::NearVertical { .. } => "near_vertical",
+            Invalid::NoHorizontalField { .. } => "no_horizontal_field",
+            Invalid::FieldStrength { .. } => "field_strength",
+            Invalid::Dip { .. } => "dip",
+        }
+    }
+
+    /// Roll and pitch when they are still valid (magnetic reasons only).
+    pub fn tilt(&self) -> Option<(T, T)> {
+        match *self {
+            Invalid::NoHorizontalField { roll, pitch }
+            | Invalid::FieldStrength { roll, pitch, .. }
+            | Invalid::Dip { roll, pitch, .. } => Some((roll, pitch)),
+            _ => None,
+        }
+    }
+}
+
+impl<T: Real + fmt::Display> fmt::Display for Invalid<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Invalid::NonFinite => f.write_str("reading is not finite (NaN or infinity)"),
+            Invalid::Acceleration { magnitude } => write!(
+                f,
+                "|A| = {:.3} g is outside the accepted window (free fall, low g or high g)",
+                magnitude
+            ),
+            Invalid::NearVertical { pitch } => write!(
+                f,
+                "pitch {:.1}° is too close to ±90°: roll and heading are undefined",
+                crate::degrees(pitch)
+            ),
+            Invalid::NoHorizontalField { .. } => {
+                f.write_str("the magnetic field has no horizontal component")
+            }
+            Invalid::FieldStrength { ratio, .. } => write!(
+                f,
+                "|M| is {:.1} % of the calibrated field: magnetic disturbance",
+                ratio * c(100.0)
+            ),
+            Invalid::Dip { dip, .. } => write!(
+                f,
+                "dip {:.1}° differs from the calibrated dip: magnetic disturbance",
+                crate::degrees(dip)
+            ),
+        }
+    }
+}
+
+/// Thresholds derived once from [`Limits`] and the reference, so that a reading is checked
+/// with squares and products only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Thresholds<T> {
+    accel_min2: T,
+    accel_max2: T,
+    sin2_max_pitch: T,
+    cos2_max_pitch: T,
+    /// (|M|² low, |M|² high, sin dip low, sin dip high) when a reference exists.
+    magnetic: Option<(T, T, T, T)>,
+}
+
+/// A calibrated compass: applies the axis maps and the calibration to raw readings and returns
+/// roll, pitch and heading, or the reason they cannot be trusted.
+///
+/// The heading is magnetic unless a declination was set with [`Compass::with_declination`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Compass<T> {
+    calibration: Calibration<T>,
+    accel_axes: AxisMap,
+    mag_axes: AxisMap,
+    limits: Limits<T>,
+    declination: T,
+    thresholds: Thresholds<T>,
+}
+
+impl<T: Real> Compass<T> {
+    /// A compass with identity axis maps, default [`Limits`] and no declination.
+    pub fn new(calibration: Calibration<T>) -> Self {
+        let limits = Limits::default();
+        Compass {
+            calibration,
+            accel_axes: AxisMap::IDENTITY,
+            mag_axes: AxisMap::IDENTITY,
+            limits,
+            declination: T::zero(),
+            thresholds: Self::thresholds(&calibration, &limits),
+        }
+    }
+
+    /// The same compass with chip-to-body axis maps for the raw readings of
+    /// [`Compass::update_raw`] (see [`AxisMap`] for the accelerometer's sign).
+    pub fn with_axes(mut self, accel: AxisMap, mag: AxisMap) -> Self {
+        self.accel_axes = accel;
+        self.mag_axes = mag;
+        self
+    }
+
+    /// The same compass with other limits.
+    pub fn with_limits(mut self, limits: Limits<T>) -> Self {
+        self.limits = limits;
+        self.thresholds = Self::thresholds(&self.calibration, &limits);
+        self
+    }
+
+    /// The same compass reporting true heading: magnetic + `declination` (radians, east positive).
+    pub fn with_declination(mut self, declination: T) -> Self {
+        self.declination = declination;
+        self
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> &Calibration<T> {
+        &self.calibration
+    }
+
+    /// The limits in use.
+    pub fn limits(&self) -> &Limits<T> {
+        &self.limits
+    }
+
+    fn thresholds(calibration: &Calibration<T>, limits: &Limits<T>) -> Thresholds<T> {
+        let (sin_p, cos_p) = limits.max_pitch.sin_cos();
+        let magnetic = calibration.reference.map(|r| {
+            let lo = r.field * (T::one() - limits.field_tolerance);
+            let hi = r.field * (T::one() + limits.field_tolerance);
+            let clamp = |x: T| x.max(-T::frac_pi_2()).min(T::frac_pi_2());
+            (
+                lo * lo,
+                hi * hi,
+                clamp(r.dip - limits.dip_tolerance).sin(),
+                clamp(r.dip + limits.dip_tolerance).sin(),
+            )
+        });
+        Thresholds {
+            accel_min2: limits.accel_min * limits.accel_min,
+            accel_max2: limits.accel_max * limits.accel_max,
+            sin2_max_pitch: sin_p * sin_p,
+            cos2_max_pitch: cos_p * cos_p,
+            magnetic,
+        }
+    }
+
+    /// Raw chip counts in: maps axes, applies the calibration, evaluates.
+    #[inline]
+    pub fn update_raw(&self, accel: [i16; 3], mag: [i16; 3]) -> Result<Attitude<T>, Invalid<T>> {
+        let to_t = |v: [i16; 3]| Vector3::new(T::from(v[0]), T::from(v[1]), T::from(v[2]));
+        self.update(
+            &to_t(self.accel_axes.apply_array(&accel)),
+            &to_t(self.mag_axes.apply_array(&mag)),
+        )
+    }
+
+    /// Raw readings already in body axes (any unit the calibration expects) in: applies the
+    /// calibration and evaluates.
+    #[inline]
+    pub fn update(&self, accel: &Vector3<T>, mag: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
+        let a = self.calibration.accel.apply(accel);
+        let m = self.calibration.mag.apply(mag);
+        self.evaluate(&a, &m)
+    }
+
+    /// Calibrated vectors in (A in g, gravity-positive; M in the calibrated unit): checks every
+    /// validity condition and computes the attitude.
+    pub fn evaluate(&self, a: &Vector3<T>, m: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
+        if !(a.iter().chain(m.iter()).all(|x| x.is_finite())) {
+            return Err(Invalid::NonFinite);
+        }
+        let th = &self.thresholds;
+        let a2 = a.norm_squared();
+        // Written so that NaN (from an overflowing square) also fails.
+        if !(a2 >= th.accel_min2 && a2 <= th.accel_max2) {
+            return Err(Invalid::Acceleration {
+                magnitude: a2.sqrt(),
+            });
+        }
+        if pitch_beyond(a, th.sin2_max_pitch, th.cos2_max_pitch) {
+            return Err(Invalid::NearVertical {
+                pitch: (-a.x).atan2((a.y * a.y + a.z * a.z).sqrt()),
+            });
+        }
+        let norm_a = a2.sqrt();
+        let mut attitude = attitude_vector(a, m, norm_a);
+        let (roll, pitch) = (attitude.roll, attitude.pitch);
+        let m2 = m.norm_squared();
+        let east2 = a.cross(m).norm_squared();
+        // |A × M|² = |A|²|M|² sin²(angle): no horizontal field when the angle is within ~0.06°.
+        if east2.partial_cmp(&(a2 * m2 * c(1e-6))) != Some(core::cmp::Ordering::Greater) {
+            return Err(Invalid::NoHorizontalField { roll, pitch });
+        }
+        if let (Some((f_lo2, f_hi2, sin_lo, sin_hi)), Some(reference)) =
+            (th.magnetic, self.calibration.reference)
+        {
+            if !(m2 >= f_lo2 && m2 <= f_hi2) {
+                return Err(Invalid::FieldStrength {
+                    ratio: m2.sqrt() / reference.field,
+                    roll,
+                    pitch,
+                });
+            }
+            let sin_dip = a.dot(m) / (norm_a * m2.sqrt());
+            if !(sin_dip >= sin_lo && sin_dip <= sin_hi) {
+                return Err(Invalid::Dip {
+                    dip: sin_dip.max(-T::one()).min(T::one()).asin(),
+                    roll,
+                    pitch,
+                });
+            }
+        }
+        if self.declination != T::zero() {
+            attitude.heading = wrap_two_pi(attitude.heading + self.declination);
+        }
+        Ok(attitude)
+    }
+}

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The project's whole test suite, as run by CI (.ci/run). Installs what it needs.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "toolchain and thumbv7em-none-eabihf target"
+rustup show active-toolchain
+rustup component add rustfmt clippy >/dev/null 2>&1 || true
+rustup target add thumbv7em-none-eabihf
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "cargo clippy -D warnings"
+cargo clippy --workspace --all-targets --all-features -- -D warnings
+
+step "no_std builds for thumbv7em-none-eabihf"
+cargo build -p ecompass-core --target thumbv7em-none-eabihf
+cargo build -p ecompass-core --target thumbv7em-none-eabihf --features serde
+cargo build -p lsm303-driver --target thumbv7em-none-eabihf
+cargo build -p lsm303-driver --target thumbv7em-none-eabihf --all-features
+
+step "cargo doc (warnings denied)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
+
+step "cargo test"
+cargo test --workspace --all-features
