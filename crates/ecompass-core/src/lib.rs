@@ -70,6 +70,7 @@ extern crate std;
 pub mod attitude;
 pub mod axes;
 pub mod compass;
+pub mod fit;
 pub mod model;
 
 pub use attitude::{
