@@ -1,2 +1,6 @@
-//! ecompass-cli placeholder.
-fn main() {}
+//! `ecompass-cli`: see `ecompass-cli --help`.
+
+fn main() {
+    let code = ecompass_cli::run(std::env::args_os());
+    std::process::exit(code);
+}

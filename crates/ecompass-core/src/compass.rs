@@ -269,7 +269,7 @@ impl<T: Real> Compass<T> {
         let m2 = m.norm_squared();
         let east2 = a.cross(m).norm_squared();
         // |A × M|² = |A|²|M|² sin²(angle): no horizontal field when the angle is within ~0.06°.
-        if east2.partial_cmp(&(a2 * m2 * c(1e-6))) != Some(core::cmp::Ordering::Greater) {
+        if !(east2 > a2 * m2 * c(1e-6)) {
             return Err(Invalid::NoHorizontalField { roll, pitch });
         }
         if let (Some((f_lo2, f_hi2, sin_lo, sin_hi)), Some(reference)) =

@@ -63,6 +63,8 @@
     clippy::panic,
     clippy::indexing_slicing
 )]
+// `!(x > limit)` is how this crate makes NaN fail a check; `partial_cmp` would only obscure it.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 #[cfg(test)]
 extern crate std;

@@ -1,0 +1,320 @@
+//! The calibration file: JSON, `"format": "ecompass-calibration/1"`, matrices row-major.
+//!
+//! ```json
+//! { "format": "ecompass-calibration/1",
+//!   "accel": { "matrix": [[..],[..],[..]], "offset": [..] },   // A = matrix·R + offset
+//!   "mag":   { "matrix": [[..],[..],[..]], "offset": [..] },   // M = matrix·(R − offset)
+//!   "field": 48.1, "field_unit": "uT", "dip_deg": 66.2, ... }
+//! ```
+//! Readers refuse an unknown `format`, wrong shapes, and non-finite or singular matrices.
+//! Writers replace the file atomically (temporary file, then rename) and keep the previous
+//! file as `NAME.bak`.
+
+use crate::cli_err;
+use crate::error::{CliError, CliResult};
+use ecompass_core::{AccelCalibration, Calibration, MagCalibration};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The only format this version reads and writes.
+pub const FORMAT: &str = "ecompass-calibration/1";
+
+/// Chip-to-body axis maps the calibration was made with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxesRecord {
+    /// Accelerometer map, e.g. `-x+y+z`.
+    pub accel: String,
+    /// Magnetometer map, e.g. `+x-y-z`.
+    pub mag: String,
+}
+
+/// A calibration file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationFile {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Accelerometer model, `A = matrix·R + offset` (g).
+    pub accel: AccelCalibration<f64>,
+    /// Magnetometer model, `M = matrix·(R − offset)`.
+    pub mag: MagCalibration<f64>,
+    /// Mean |M| after calibration, in `field_unit`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<f64>,
+    /// Unit of `field`: `uT` when the sensor scale was known, else `raw`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field_unit: Option<String>,
+    /// Mean dip (inclination) in degrees, positive down.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dip_deg: Option<f64>,
+    /// Axis maps applied to the raw readings before the models.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axes: Option<AxesRecord>,
+    /// Sensor name, e.g. `LSM303AGR`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor: Option<String>,
+    /// UTC date the calibration was made, `YYYY-MM-DD`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub created: Option<String>,
+    /// The quality report of the fit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<serde_json::Value>,
+}
+
+impl CalibrationFile {
+    /// A file holding `accel` and `mag` and nothing else yet.
+    pub fn new(accel: AccelCalibration<f64>, mag: MagCalibration<f64>) -> Self {
+        CalibrationFile {
+            format: FORMAT.to_string(),
+            accel,
+            mag,
+            field: None,
+            field_unit: None,
+            dip_deg: None,
+            axes: None,
+            sensor: None,
+            created: Some(today_utc()),
+            quality: None,
+        }
+    }
+
+    /// The core's calibration, with the reference field and dip when recorded.
+    pub fn calibration(&self) -> Calibration<f64> {
+        let calibration = Calibration::new(self.accel, self.mag);
+        match (self.field, self.dip_deg) {
+            (Some(field), Some(dip)) => calibration.with_reference(field, dip.to_radians()),
+            _ => calibration,
+        }
+    }
+
+    /// Checks every number: finite, invertible matrices, a positive field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.format != FORMAT {
+            return Err(format!(
+                "unknown format {:?} (this version reads {FORMAT:?})",
+                self.format
+            ));
+        }
+        for (name, matrix, offset) in [
+            ("accel", &self.accel.matrix, &self.accel.offset),
+            ("mag", &self.mag.matrix, &self.mag.offset),
+        ] {
+            if !matrix
+                .iter()
+                .flatten()
+                .chain(offset.iter())
+                .all(|x| x.is_finite())
+            {
+                return Err(format!("{name}: a matrix or offset entry is not finite"));
+            }
+            let m = nalgebra::Matrix3::from_fn(|i, j| matrix[i][j]);
+            let scale = m.abs().max();
+            if scale == 0.0 || m.determinant().abs() <= 1e-12 * scale.powi(3) {
+                return Err(format!("{name}: the matrix is singular"));
+            }
+        }
+        if let Some(field) = self.field {
+            if !(field.is_finite() && field > 0.0) {
+                return Err(format!("field {field} is not a positive number"));
+            }
+        }
+        if let Some(dip) = self.dip_deg {
+            if !(dip.is_finite() && dip.abs() <= 90.0) {
+                return Err(format!("dip_deg {dip} is not an angle in [-90, 90]"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Reads and validates a calibration file.
+pub fn read(path: &Path) -> CliResult<CalibrationFile> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| cli_err!("cannot read calibration {}: {e}", path.display()))?;
+    parse(&text)
+        .map_err(|message| cli_err!("{} is not a usable calibration: {message}", path.display()))
+}
+
+/// Parses and validates calibration JSON text.
+pub fn parse(text: &str) -> Result<CalibrationFile, String> {
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| format!("not JSON ({e})"))?;
+    match value.get("format").and_then(|f| f.as_str()) {
+        Some(FORMAT) => {}
+        Some(other) => {
+            return Err(format!(
+                "unknown format {other:?} (this version reads {FORMAT:?})"
+            ))
+        }
+        None => return Err(format!("no \"format\" field (expected {FORMAT:?})")),
+    }
+    let file: CalibrationFile = serde_json::from_value(value).map_err(|e| e.to_string())?;
+    file.validate()?;
+    Ok(file)
+}
+
+/// Writes `file` to `path` atomically; an existing file is kept as `path.bak`.
+pub fn write(path: &Path, file: &CalibrationFile) -> CliResult<()> {
+    file.validate()
+        .map_err(|m| cli_err!("refusing to write an invalid calibration: {m}"))?;
+    let mut text = serde_json::to_string_pretty(file)
+        .map_err(|e| cli_err!("cannot encode the calibration: {e}"))?;
+    text.push('\n');
+    write_atomic(path, text.as_bytes(), true)
+}
+
+/// Writes bytes to `path` through a temporary file in the same folder and a rename, so the
+/// path holds either the old content or the whole new one. With `backup`, an existing file is
+/// copied to `path.bak` first.
+pub fn write_atomic(path: &Path, bytes: &[u8], backup: bool) -> CliResult<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| cli_err!("{} is not a file name", path.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let fail = |what: &str, e: std::io::Error| -> CliError {
+        let _ = std::fs::remove_file(&tmp);
+        let hint = match e.kind() {
+            std::io::ErrorKind::PermissionDenied => "choose a folder you can write to (-o)",
+            std::io::ErrorKind::NotFound => {
+                "the folder does not exist: create it or choose another"
+            }
+            _ => "check the free space and the folder",
+        };
+        cli_err!("cannot {what} {}: {e}", path.display()).hint(hint)
+    };
+    let mut out = std::fs::File::create(&tmp).map_err(|e| fail("write", e))?;
+    out.write_all(bytes)
+        .and_then(|()| out.sync_all())
+        .map_err(|e| fail("write", e))?;
+    drop(out);
+    if backup && path.exists() {
+        let mut bak = path.as_os_str().to_owned();
+        bak.push(".bak");
+        std::fs::copy(path, PathBuf::from(bak)).map_err(|e| fail("back up", e))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| fail("replace", e))?;
+    Ok(())
+}
+
+/// Today's date in UTC, `YYYY-MM-DD`.
+pub fn today_utc() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (y, m, d) = civil_from_days((secs / 86_400) as i64);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
+pub fn civil_from_days(days: i64) -> (i64, u32, u32) {
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> CalibrationFile {
+        let mut f = CalibrationFile::new(
+            AccelCalibration::new(
+                [[1e-3, 0.0, 0.0], [0.0, 1e-3, 0.0], [0.0, 0.0, 1e-3]],
+                [0.01, 0.0, 0.0],
+            ),
+            MagCalibration::new(
+                [[1.0, 0.1, 0.0], [0.1, 1.0, 0.0], [0.0, 0.0, 1.0]],
+                [5.0, 6.0, 7.0],
+            ),
+        );
+        f.field = Some(48.0);
+        f.dip_deg = Some(66.0);
+        f
+    }
+
+    #[test]
+    fn round_trips_and_keeps_the_reference() {
+        let text = serde_json::to_string(&sample()).unwrap();
+        let back = parse(&text).unwrap();
+        assert_eq!(back, sample());
+        let reference = back.calibration().reference.unwrap();
+        assert!((reference.dip - 66f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn refuses_bad_files() {
+        let good = serde_json::to_value(sample()).unwrap();
+        let with = |key: &str, value: serde_json::Value| {
+            let mut v = good.clone();
+            v[key] = value;
+            parse(&v.to_string())
+        };
+        assert!(with("format", "ecompass-calibration/2".into())
+            .unwrap_err()
+            .contains("unknown format"));
+        let mut no_format = good.clone();
+        no_format.as_object_mut().unwrap().remove("format");
+        assert!(parse(&no_format.to_string())
+            .unwrap_err()
+            .contains("no \"format\""));
+        assert!(with(
+            "accel",
+            serde_json::json!({"matrix": [[1, 0], [0, 1]], "offset": [0, 0, 0]})
+        )
+        .is_err());
+        let singular =
+            serde_json::json!({"matrix": [[1, 2, 3], [2, 4, 6], [0, 0, 1]], "offset": [0, 0, 0]});
+        assert!(with("mag", singular).unwrap_err().contains("singular"));
+        assert!(with("field", (-3.0).into())
+            .unwrap_err()
+            .contains("positive"));
+        assert!(parse("{not json").unwrap_err().contains("not JSON"));
+        // JSON has no NaN; a huge exponent overflows to infinity and is refused.
+        let text = good.to_string().replacen("0.01", "1e999", 1);
+        assert!(parse(&text).is_err());
+    }
+
+    #[test]
+    fn atomic_write_keeps_a_backup() {
+        let dir = std::env::temp_dir().join(format!("ecompass-calfile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cal.json");
+        write(&path, &sample()).unwrap();
+        let mut second = sample();
+        second.field = Some(50.0);
+        write(&path, &second).unwrap();
+        assert_eq!(read(&path).unwrap().field, Some(50.0));
+        assert_eq!(read(&dir.join("cal.json.bak")).unwrap().field, Some(48.0));
+        // An invalid calibration is never written, and the existing file is untouched.
+        let mut bad = sample();
+        bad.mag.matrix = [[0.0; 3]; 3];
+        assert!(write(&path, &bad).is_err());
+        assert_eq!(read(&path).unwrap().field, Some(50.0));
+        // A missing folder gives a clear error.
+        let e = write(&dir.join("no/such/dir/cal.json"), &sample()).unwrap_err();
+        assert!(e.to_string().contains("cannot write"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn civil_dates() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
+        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+    }
+}

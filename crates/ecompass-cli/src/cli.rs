@@ -1,0 +1,189 @@
+//! Argument parsing and dispatch.
+
+use crate::error::{CliError, CliResult};
+use crate::export::{ExportFormat, FloatType};
+use crate::samples::{read_samples, ReadOptions};
+use crate::{calfile, cli_err, export, heading};
+use clap::{Args, Parser, Subcommand};
+use ecompass_core::AxisMap;
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Tilt-compensated electronic compass: calibrate, fit, heading, export.
+#[derive(Debug, Parser)]
+#[command(name = "ecompass-cli", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Roll, pitch and heading for every row of a sample file (CSV to stdout).
+    #[command(
+        after_help = "Example:\n  ecompass-cli heading -c calibration.json --input samples.csv > headings.csv\n\n\
+Output columns: roll_deg,pitch_deg,heading_deg,status (status is `ok` or a reason such as\n\
+`acceleration`, `near_vertical`, `field_strength`, `dip`, `no_horizontal_field`)."
+    )]
+    Heading(HeadingArgs),
+    /// Write a calibration as Rust source, a C header or JSON.
+    #[command(
+        after_help = "Examples:\n  ecompass-cli export -c calibration.json --format rust > src/calibration.rs\n  \
+ecompass-cli export -c calibration.json --format c --float f32 > calibration.h"
+    )]
+    Export(ExportArgs),
+}
+
+/// Options for reading sample files.
+#[derive(Debug, Args, Clone)]
+struct InputArgs {
+    /// Chip-to-body axis map applied to both sensors' columns, e.g. `+y+x-z`.
+    #[arg(long, value_name = "MAP")]
+    axes: Option<String>,
+    /// Accelerometer axis map (overrides --axes; may be mirrored, e.g. `-x+y+z`).
+    #[arg(long, value_name = "MAP")]
+    accel_axes: Option<String>,
+    /// Magnetometer axis map (overrides --axes).
+    #[arg(long, value_name = "MAP")]
+    mag_axes: Option<String>,
+    /// Multiply accelerometer columns by this factor to get g.
+    #[arg(long, value_name = "FACTOR")]
+    accel_scale: Option<f64>,
+    /// Multiply magnetometer columns by this factor to get µT.
+    #[arg(long, value_name = "FACTOR")]
+    mag_scale: Option<f64>,
+    /// Skip rows with empty, NaN or infinite values instead of refusing the file.
+    #[arg(long)]
+    skip_bad_rows: bool,
+}
+
+impl InputArgs {
+    fn read_options(&self, require_mag: bool) -> ReadOptions {
+        ReadOptions {
+            accel_scale: self.accel_scale,
+            mag_scale: self.mag_scale,
+            require_mag,
+            skip_bad_rows: self.skip_bad_rows,
+        }
+    }
+
+    /// The (accelerometer, magnetometer) axis maps.
+    fn axes(&self) -> CliResult<(AxisMap, AxisMap)> {
+        let parse = |text: &str, mirrored: bool, what: &str| {
+            let parsed = if mirrored {
+                AxisMap::parse_mirrored(text)
+            } else {
+                AxisMap::parse(text)
+            };
+            parsed.map_err(|e| cli_err!("{what} {text:?}: {e}"))
+        };
+        let both = match &self.axes {
+            Some(text) => parse(text, true, "--axes")?,
+            None => AxisMap::IDENTITY,
+        };
+        let accel = match &self.accel_axes {
+            Some(text) => parse(text, true, "--accel-axes")?,
+            None => both,
+        };
+        let mag = match &self.mag_axes {
+            Some(text) => parse(text, false, "--mag-axes")?,
+            None => both,
+        };
+        if !mag.is_right_handed() {
+            return Err(cli_err!("magnetometer axis map {mag} is mirrored")
+                .hint("a magnetometer map must be a rotation; only the accelerometer's gravity-positive map is mirrored"));
+        }
+        Ok((accel, mag))
+    }
+}
+
+#[derive(Debug, Args)]
+struct HeadingArgs {
+    /// Calibration file.
+    #[arg(short, long, value_name = "FILE")]
+    calibration: PathBuf,
+    /// Sample file (CSV with ax,ay,az,mx,my,mz).
+    #[arg(long, value_name = "FILE")]
+    input: PathBuf,
+    /// Declination in degrees (east positive): report true heading.
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    declination: Option<f64>,
+    #[command(flatten)]
+    input_args: InputArgs,
+}
+
+#[derive(Debug, Args)]
+struct ExportArgs {
+    /// Calibration file.
+    #[arg(short, long, value_name = "FILE")]
+    calibration: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "rust")]
+    format: ExportFormat,
+    /// Float type of the constants.
+    #[arg(long, value_enum, default_value = "f32")]
+    float: FloatType,
+    /// Write to this file (atomically) instead of stdout.
+    #[arg(short, long, value_name = "FILE")]
+    output: Option<PathBuf>,
+}
+
+/// Runs the command line `args` (program name first); returns the process exit code.
+///
+/// Errors are printed to stderr with their hint; the exit code is 2 for usage errors and 1
+/// for everything else.
+pub fn run<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    match dispatch(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            1
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> CliResult<()> {
+    match cli.command {
+        Command::Heading(args) => run_heading(&args),
+        Command::Export(args) => run_export(&args),
+    }
+}
+
+fn run_heading(args: &HeadingArgs) -> CliResult<()> {
+    let file = calfile::read(&args.calibration)?;
+    let axes = args.input_args.axes()?;
+    let recording = read_samples(&args.input, &args.input_args.read_options(true))?;
+    let compass = heading::compass_for(&file, args.declination);
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    heading::write_headings(&mut out, &compass, &recording, axes)
+}
+
+fn run_export(args: &ExportArgs) -> CliResult<()> {
+    let file = calfile::read(&args.calibration)?;
+    let text = match args.format {
+        ExportFormat::Rust => export::to_rust(&file, args.float),
+        ExportFormat::C => export::to_c(&file, args.float),
+        ExportFormat::Json => {
+            serde_json::to_string_pretty(&file).map_err(|e| cli_err!("{e}"))? + "\n"
+        }
+    };
+    match &args.output {
+        Some(path) => calfile::write_atomic(path, text.as_bytes(), false),
+        None => std::io::stdout()
+            .write_all(text.as_bytes())
+            .map_err(|e| CliError::new(format!("cannot write the output: {e}"))),
+    }
+}

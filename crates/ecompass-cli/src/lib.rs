@@ -1,0 +1,17 @@
+//! # ecompass-cli
+//!
+//! The command-line side of ecompass: calibrate an LSM303 compass on a Raspberry Pi or a
+//! simulated chip, fit from recorded files, compute headings, export the calibration to
+//! firmware. The binary is a thin wrapper around [`run`], so tests can drive every command
+//! in-process.
+#![deny(missing_docs)]
+
+pub mod calfile;
+pub mod error;
+pub mod export;
+pub mod heading;
+pub mod samples;
+
+mod cli;
+
+pub use cli::run;
