@@ -13,6 +13,17 @@
 //! (NED) vectors into the body frame. Samples are raw counts in body axes with the accelerometer
 //! gravity-positive: a still device reads C·(0, 0, 1) g, with hand motion C·(g_down − a_lin).
 //!
+//! Scenario presets ([`Scenario`]), matching the project's accuracy targets (METHODS.md):
+//!
+//! | preset | device | six positions | dance | test poses |
+//! |---|---|---|---|---|
+//! | `clean` | [`SensorParams::lsm303agr_like`]: 2° mag-accel misalignment, 2.5 mg / 2.5 mG noise | exact, 100 samples each, 2 s transitions | 60 s, full coverage, 0.03 g hand motion, 25 % pauses | 36, \|roll\|, \|pitch\| ≤ 35°, 50 samples |
+//! | `placement` | same device as `clean` | each placed 2.5° off | as `clean` | as `clean` |
+//! | `harsh` | [`SensorParams::harsh`]: 20 % soft iron, 300-700 mG hard iron, 2 % spikes | exact | \|roll\|, \|pitch\| ≤ 60° | as `clean` |
+//!
+//! With the true calibration, the RMS error of the per-pose circular-mean heading over the test
+//! poses is about 0.08-0.15° (clean, placement) and 0.65-0.9° (harsh, from the spikes).
+//!
 //! Everything is deterministic for a seed, on every platform (own xoshiro256** generator,
 //! `libm` for transcendental functions).
 //!

@@ -80,6 +80,11 @@ impl Scenario {
         s
     }
 
+    /// The three presets for one seed: clean, placement, harsh.
+    pub fn presets(seed: u64) -> [Scenario; 3] {
+        [Self::clean(seed), Self::placement(seed), Self::harsh(seed)]
+    }
+
     /// A simulator for this scenario's device, seeded from the scenario seed.
     pub fn simulator(&self) -> Simulator {
         let mut s = self.seed ^ 0x0005_EED0_FEC0_3A55;

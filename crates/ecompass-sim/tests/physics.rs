@@ -663,3 +663,17 @@ fn saturation_clamps_at_full_scale() {
     let (a, _) = sim.reading((0.0, 0.0, 0.0), [5.0, 0.0, 0.0]);
     assert_eq!(a[0], -2000);
 }
+
+#[test]
+fn presets_are_named_and_distinct() {
+    let [c, p, h] = Scenario::presets(7);
+    assert_eq!((c.name, p.name, h.name), ("clean", "placement", "harsh"));
+    assert_eq!(c.params, p.params);
+    assert_ne!(c.params, h.params);
+    assert_eq!(p.positions.placement_error_deg, 2.5);
+    assert_eq!(c.dance.coverage, Coverage::Full);
+    // The magnetometer is rotated exactly 2° from the accelerometer.
+    let m = c.params.mag.misalignment;
+    let angle = (((m[0][0] + m[1][1] + m[2][2]) - 1.0) / 2.0).acos() / DEG;
+    assert!((angle - 2.0).abs() < 1e-9, "{angle}");
+}
