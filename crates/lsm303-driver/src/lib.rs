@@ -1,2 +1,101 @@
+//! # lsm303-driver
+//!
+//! A `no_std` [embedded-hal] 1.0 driver for the ST **LSM303AGR** and **LSM303DLHC**
+//! accelerometer + magnetometer packages, through one API. Boards such as the STM32F3
+//! Discovery changed from the DLHC to the AGR between revisions; [`Lsm303::detect`] finds out
+//! which one is fitted.
+//!
+//! Features:
+//! - Chip detection ([`Lsm303::detect`], [`Lsm303::probe`]) with clear errors, and explicit
+//!   constructors ([`Lsm303::new_agr`], [`Lsm303::new_dlhc`]).
+//! - Accelerometer: data rate and power/resolution mode
+//!   ([`set_accel_mode_and_odr`](Lsm303::set_accel_mode_and_odr): low-power 8-bit, normal
+//!   10-bit, high-resolution 12-bit), full scale, block data update.
+//! - Magnetometer: data rate, continuous / single / idle mode, DLHC gain, AGR temperature
+//!   compensation, offset cancellation and hard-iron offset registers.
+//! - Datasheet turn-on and mode-change delays through `DelayNs`.
+//! - Control registers shadowed in the driver ([`Config`]): setters never read-modify-write.
+//! - Data-ready and overrun status, raw counts per axis (`[i16; 3]`, chip axes, X, Y, Z on both
+//!   chips), values in mg and nT from the exact datasheet sensitivities ([`AccelSensitivity`],
+//!   [`MagSensitivity`]), temperature, a combined [`Sample`].
+//! - DLHC magnetometer overflow reported as [`Error::MagOverflow`], never as a reading.
+//! - LSM303AGR accelerometer and magnetometer self-test ([`SelfTestReport`]).
+//! - Feature `async`: [`asynch::Lsm303Async`], the same API on embedded-hal-async; additive.
+//! - Feature `sim`: [`sim::SimulatedLsm303`], a register-level model of both chips behind
+//!   embedded-hal's `I2c`, with fault injection.
+//!
+//! The driver owns the bus and [`destroy`](Lsm303::destroy) returns it; share a bus with
+//! `embedded-hal-bus`. Axis directions of each chip are described on [`Chip`].
+//!
+//! ## Usage
+//!
+//! ```no_run
+//! # fn demo<I2C, D>(i2c: I2C, mut delay: D) -> Result<(), lsm303_driver::Error<I2C::Error>>
+//! # where I2C: embedded_hal::i2c::I2c, D: embedded_hal::delay::DelayNs {
+//! use lsm303_driver::{AccelMode, AccelOdr, AccelScale, Chip, Lsm303, MagOdr};
+//!
+//! // Detect which chip the board carries, then bring it up with the default configuration.
+//! let mut sensor = Lsm303::detect(i2c)?;
+//! sensor.init(&mut delay)?;
+//!
+//! // Configure: 50 Hz high-resolution accelerometer at ±4 g; magnetometer rate per chip.
+//! sensor.set_accel_mode_and_odr(&mut delay, AccelMode::HighResolution, AccelOdr::Hz50)?;
+//! sensor.set_accel_scale(AccelScale::G4)?;
+//! let mag_odr = match sensor.chip() {
+//!     Chip::Agr => MagOdr::Hz50,
+//!     Chip::Dlhc => MagOdr::Hz75,
+//! };
+//! sensor.set_mag_odr(&mut delay, mag_odr)?;
+//!
+//! // Read raw counts (what a calibration consumes) and scaled values.
+//! while !(sensor.accel_data_ready()? && sensor.mag_data_ready()?) {}
+//! let sample = sensor.read_sample()?;
+//! let accel_mg = sensor.accel_sensitivity().to_mg(sample.accel);
+//! let mag_nt = sensor.mag_sensitivity().to_nt(sample.mag);
+//! let _ = (accel_mg, mag_nt, sample.temperature.and_then(|t| t.degrees_celsius()));
+//!
+//! let i2c = sensor.destroy();
+//! # let _ = i2c; Ok(()) }
+//! ```
+//!
+//! [embedded-hal]: https://docs.rs/embedded-hal/1
 #![no_std]
-//! Placeholder.
+#![deny(missing_docs)]
+#![deny(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::indexing_slicing
+)]
+#![cfg_attr(
+    test,
+    allow(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
+)]
+
+#[cfg(feature = "async")]
+pub mod asynch;
+mod chip;
+mod config;
+mod decode;
+mod driver;
+mod error;
+mod registers;
+mod sample;
+mod scale;
+pub mod selftest;
+mod shadow;
+#[cfg(feature = "sim")]
+pub mod sim;
+
+pub use chip::Chip;
+pub use config::{AccelMode, AccelOdr, AccelScale, Config, MagGain, MagMode, MagOdr};
+pub use driver::Lsm303;
+pub use error::{Device, Error};
+pub use sample::{DataStatus, Sample, Temperature};
+pub use scale::{AccelSensitivity, MagSensitivity};
+pub use selftest::SelfTestReport;
