@@ -7,10 +7,12 @@
 #![deny(missing_docs)]
 
 pub mod calfile;
+pub mod capture;
 pub mod error;
 pub mod export;
 pub mod heading;
 pub mod samples;
+pub mod simulate;
 
 mod cli;
 
