@@ -113,14 +113,14 @@ pub mod dlhc_mag {
 
     // CRA_REG_M: TEMP_EN 0 0 DO2 DO1 DO0 0 0
     pub const TEMP_EN: u8 = 0b1000_0000;
-    pub const DO_0_75HZ: u8 = 0b000_00;
-    pub const DO_1_5HZ: u8 = 0b001_00;
-    pub const DO_3HZ: u8 = 0b010_00;
-    pub const DO_7_5HZ: u8 = 0b011_00;
-    pub const DO_15HZ: u8 = 0b100_00;
-    pub const DO_30HZ: u8 = 0b101_00;
-    pub const DO_75HZ: u8 = 0b110_00;
-    pub const DO_220HZ: u8 = 0b111_00;
+    pub const DO_0_75HZ: u8 = 0b000 << 2;
+    pub const DO_1_5HZ: u8 = 0b001 << 2;
+    pub const DO_3HZ: u8 = 0b010 << 2;
+    pub const DO_7_5HZ: u8 = 0b011 << 2;
+    pub const DO_15HZ: u8 = 0b100 << 2;
+    pub const DO_30HZ: u8 = 0b101 << 2;
+    pub const DO_75HZ: u8 = 0b110 << 2;
+    pub const DO_220HZ: u8 = 0b111 << 2;
 
     // CRB_REG_M: GN2 GN1 GN0 0 0 0 0 0
     pub const GN_1_3: u8 = 0b0010_0000;
