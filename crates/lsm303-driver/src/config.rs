@@ -39,7 +39,7 @@ impl AccelMode {
     }
 }
 
-/// Accelerometer output data rate (CTRL_REG1_A ODR[3:0]).
+/// Accelerometer output data rate (CTRL_REG1_A ODR\[3:0\]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AccelOdr {
     /// Power-down (ODR = 0000).
@@ -67,7 +67,7 @@ pub enum AccelOdr {
 }
 
 impl AccelOdr {
-    /// ODR[3:0] field value.
+    /// ODR\[3:0\] field value.
     pub(crate) const fn code(self) -> u8 {
         match self {
             Self::PowerDown => 0b0000,
@@ -115,7 +115,7 @@ impl AccelOdr {
     }
 }
 
-/// Accelerometer full scale (CTRL_REG4_A FS[1:0]).
+/// Accelerometer full scale (CTRL_REG4_A FS\[1:0\]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AccelScale {
     /// ±2 g.
@@ -129,7 +129,7 @@ pub enum AccelScale {
 }
 
 impl AccelScale {
-    /// FS[1:0] field value.
+    /// FS\[1:0\] field value.
     pub(crate) const fn code(self) -> u8 {
         match self {
             Self::G2 => 0b00,
@@ -152,8 +152,8 @@ impl AccelScale {
 
 /// Magnetometer output data rate.
 ///
-/// The two chips offer different sets: the LSM303AGR 10, 20, 50, 100 Hz (CFG_REG_A_M ODR[1:0]);
-/// the LSM303DLHC 0.75, 1.5, 3, 7.5, 15, 30, 75, 220 Hz (CRA_REG_M DO[2:0]). Asking a chip for a
+/// The two chips offer different sets: the LSM303AGR 10, 20, 50, 100 Hz (CFG_REG_A_M ODR\[1:0\]);
+/// the LSM303DLHC 0.75, 1.5, 3, 7.5, 15, 30, 75, 220 Hz (CRA_REG_M DO\[2:0\]). Asking a chip for a
 /// rate it lacks gives [`Error::Unsupported`](crate::Error::Unsupported).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MagOdr {
@@ -232,7 +232,7 @@ impl MagOdr {
     }
 }
 
-/// Magnetometer operating mode (AGR CFG_REG_A_M MD[1:0]; DLHC MR_REG_M MD[1:0]).
+/// Magnetometer operating mode (AGR CFG_REG_A_M MD\[1:0\]; DLHC MR_REG_M MD\[1:0\]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MagMode {
     /// Continuous conversion (MD = 00).
@@ -244,7 +244,7 @@ pub enum MagMode {
 }
 
 impl MagMode {
-    /// MD[1:0] field value.
+    /// MD\[1:0\] field value.
     pub(crate) const fn code(self) -> u8 {
         match self {
             Self::Continuous => 0b00,
@@ -254,7 +254,7 @@ impl MagMode {
     }
 }
 
-/// LSM303DLHC magnetometer gain (CRB_REG_M GN[2:0]), named by input range.
+/// LSM303DLHC magnetometer gain (CRB_REG_M GN\[2:0\]), named by input range.
 ///
 /// Gains from DLHC datasheet Table 75 "Gain setting"; X and Y share a gain, Z has its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -276,7 +276,7 @@ pub enum MagGain {
 }
 
 impl MagGain {
-    /// GN[2:0] field value.
+    /// GN\[2:0\] field value.
     pub(crate) const fn code(self) -> u8 {
         match self {
             Self::Gauss1_3 => 0b001,

@@ -20,8 +20,8 @@
 //!   [`MagSensitivity`]), temperature, a combined [`Sample`].
 //! - DLHC magnetometer overflow reported as [`Error::MagOverflow`], never as a reading.
 //! - LSM303AGR accelerometer and magnetometer self-test ([`SelfTestReport`]).
-//! - Feature `async`: [`asynch::Lsm303Async`], the same API on embedded-hal-async; additive.
-//! - Feature `sim`: [`sim::SimulatedLsm303`], a register-level model of both chips behind
+//! - Feature `async`: `asynch::Lsm303Async`, the same API on embedded-hal-async; additive.
+//! - Feature `sim`: `sim::SimulatedLsm303`, a register-level model of both chips behind
 //!   embedded-hal's `I2c`, with fault injection.
 //!
 //! The driver owns the bus and [`destroy`](Lsm303::destroy) returns it; share a bus with
@@ -29,9 +29,14 @@
 //!
 //! ## Usage
 //!
+//! A firmware loop: detect, configure, read raw and scaled values, then calibrate and get a
+//! heading with `ecompass-core` (the calibration below is a placeholder; `ecompass-cli
+//! calibrate` produces a real one).
+//!
 //! ```no_run
-//! # fn demo<I2C, D>(i2c: I2C, mut delay: D) -> Result<(), lsm303_driver::Error<I2C::Error>>
+//! # fn firmware<I2C, D>(i2c: I2C, mut delay: D) -> Result<(), lsm303_driver::Error<I2C::Error>>
 //! # where I2C: embedded_hal::i2c::I2c, D: embedded_hal::delay::DelayNs {
+//! use ecompass_core::{AccelCalibration, AxisMap, Calibration, Compass, MagCalibration};
 //! use lsm303_driver::{AccelMode, AccelOdr, AccelScale, Chip, Lsm303, MagOdr};
 //!
 //! // Detect which chip the board carries, then bring it up with the default configuration.
@@ -47,16 +52,49 @@
 //! };
 //! sensor.set_mag_odr(&mut delay, mag_odr)?;
 //!
-//! // Read raw counts (what a calibration consumes) and scaled values.
-//! while !(sensor.accel_data_ready()? && sensor.mag_data_ready()?) {}
-//! let sample = sensor.read_sample()?;
-//! let accel_mg = sensor.accel_sensitivity().to_mg(sample.accel);
-//! let mag_nt = sensor.mag_sensitivity().to_nt(sample.mag);
-//! let _ = (accel_mg, mag_nt, sample.temperature.and_then(|t| t.degrees_celsius()));
+//! // Calibration (seed eq. 4 and 9) and the chip-to-body axis maps for a chip mounted face
+//! // up with X forward (see `Chip`): magnetometer +x-y-z, accelerometer its gravity-positive
+//! // negation -x+y+z.
+//! const CAL: Calibration<f32> = Calibration::new(
+//!     AccelCalibration::new([[0.002, 0.0, 0.0], [0.0, 0.002, 0.0], [0.0, 0.0, 0.002]], [0.0; 3]),
+//!     MagCalibration::new([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], [0.0; 3]),
+//! );
+//! let mag_axes: AxisMap = "+x-y-z".parse().expect("a rotation");
+//! let compass = Compass::new(CAL).with_axes(mag_axes.gravity_positive(), mag_axes);
 //!
-//! let i2c = sensor.destroy();
+//! loop {
+//!     if !(sensor.accel_data_ready()? && sensor.mag_data_ready()?) {
+//!         continue;
+//!     }
+//!     // Raw counts, what the calibration consumes; scaled values from the datasheet.
+//!     let sample = sensor.read_sample()?;
+//!     let accel_mg = sensor.accel_sensitivity().to_mg(sample.accel);
+//!     let mag_nt = sensor.mag_sensitivity().to_nt(sample.mag);
+//!     let celsius = sample.temperature.and_then(|t| t.degrees_celsius());
+//!     match compass.update_raw(sample.accel, sample.mag) {
+//!         Ok(attitude) => {
+//!             let _ = (attitude.heading_deg(), attitude.roll_deg(), attitude.pitch_deg());
+//!         }
+//!         Err(reason) => {
+//!             let _ = reason.code(); // tilted too far, free fall, disturbed field, ...
+//!         }
+//!     }
+//!     let _ = (accel_mg, mag_nt, celsius);
+//! #   break;
+//! }
+//! # let i2c = sensor.destroy();
 //! # let _ = i2c; Ok(()) }
 //! ```
+//!
+//! A runnable version against the register model is `examples/simulated_heading.rs`
+//! (`cargo run -p lsm303-driver --example simulated_heading --features sim`).
+//!
+//! ## Errors and the shadow
+//!
+//! The shadow ([`Config`]) is updated only when every register of a change was written. A bus
+//! error in the middle of a multi-register change can leave the chip between the old and
+//! new settings: call [`configure`](Lsm303::configure) (or [`init`](Lsm303::init)) to write
+//! every register again.
 //!
 //! [embedded-hal]: https://docs.rs/embedded-hal/1
 #![no_std]

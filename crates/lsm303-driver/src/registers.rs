@@ -26,9 +26,9 @@ pub(crate) mod accel {
     pub(crate) const WHO_AM_I_A: u8 = 0x0F;
     /// TEMP_CFG_REG_A (AGR only).
     pub(crate) const TEMP_CFG_REG_A: u8 = 0x1F;
-    /// CTRL_REG1_A: ODR[3:0], LPen, Zen, Yen, Xen. Reset value 0x07.
+    /// CTRL_REG1_A: ODR\[3:0\], LPen, Zen, Yen, Xen. Reset value 0x07.
     pub(crate) const CTRL_REG1_A: u8 = 0x20;
-    /// CTRL_REG4_A: BDU, BLE, FS[1:0], HR, ST[1:0] (AGR) / reserved (DLHC), SPI/SIM. Reset 0x00.
+    /// CTRL_REG4_A: BDU, BLE, FS\[1:0\], HR, ST\[1:0\] (AGR) / reserved (DLHC), SPI/SIM. Reset 0x00.
     pub(crate) const CTRL_REG4_A: u8 = 0x23;
     /// STATUS_REG_A: ZYXOR (bit 7) … ZYXDA (bit 3) ….
     pub(crate) const STATUS_REG_A: u8 = 0x27;
@@ -71,7 +71,7 @@ pub(crate) mod agr_mag {
     pub(crate) const OFFSET_X_REG_L_M: u8 = 0x45;
     /// WHO_AM_I_M.
     pub(crate) const WHO_AM_I_M: u8 = 0x4F;
-    /// CFG_REG_A_M: COMP_TEMP_EN, REBOOT, SOFT_RST, LP, ODR[1:0], MD[1:0]. Reset 0x03.
+    /// CFG_REG_A_M: COMP_TEMP_EN, REBOOT, SOFT_RST, LP, ODR\[1:0\], MD\[1:0\]. Reset 0x03.
     pub(crate) const CFG_REG_A_M: u8 = 0x60;
     /// CFG_REG_B_M: OFF_CANC_ONE_SHOT, INT_on_DataOFF, Set_FREQ, OFF_CANC, LPF. Reset 0x00.
     pub(crate) const CFG_REG_B_M: u8 = 0x61;
@@ -105,11 +105,11 @@ pub(crate) mod agr_mag {
 
 /// LSM303DLHC magnetometer registers.
 pub(crate) mod dlhc_mag {
-    /// CRA_REG_M: TEMP_EN (bit 7), DO[2:0] (bits 4:2). Reset 0x10 (15 Hz).
+    /// CRA_REG_M: TEMP_EN (bit 7), DO\[2:0\] (bits 4:2). Reset 0x10 (15 Hz).
     pub(crate) const CRA_REG_M: u8 = 0x00;
-    /// CRB_REG_M: GN[2:0] (bits 7:5). Reset 0x20 (±1.3 gauss).
+    /// CRB_REG_M: GN\[2:0\] (bits 7:5). Reset 0x20 (±1.3 gauss).
     pub(crate) const CRB_REG_M: u8 = 0x01;
-    /// MR_REG_M: MD[1:0] (bits 1:0). Reset 0x03 (sleep).
+    /// MR_REG_M: MD\[1:0\] (bits 1:0). Reset 0x03 (sleep).
     pub(crate) const MR_REG_M: u8 = 0x02;
     /// OUT_X_H_M; the data follow big-endian in the order X, Z, Y up to OUT_Y_L_M (0x08)
     /// (DLHC Table 17).

@@ -33,7 +33,7 @@ pub(crate) enum Reg {
 /// Transient self-test bits, kept apart from the user's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub(crate) struct SelfTestBits {
-    /// CTRL_REG4_A ST[1:0] field, already shifted.
+    /// CTRL_REG4_A ST\[1:0\] field, already shifted.
     pub(crate) accel: u8,
     /// CFG_REG_C_M Self_test.
     pub(crate) mag: bool,
