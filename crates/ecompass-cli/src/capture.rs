@@ -201,3 +201,6 @@ where
         self.dropped
     }
 }
+
+/// A real device: the person reads the prompts.
+impl<I2C, D> crate::calibrate::Actor for DriverSource<I2C, D> {}

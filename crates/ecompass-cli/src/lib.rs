@@ -7,9 +7,11 @@
 #![deny(missing_docs)]
 
 pub mod calfile;
+pub mod calibrate;
 pub mod capture;
 pub mod error;
 pub mod export;
+pub mod guide;
 pub mod heading;
 pub mod samples;
 pub mod simulate;

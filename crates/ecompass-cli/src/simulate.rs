@@ -244,3 +244,12 @@ mod tests {
         assert!(g[0] > 0.0 && ut[0] > 0.0);
     }
 }
+
+impl crate::calibrate::Actor for SimSource {
+    fn act(&mut self, step: Step) {
+        SimSource::act(self, step);
+    }
+    fn idle(&self) -> bool {
+        self.user_idle()
+    }
+}

@@ -1,0 +1,372 @@
+//! `calibrate`: the guided, live procedure.
+//!
+//! 1. Six positions (seed Table 1): for each, which face goes down; the capture starts by
+//!    itself once the device is still, shows its progress, and checks the orientation seen.
+//! 2. Rotation: a live map of the field directions covered; ends when coverage suffices, on
+//!    Enter, or after a time limit.
+//! 3. Fit, quality report and verdict; the calibration JSON is written atomically and the raw
+//!    samples of the run are saved as CSV so `fit` can redo it offline.
+
+use crate::capture::Source;
+use crate::cli_err;
+use crate::error::{CliError, CliResult};
+use crate::guide;
+use crate::samples::Row;
+use ecompass_core::fit::coverage::Coverage;
+use ecompass_core::fit::still::{StillConfig, StillDetector};
+use ecompass_core::fit::Position;
+use ecompass_core::{AxisMap, Vector3};
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+/// How the procedure runs.
+#[derive(Debug, Clone)]
+pub struct Procedure {
+    /// Samples captured per position once still.
+    pub samples_per_position: usize,
+    /// Coverage fraction of the field directions that ends the rotation step.
+    pub target_coverage: f64,
+    /// Longest rotation step.
+    pub max_rotation: Duration,
+    /// Longest wait for the device to be still in a position.
+    pub max_wait: Duration,
+    /// Chip-to-body axis maps (accelerometer, magnetometer).
+    pub axes: (AxisMap, AxisMap),
+    /// Whether a person is watching a terminal (progress bars, Enter ends the rotation).
+    pub interactive: bool,
+}
+
+/// Something that can be told to perform a step (the simulated virtual user); for a real
+/// device the person reads the prompt.
+pub trait Actor {
+    /// Perform `step` (no-op for a real device).
+    fn act(&mut self, _step: crate::simulate::Step) {}
+    /// `true` when a scripted user has finished the current step.
+    fn idle(&self) -> bool {
+        false
+    }
+}
+
+/// What the capture collected.
+#[derive(Debug, Default, Clone)]
+pub struct Capture {
+    /// Every sample of the run, body axes, raw counts; `position` set on the captured blocks.
+    pub rows: Vec<Row>,
+    /// Positions captured, in order.
+    pub positions: Vec<Position>,
+    /// Field-direction coverage reached in the rotation step.
+    pub coverage: f64,
+}
+
+struct Recorder<'a, S: Source + ?Sized> {
+    source: &'a mut S,
+    axes: (AxisMap, AxisMap),
+    rows: Vec<Row>,
+    index: u64,
+    rate: f64,
+}
+
+impl<S: Source + ?Sized> Recorder<'_, S> {
+    fn next(&mut self) -> CliResult<(Vector3<f64>, Vector3<f64>)> {
+        let raw = self.source.next_sample()?;
+        let a = self.axes.0.apply_array(&raw.accel).map(f64::from);
+        let m = self.axes.1.apply_array(&raw.mag).map(f64::from);
+        self.index += 1;
+        self.rows.push(Row {
+            line: self.index + 1,
+            t: Some(self.index as f64 / self.rate),
+            accel: a,
+            mag: Some(m),
+            position: None,
+            run: None,
+        });
+        Ok((Vector3::from(a), Vector3::from(m)))
+    }
+}
+
+fn say(out: &mut dyn Write, text: &str) {
+    let _ = writeln!(out, "{text}");
+    let _ = out.flush();
+}
+
+/// Runs steps 1 and 2. On a capture error the samples so far are returned with the error.
+pub fn capture<S: Source + Actor + ?Sized>(
+    source: &mut S,
+    procedure: &Procedure,
+    out: &mut dyn Write,
+) -> Result<Capture, (CliError, Capture)> {
+    let rate = source.rate_hz();
+    let mut recorder = Recorder {
+        source,
+        axes: procedure.axes,
+        rows: Vec::new(),
+        index: 0,
+        rate,
+    };
+    let mut captured: Vec<Position> = Vec::new();
+    let result = (|| -> CliResult<f64> {
+        say(
+            out,
+            "Step 1 of 3: six positions (seed Table 1). Hold each still; capture starts by itself.",
+        );
+        let mut queue: Vec<Position> = Position::ALL.to_vec();
+        let mut attempts = 0;
+        while let Some(&asked) = queue.first() {
+            attempts += 1;
+            if attempts > 24 {
+                return Err(cli_err!(
+                    "the six positions could not be captured after {attempts} attempts"
+                ));
+            }
+            say(
+                out,
+                &format!(
+                    "\n  Position {} of 6: {}\n{}",
+                    captured.len() + 1,
+                    asked.description(),
+                    guide::drawing(asked)
+                ),
+            );
+            recorder.source.act(crate::simulate::Step::Position(asked));
+            let block = capture_still_block(&mut recorder, procedure, out)?;
+            let Some((seen, cos)) = Position::nearest(&block.0) else {
+                say(out, "  no acceleration measured; try again");
+                continue;
+            };
+            if cos < 25f64.to_radians().cos() {
+                say(
+                    out,
+                    &format!(
+                        "  the device is {:.0}° off any face; put it flat on the asked face",
+                        cos.acos().to_degrees()
+                    ),
+                );
+                continue;
+            }
+            let accepted = if seen == asked {
+                say(
+                    out,
+                    &format!("  ✓ {} captured ({} samples)", seen.description(), block.1),
+                );
+                Some(seen)
+            } else if queue.contains(&seen) {
+                say(
+                    out,
+                    &format!(
+                        "  seen {} instead of {}: accepted, the order does not matter",
+                        seen.description(),
+                        asked.description()
+                    ),
+                );
+                Some(seen)
+            } else {
+                say(
+                    out,
+                    &format!(
+                        "  seen {} again (already captured); please turn it to {}",
+                        seen.description(),
+                        asked.description()
+                    ),
+                );
+                None
+            };
+            if let Some(position) = accepted {
+                let start = recorder.rows.len() - block.1;
+                for row in &mut recorder.rows[start..] {
+                    row.position = Some(position.number());
+                }
+                captured.push(position);
+                queue.retain(|p| *p != position);
+            }
+        }
+        say(out, "\nStep 2 of 3: rotate the device slowly through every orientation (all faces up and down, all headings).");
+        if procedure.interactive {
+            say(out, "  Press Enter to finish early.");
+        }
+        recorder.source.act(crate::simulate::Step::Rotate);
+        rotation_step(&mut recorder, procedure, out)
+    })();
+    let rows = std::mem::take(&mut recorder.rows);
+    match result {
+        Ok(coverage) => Ok(Capture {
+            rows,
+            positions: captured,
+            coverage,
+        }),
+        Err(e) => Err((
+            e,
+            Capture {
+                rows,
+                positions: captured,
+                coverage: 0.0,
+            },
+        )),
+    }
+}
+
+/// Waits for stillness, then captures `samples_per_position` still samples; restarts if the
+/// device moves. Returns the mean accelerometer and the number of samples in the block (the
+/// last rows of the recorder).
+fn capture_still_block<S: Source + Actor + ?Sized>(
+    recorder: &mut Recorder<'_, S>,
+    procedure: &Procedure,
+    out: &mut dyn Write,
+) -> CliResult<(Vector3<f64>, usize)> {
+    let config = StillConfig::<f64>::for_rate(recorder.rate);
+    let mut detector: StillDetector<f64> = StillDetector::new(config);
+    let started = Instant::now();
+    let mut waited = 0usize;
+    let mut announced = false;
+    let budget = (procedure.max_wait.as_secs_f64() * recorder.rate) as usize;
+    loop {
+        let (a, m) = recorder.next()?;
+        detector.push(&a, &m);
+        waited += 1;
+        if detector.window().is_some_and(|w| w.still) {
+            break;
+        }
+        if !announced && waited as f64 > recorder.rate {
+            say(out, "  waiting for the device to be still...");
+            announced = true;
+        }
+        if waited > budget || started.elapsed() > procedure.max_wait + Duration::from_secs(5) {
+            return Err(cli_err!(
+                "the device did not keep still for {:.0} s",
+                procedure.max_wait.as_secs_f64()
+            )
+            .hint("rest it on a table in the asked position"));
+        }
+    }
+    let n = procedure.samples_per_position;
+    let bar = progress(n as u64, procedure.interactive);
+    let mut sum = Vector3::zeros();
+    let mut taken = 0;
+    while taken < n {
+        let (a, m) = recorder.next()?;
+        detector.push(&a, &m);
+        if !detector.window().is_some_and(|w| w.still) {
+            say(out, "  the device moved: hold it still, capture restarts");
+            bar.set_position(0);
+            sum = Vector3::zeros();
+            taken = 0;
+            // Wait for stillness again.
+            let mut waited = 0usize;
+            while !detector.window().is_some_and(|w| w.still) {
+                let (a, m) = recorder.next()?;
+                detector.push(&a, &m);
+                waited += 1;
+                if waited > budget {
+                    return Err(cli_err!("the device did not keep still"));
+                }
+            }
+            continue;
+        }
+        sum += a;
+        taken += 1;
+        bar.set_position(taken as u64);
+    }
+    bar.finish_and_clear();
+    Ok((sum / n as f64, n))
+}
+
+fn progress(len: u64, interactive: bool) -> indicatif::ProgressBar {
+    if !interactive {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("  capturing [{bar:30}] {pos}/{len}")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+/// The rotation step: samples until the coverage of field directions reaches the target,
+/// Enter is pressed, the scripted user stops, or the time limit passes.
+fn rotation_step<S: Source + Actor + ?Sized>(
+    recorder: &mut Recorder<'_, S>,
+    procedure: &Procedure,
+    out: &mut dyn Write,
+) -> CliResult<f64> {
+    let enter = procedure.interactive.then(spawn_enter_listener);
+    let started = Instant::now();
+    let max_samples = (procedure.max_rotation.as_secs_f64() * recorder.rate) as usize;
+    // A running centre of the raw field (mid-range of each axis) is enough to see directions.
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    let mut recent: Vec<Vector3<f64>> = Vec::new();
+    let mut coverage = Coverage::<f64>::new();
+    let mut n = 0usize;
+    let mut last_draw = Instant::now();
+    let mut last_report = 0usize;
+    loop {
+        let (_, m) = recorder.next()?;
+        n += 1;
+        lo = lo.inf(&m);
+        hi = hi.sup(&m);
+        recent.push(m);
+        // Recompute the map from all rotation samples every second (the centre moves early on).
+        if n.is_multiple_of(recorder.rate.max(1.0) as usize) {
+            let centre = (lo + hi) / 2.0;
+            coverage = Coverage::new();
+            for v in &recent {
+                coverage.add(&(v - centre));
+            }
+        }
+        let fraction: f64 = coverage.fraction();
+        let done_coverage =
+            fraction >= procedure.target_coverage && n as f64 >= 10.0 * recorder.rate;
+        let pressed = enter.as_ref().is_some_and(|rx| rx.try_recv().is_ok());
+        let idle = recorder.source.idle();
+        if procedure.interactive && last_draw.elapsed() > Duration::from_millis(500) {
+            let _ = write!(out, "\x1b[8A\x1b[J");
+            say(
+                out,
+                &format!("  {} samples, coverage {:.0} %", n, fraction * 100.0),
+            );
+            let _ = write!(out, "{}", guide::coverage_map(&coverage));
+            last_draw = Instant::now();
+        } else if !procedure.interactive && n - last_report >= 10 * recorder.rate as usize {
+            say(
+                out,
+                &format!(
+                    "  {:>5} samples, field-direction coverage {:.0} %",
+                    n,
+                    fraction * 100.0
+                ),
+            );
+            last_report = n;
+        }
+        if done_coverage
+            || pressed
+            || idle
+            || n >= max_samples
+            || started.elapsed() > procedure.max_rotation
+        {
+            say(
+                out,
+                &format!(
+                    "  rotation done: {} samples, coverage {:.0} % (missing: {})",
+                    n,
+                    fraction * 100.0,
+                    guide::missing_regions(&coverage)
+                ),
+            );
+            if !procedure.interactive {
+                let _ = write!(out, "{}", guide::coverage_map(&coverage));
+            }
+            return Ok(fraction);
+        }
+    }
+}
+
+fn spawn_enter_listener() -> std::sync::mpsc::Receiver<()> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        if std::io::stdin().read_line(&mut line).is_ok() {
+            let _ = tx.send(());
+        }
+    });
+    rx
+}
