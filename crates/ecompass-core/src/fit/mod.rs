@@ -17,6 +17,7 @@ pub mod coverage;
 pub mod ellipsoid;
 pub mod misalignment;
 pub mod procrustes;
+pub mod seed;
 pub mod still;
 
 use crate::Real;
