@@ -1,1 +1,1691 @@
-//! Being written.
+//! Ellipsoid fit: hard iron (centre) and symmetric soft iron (matrix) from readings of a
+//! constant-magnitude vector in many orientations, `|W·(x − c)| = 1`.
+//!
+//! Used for the magnetometer (seed eq. 9, `M = P·(R − P0)` with `P0 = c` and `P = W` up to a
+//! rotation and a scale) and for the accelerometer's `|A| = 1 g` sphere constraint over static
+//! pose means (`A = W·R − W·c`, see [`Ellipsoid::accel_calibration`]).
+//!
+//! ## API
+//! ```text
+//! pub trait Points<T> { fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F); }   // (point, weight)
+//!     impl for [Vector3<T>], [Vector3<T>; N], [(Vector3<T>, T)], [(Vector3<T>, T); N], &P,
+//!     FromFn<F: Fn(&mut dyn FnMut(Vector3<T>, T))>, MagOf<'_, S: Samples<T>>, AccelOf<'_, S>
+//! pub enum EllipsoidModel { Full, Diagonal, Sphere, Circle }
+//! pub struct Ellipsoid<T> { pub centre: Vector3<T>, pub matrix: Matrix3<T> }   // W, symmetric PD
+//!     fn apply(&self, x: &Vector3<T>) -> Vector3<T>          // W·(x − c), unit length on the surface
+//!     fn residual(&self, x: &Vector3<T>) -> T                // |W·(x − c)| − 1
+//!     fn quadric(&self) -> Matrix3<T>                        // W·W
+//!     fn field_scale(&self) -> T                             // det(W)^(−1/3), input units
+//!     fn scaled_matrix(&self) -> Matrix3<T>                  // field_scale · W
+//!     fn radii(&self) -> Vector3<T>                          // semi-axes, ascending, input units
+//!     fn mag_calibration(&self) -> MagCalibration<T>         // M = W·(R − c), |M| ≈ 1
+//!     fn mag_calibration_scaled(&self) -> MagCalibration<T>  // |M| ≈ field_scale
+//!     fn accel_calibration(&self) -> AccelCalibration<T>     // A = W·R − W·c, |A| ≈ 1
+//! pub struct FitOptions<T> { rejection_passes, reject, huber, max_iterations, tolerance,
+//!                            min_sigma, sigma_updates }        // Default, least_squares()
+//! pub struct EllipsoidFit<T> { ellipsoid, model, rms, sigma, used, rejected, skipped,
+//!                              iterations, converged, conditioning, coverage, undetermined }
+//! pub struct Conditioning<T> { ratio, centre_std, matrix_std }
+//! pub enum FitError { TooFewPoints{..}, Identical, Collinear, Planar, NotAnEllipsoid, Singular }
+//! pub fn fit<T: Real, P: Points<T> + ?Sized>(points: &P, model: EllipsoidModel,
+//!                                            options: &FitOptions<T>) -> Result<EllipsoidFit<T>, FitError>
+//! pub fn fit_algebraic<T, P>(points: &P, model: EllipsoidModel) -> Result<Ellipsoid<T>, FitError>
+//! pub fn fit_auto<T, P>(points: &P, options: &FitOptions<T>) -> Result<AutoFit<T>, FitError>
+//! pub struct AutoFit<T> { pub fit: EllipsoidFit<T>, pub reason: ModelReason<T>,
+//!                         pub input_coverage: Coverage<T> }
+//! pub fn choose_model<T>(coverage: &Coverage<T>, full: Option<&Conditioning<T>>)
+//!                                            -> (EllipsoidModel, ModelReason<T>)
+//! pub fn symmetric_sqrt<T: Real>(m: &Matrix3<T>) -> Option<Matrix3<T>>
+//! ```
+//!
+//! ## Algorithm ([`fit`])
+//! Every step visits the points a bounded number of times and keeps only fixed-size sums (9×9
+//! normal matrices, a 161-bin histogram, a [`Coverage`]); nothing is stored per point.
+//!
+//! 1. **Rough pass**: weighted mean `m` and covariance of the points (shifted by the first
+//!    point, so f32 keeps its digits with a large hard-iron offset); `s = √trace(cov)`. All later
+//!    sums use `y = (x − m)/s`, which are O(1). The covariance's eigenvalues give the typed
+//!    refusals: identical, collinear, planar (for the 3-D models).
+//! 2. **Algebraic fit** (one pass): the general quadric `v·[y², y², z², 2xy, 2xz, 2yz, 2x, 2y,
+//!    2z] = 1`, weighted least squares on the 9×9 normal matrix (restricted to the model's
+//!    subspace: diagonal, sphere, or circle in the data plane). Solved after Jacobi scaling by a
+//!    symmetric eigen-decomposition; refused as [`FitError::Singular`] when the scaled matrix's
+//!    eigenvalue ratio is below `100·ε`. The quadric `yᵀA y + 2bᵀy = 1` gives `c = −A⁻¹b`,
+//!    `A' = A / (1 + cᵀAc)`, which must be positive definite with semi-axes within
+//!    `10⁻³..10³` rough radii ([`FitError::NotAnEllipsoid`] otherwise), and `W = √A'`
+//!    ([`symmetric_sqrt`]).
+//! 3. **Rejection** (`rejection_passes` passes, default 2): residuals `r = |W(y − c)| − 1` of the
+//!    previous fit; `σ = 1.4826 · median |r|` from a histogram of |r| (4 bins per octave from
+//!    2⁻³² to 2⁸, relative to the unit radius: the median is good to a few percent);
+//!    points with `|r| > reject·σ` (default 4σ) are dropped and the algebraic fit is redone. The
+//!    σ used in a pass comes from the pass before (a conservative, larger threshold).
+//! 4. **Geometric refinement**: Levenberg-Marquardt on `r_i = |W(y_i − c)| − 1` over the
+//!    model's parameters (centre and the 6, 3 or 1 free entries of W), one pass per iteration
+//!    accumulating `JᵀΩJ` and `JᵀΩr` (fixed 9×9), with truncated-Huber weights Ω: 1 for
+//!    `|r| ≤ huber·σ`, `huber·σ/|r|` up to `reject·σ`, 0 beyond (counted as rejected). A step is
+//!    kept only if the robust cost drops; otherwise the damping grows tenfold and the step is
+//!    recomputed from the stored decomposition, without a pass. Stops when the step (in rough
+//!    radii) is below `tolerance`, or after `max_iterations` passes. Then σ is re-estimated at
+//!    the solution and, if it moved by more than 25%, refined again (`sigma_updates`, default 2).
+//!
+//! A fit of `n` points costs about `7 + iterations` passes of `O(n)` with a 9×9 rank-1 update
+//! each.
+//!
+//! ## Units
+//! The fit is normalised to unit radius: `|W·(x − c)| = 1` on the surface, so
+//! [`Ellipsoid::mag_calibration`] gives `|M| ≈ 1`. To keep the physical scale, use
+//! [`Ellipsoid::field_scale`] `= det(W)^(−1/3)`, the geometric mean of the semi-axes in input
+//! units: `P = field_scale·W` ([`Ellipsoid::scaled_matrix`],
+//! [`Ellipsoid::mag_calibration_scaled`]) gives `|M| ≈ field_scale` in input units, so a
+//! magnetometer read in gauss stays in gauss.
+//!
+//! ## Example
+//! ```
+//! use ecompass_core::fit::ellipsoid::{fit, EllipsoidModel, FitOptions};
+//! use ecompass_core::{Matrix3, Vector3};
+//!
+//! // Readings of a 0.5 G field with a (0.2, −0.1, 0.3) G hard-iron offset and some soft iron.
+//! let soft = Matrix3::new(1.1, 0.05, 0.0, 0.05, 0.9, 0.02, 0.0, 0.02, 1.0);
+//! let centre = Vector3::new(0.2, -0.1, 0.3);
+//! let points: Vec<Vector3<f64>> = (0..500)
+//!     .map(|i| {
+//!         let z = 1.0 - 2.0 * (i as f64 + 0.5) / 500.0; // a spiral over the sphere
+//!         let a = i as f64 * 2.399_963;
+//!         let r = (1.0 - z * z).sqrt();
+//!         centre + soft * Vector3::new(r * a.cos(), r * a.sin(), z) * 0.5
+//!     })
+//!     .collect();
+//!
+//! let result = fit(points.as_slice(), EllipsoidModel::Full, &FitOptions::default()).unwrap();
+//! assert!((result.ellipsoid.centre - centre).norm() < 1e-9);
+//! assert!(result.rms < 1e-9);
+//! // Unit radius: |W(x − c)| = 1. With the scale kept, |P(x − c)| ≈ 0.5 G·det(soft)^(1/3).
+//! let m = result.ellipsoid.apply(&points[7]);
+//! assert!((m.norm() - 1.0).abs() < 1e-9);
+//! let field = result.ellipsoid.field_scale();
+//! assert!((field - 0.5 * soft.determinant().cbrt()).abs() < 1e-9);
+//! ```
+//!
+//! Weighted points (pose means weighted by their sample count), and a closure as the source:
+//! ```
+//! use ecompass_core::fit::ellipsoid::{fit, EllipsoidModel, FitOptions, FromFn};
+//! use ecompass_core::Vector3;
+//!
+//! let poses: [(Vector3<f32>, f32); 6] = [
+//!     (Vector3::new(1.02, 0.01, 0.0), 40.0),
+//!     (Vector3::new(-0.98, 0.01, 0.0), 35.0),
+//!     (Vector3::new(0.02, 1.01, 0.0), 50.0),
+//!     (Vector3::new(0.02, -0.99, 0.0), 20.0),
+//!     (Vector3::new(0.02, 0.01, 1.0), 60.0),
+//!     (Vector3::new(0.02, 0.01, -1.0), 45.0),
+//! ];
+//! let options = FitOptions::least_squares();
+//! let sphere = fit(poses.as_slice(), EllipsoidModel::Diagonal, &options).unwrap();
+//! assert!((sphere.ellipsoid.centre - Vector3::new(0.02, 0.01, 0.0)).norm() < 1e-4);
+//!
+//! // The same points from a closure (e.g. a replayable log in flash).
+//! let source = FromFn(|f: &mut dyn FnMut(Vector3<f32>, f32)| {
+//!     for (p, w) in poses {
+//!         f(p, w)
+//!     }
+//! });
+//! let again = fit(&source, EllipsoidModel::Diagonal, &options).unwrap();
+//! assert_eq!(again.ellipsoid, sphere.ellipsoid);
+//! ```
+
+use crate::fit::coverage::Coverage;
+use crate::fit::{Sample, Samples};
+use crate::{c, AccelCalibration, MagCalibration, Real};
+use core::fmt;
+use nalgebra::{Matrix3, SMatrix, SVector, SymmetricEigen, Vector3};
+
+type M9<T> = SMatrix<T, 9, 9>;
+type V9<T> = SVector<T, 9>;
+
+// ---------------------------------------------------------------------------------------------
+// Point sources
+// ---------------------------------------------------------------------------------------------
+
+/// A set of weighted points that a fit may visit several times, in the same order each time.
+///
+/// Weights are relative (inverse variances up to a common factor); a point with a non-finite
+/// coordinate or a non-finite or non-positive weight is skipped and counted in
+/// [`EllipsoidFit::skipped`].
+pub trait Points<T> {
+    /// Calls `f(point, weight)` for every point, in order.
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F);
+}
+
+impl<T: Real> Points<T> for [Vector3<T>] {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
+        self.iter().for_each(|p| f(*p, T::one()));
+    }
+}
+
+impl<T: Real, const N: usize> Points<T> for [Vector3<T>; N] {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F) {
+        self.as_slice().for_each(f);
+    }
+}
+
+impl<T: Real> Points<T> for [(Vector3<T>, T)] {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
+        self.iter().for_each(|(p, w)| f(*p, *w));
+    }
+}
+
+impl<T: Real, const N: usize> Points<T> for [(Vector3<T>, T); N] {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F) {
+        self.as_slice().for_each(f);
+    }
+}
+
+impl<T, P: Points<T> + ?Sized> Points<T> for &P {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F) {
+        (**self).for_each(f);
+    }
+}
+
+/// Points from a closure that calls its argument once per `(point, weight)`.
+///
+/// ```
+/// # use ecompass_core::fit::ellipsoid::FromFn;
+/// # use ecompass_core::Vector3;
+/// let raw: [[i16; 3]; 2] = [[100, -20, 5], [-80, 30, 12]];
+/// let points = FromFn(|f: &mut dyn FnMut(Vector3<f32>, f32)| {
+///     for r in &raw {
+///         f(Vector3::new(r[0].into(), r[1].into(), r[2].into()), 1.0)
+///     }
+/// });
+/// # let _ = points;
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct FromFn<F>(pub F);
+
+impl<T, F: Fn(&mut dyn FnMut(Vector3<T>, T))> Points<T> for FromFn<F> {
+    fn for_each<G: FnMut(Vector3<T>, T)>(&self, mut f: G) {
+        (self.0)(&mut f);
+    }
+}
+
+/// The magnetometer vectors of a [`Samples`] set, weight 1.
+#[derive(Debug, Clone, Copy)]
+pub struct MagOf<'a, S: ?Sized>(pub &'a S);
+
+impl<T: Real, S: Samples<T> + ?Sized> Points<T> for MagOf<'_, S> {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
+        self.0.for_each(|s: &Sample<T>| f(s.mag, T::one()));
+    }
+}
+
+/// The accelerometer vectors of a [`Samples`] set, weight 1.
+#[derive(Debug, Clone, Copy)]
+pub struct AccelOf<'a, S: ?Sized>(pub &'a S);
+
+impl<T: Real, S: Samples<T> + ?Sized> Points<T> for AccelOf<'_, S> {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
+        self.0.for_each(|s: &Sample<T>| f(s.accel, T::one()));
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Public types
+// ---------------------------------------------------------------------------------------------
+
+/// Which ellipsoid family to fit, from most to fewest parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EllipsoidModel {
+    /// Centre and a full symmetric W (9 parameters): hard iron and symmetric soft iron. Needs
+    /// samples over most of the sphere.
+    Full,
+    /// Centre and a diagonal W (6): hard iron and per-axis scale, no cross-axis soft iron.
+    Diagonal,
+    /// Centre and one radius, `W = I/ρ` (4): the classic sphere fit, hard iron only.
+    Sphere,
+    /// For planar data (a level floor robot turning): a circle in the best plane of the data
+    /// (3 parameters: the centre in the plane, `W = I/ρ`). The centre's component along the
+    /// plane normal is *not determined* by the data and is set to the mean's (reported in
+    /// [`EllipsoidFit::undetermined`]); ρ is the radius of the circle, the field component
+    /// perpendicular to the rotation axis, not the field strength.
+    Circle,
+}
+
+impl EllipsoidModel {
+    /// Number of free parameters.
+    pub const fn parameters(self) -> usize {
+        match self {
+            EllipsoidModel::Full => 9,
+            EllipsoidModel::Diagonal => 6,
+            EllipsoidModel::Sphere => 4,
+            EllipsoidModel::Circle => 3,
+        }
+    }
+
+    /// A short name: `full`, `diagonal`, `sphere` or `circle`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            EllipsoidModel::Full => "full",
+            EllipsoidModel::Diagonal => "diagonal",
+            EllipsoidModel::Sphere => "sphere",
+            EllipsoidModel::Circle => "circle",
+        }
+    }
+}
+
+impl fmt::Display for EllipsoidModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let text = match self {
+            EllipsoidModel::Full => "full ellipsoid (centre + symmetric matrix, 9 parameters)",
+            EllipsoidModel::Diagonal => "axis-aligned ellipsoid (centre + diagonal, 6 parameters)",
+            EllipsoidModel::Sphere => "sphere (centre + radius, 4 parameters)",
+            EllipsoidModel::Circle => "circle in the data plane (3 parameters)",
+        };
+        f.write_str(text)
+    }
+}
+
+/// An ellipsoid `|W·(x − c)| = 1`: `W` symmetric positive definite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ellipsoid<T> {
+    /// `c`, in input units (the hard-iron offset `P0`).
+    pub centre: Vector3<T>,
+    /// `W`, symmetric positive definite, in 1/input units; `W·W` is the quadric matrix.
+    pub matrix: Matrix3<T>,
+}
+
+impl<T: Real> Ellipsoid<T> {
+    /// `W·(x − c)`: unit length on the surface.
+    #[inline]
+    pub fn apply(&self, x: &Vector3<T>) -> Vector3<T> {
+        self.matrix * (x - self.centre)
+    }
+
+    /// The relative geometric residual `|W·(x − c)| − 1`.
+    #[inline]
+    pub fn residual(&self, x: &Vector3<T>) -> T {
+        self.apply(x).norm() - T::one()
+    }
+
+    /// The quadric matrix `W·W`: the surface is `(x − c)ᵀ·W·W·(x − c) = 1`.
+    pub fn quadric(&self) -> Matrix3<T> {
+        self.matrix * self.matrix
+    }
+
+    /// `det(W)^(−1/3)`: the geometric mean of the semi-axes, in input units (the field
+    /// strength, when the input is a magnetometer in a known unit).
+    pub fn field_scale(&self) -> T {
+        self.matrix.determinant().cbrt().recip()
+    }
+
+    /// `field_scale · W`: maps the surface onto a sphere of radius [`field_scale`] in input
+    /// units (`det = 1`, volume preserving).
+    ///
+    /// [`field_scale`]: Self::field_scale
+    pub fn scaled_matrix(&self) -> Matrix3<T> {
+        self.matrix * self.field_scale()
+    }
+
+    /// The semi-axes (1/eigenvalues of W), ascending, in input units.
+    pub fn radii(&self) -> Vector3<T> {
+        let e = SymmetricEigen::new(self.matrix)
+            .eigenvalues
+            .map(|v| v.recip());
+        let mut r = [e.x, e.y, e.z];
+        r.sort_unstable_by(|a, b| a.partial_cmp(b).unwrap_or(core::cmp::Ordering::Equal));
+        Vector3::from(r)
+    }
+
+    /// The magnetometer calibration `M = W·(R − c)`, unit field strength.
+    pub fn mag_calibration(&self) -> MagCalibration<T> {
+        MagCalibration::from_parts(&self.matrix, &self.centre)
+    }
+
+    /// The magnetometer calibration `M = field_scale·W·(R − c)`: |M| ≈ the field in input units.
+    pub fn mag_calibration_scaled(&self) -> MagCalibration<T> {
+        MagCalibration::from_parts(&self.scaled_matrix(), &self.centre)
+    }
+
+    /// The accelerometer calibration `A = W·R − W·c`: |A| ≈ 1 (g) on the fitted surface.
+    pub fn accel_calibration(&self) -> AccelCalibration<T> {
+        AccelCalibration::from_parts(&self.matrix, &-(self.matrix * self.centre))
+    }
+}
+
+/// Tuning of [`fit`]. All thresholds are relative to the unit radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitOptions<T> {
+    /// Algebraic refits with outlier rejection before the geometric refinement (default 2;
+    /// each costs one pass, and one more pass estimates σ first when it is non-zero).
+    pub rejection_passes: u8,
+    /// Points with `|r| > reject·σ` are dropped (default 4).
+    pub reject: T,
+    /// Huber threshold in σ: weight `huber·σ/|r|` above it (default 1.5).
+    pub huber: T,
+    /// Bound on the geometric refinement's passes (default 25).
+    pub max_iterations: u8,
+    /// Stop when the parameter step, in rough radii, is below this (default `max(1e-10, 100·ε)`).
+    pub tolerance: T,
+    /// Floor for σ, so exact data are not over-rejected (default `1000·ε`).
+    pub min_sigma: T,
+    /// How many times σ may be re-estimated at the solution and the refinement restarted
+    /// (default 2).
+    pub sigma_updates: u8,
+}
+
+impl<T: Real> Default for FitOptions<T> {
+    fn default() -> Self {
+        let eps = T::default_epsilon();
+        FitOptions {
+            rejection_passes: 2,
+            reject: c(4.0),
+            huber: c(1.5),
+            max_iterations: 25,
+            tolerance: c::<T>(1e-10).max(eps * c(100.0)),
+            min_sigma: eps * c(1000.0),
+            sigma_updates: 2,
+        }
+    }
+}
+
+impl<T: Real> FitOptions<T> {
+    /// Plain (weighted) least squares on the geometric residual: no rejection, no Huber
+    /// weights. For a few trusted points, such as accelerometer pose means.
+    pub fn least_squares() -> Self {
+        FitOptions {
+            rejection_passes: 0,
+            reject: c(1e30),
+            huber: c(1e30),
+            sigma_updates: 0,
+            ..Self::default()
+        }
+    }
+}
+
+/// How well the data determine the parameters, at the solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conditioning<T> {
+    /// Smallest over largest eigenvalue of the final normal matrix `JᵀΩJ` after Jacobi scaling
+    /// (unit diagonal), over the model's free parameters: 1 for independent parameters, about
+    /// 0.4 for a full ellipsoid on the whole sphere, towards 0 when parameters can trade off
+    /// against each other (a partial sphere).
+    pub ratio: T,
+    /// Standard deviation of the centre, in input units: `σ² · w̄ · (JᵀΩJ)⁻¹` with σ the robust
+    /// residual scale and w̄ the mean weight.
+    pub centre_std: Vector3<T>,
+    /// Largest standard deviation of an entry of W, relative to `det(W)^(1/3)`.
+    pub matrix_std: T,
+}
+
+/// The result of [`fit`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EllipsoidFit<T> {
+    /// The fitted ellipsoid, in input units.
+    pub ellipsoid: Ellipsoid<T>,
+    /// The model fitted.
+    pub model: EllipsoidModel,
+    /// Weighted RMS of the residual `|W(x − c)| − 1` over the points used (relative: 0.01 is 1%
+    /// of the radius).
+    pub rms: T,
+    /// Robust residual scale `1.4826 · median |r|` over all valid points (relative).
+    pub sigma: T,
+    /// Points used in the final pass.
+    pub used: usize,
+    /// Points rejected as outliers in the final pass.
+    pub rejected: usize,
+    /// Points skipped for a non-finite coordinate or a non-finite or non-positive weight.
+    pub skipped: usize,
+    /// Passes of the geometric refinement.
+    pub iterations: u32,
+    /// Whether the refinement stopped on a small step (not on the iteration bound).
+    pub converged: bool,
+    /// How well determined the parameters are.
+    pub conditioning: Conditioning<T>,
+    /// Coverage of the calibrated directions `W(x − c)` of the points used.
+    pub coverage: Coverage<T>,
+    /// For [`EllipsoidModel::Circle`]: the plane normal (unit), along which the centre is not
+    /// determined by the data. `None` for the 3-D models.
+    pub undetermined: Option<Vector3<T>>,
+}
+
+/// Why no trustworthy ellipsoid could be fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FitError {
+    /// Fewer valid points than the model has parameters.
+    TooFewPoints {
+        /// Valid (finite, positively weighted) points.
+        valid: usize,
+        /// Points needed.
+        needed: usize,
+    },
+    /// All points are the same (to rounding).
+    Identical,
+    /// The points lie on a line.
+    Collinear,
+    /// The points lie in a plane: a 3-D model cannot determine the centre along its normal
+    /// (use [`EllipsoidModel::Circle`]).
+    Planar,
+    /// The fitted quadric is not an ellipsoid (not positive definite, or absurdly elongated).
+    NotAnEllipsoid,
+    /// The normal equations are singular or the solution is not finite.
+    Singular,
+}
+
+impl fmt::Display for FitError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            FitError::TooFewPoints { valid, needed } => {
+                write!(f, "too few valid points: {valid}, need at least {needed}")
+            }
+            FitError::Identical => f.write_str("all points are identical"),
+            FitError::Collinear => f.write_str("the points lie on a line"),
+            FitError::Planar => f.write_str(
+                "the points lie in a plane: the offset along its normal cannot be determined",
+            ),
+            FitError::NotAnEllipsoid => f.write_str("the fitted surface is not an ellipsoid"),
+            FitError::Singular => {
+                f.write_str("the fit is singular: the data do not determine the parameters")
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Small numeric helpers
+// ---------------------------------------------------------------------------------------------
+
+/// The symmetric positive-definite square root of a symmetric positive-definite matrix, by
+/// symmetric eigen-decomposition (`Q·diag(√λ)·Qᵀ`); `m` is symmetrised first. `None` if an
+/// eigenvalue is not positive or not finite.
+///
+/// Accuracy: the eigen-decomposition is backward stable, so the result's relative error is
+/// about `ε·κ(m)^(1/2)`.
+pub fn symmetric_sqrt<T: Real>(m: &Matrix3<T>) -> Option<Matrix3<T>> {
+    let sym = (m + m.transpose()) * c::<T>(0.5);
+    let eigen = SymmetricEigen::new(sym);
+    let values = eigen.eigenvalues;
+    if !values.iter().all(|v| v.is_finite() && *v > T::zero()) {
+        return None;
+    }
+    let q = eigen.eigenvectors;
+    let root = q * Matrix3::from_diagonal(&values.map(|v| v.sqrt())) * q.transpose();
+    let root = (root + root.transpose()) * c::<T>(0.5);
+    root.iter().all(|v| v.is_finite()).then_some(root)
+}
+
+#[inline]
+fn valid_point<T: Real>(x: &Vector3<T>, w: T) -> bool {
+    w.is_finite() && w > T::zero() && x.x.is_finite() && x.y.is_finite() && x.z.is_finite()
+}
+
+fn finite9<T: Real>(v: &V9<T>) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// The nine terms of the general quadric for a point: `[x², y², z², 2xy, 2xz, 2yz, 2x, 2y, 2z]`.
+#[inline]
+fn quadric_row<T: Real>(y: &Vector3<T>) -> V9<T> {
+    let two = y * c::<T>(2.0);
+    V9::from([
+        y.x * y.x,
+        y.y * y.y,
+        y.z * y.z,
+        two.x * y.y,
+        two.x * y.z,
+        two.y * y.z,
+        two.x,
+        two.y,
+        two.z,
+    ])
+}
+
+/// Normal equations `Σ w·a·aᵀ`, `Σ w·t·a` accumulated in blocks of 512 points, so rounding
+/// grows like `(512 + n/512)·ε` instead of `n·ε` (matters for f32 over 10⁵ points).
+struct Normal<T> {
+    h: M9<T>,
+    g: V9<T>,
+    block_h: M9<T>,
+    block_g: V9<T>,
+    in_block: u32,
+}
+
+impl<T: Real> Normal<T> {
+    fn new() -> Self {
+        Normal {
+            h: M9::zeros(),
+            g: V9::zeros(),
+            block_h: M9::zeros(),
+            block_g: V9::zeros(),
+            in_block: 0,
+        }
+    }
+
+    /// `H += weight·a·aᵀ`, `g += weight·target·a`.
+    #[inline]
+    fn add(&mut self, a: &V9<T>, weight: T, target: T) {
+        self.add_split(a, weight, weight * target);
+    }
+
+    /// `H += h_weight·a·aᵀ`, `g += g_weight·a`.
+    #[inline]
+    fn add_split(&mut self, a: &V9<T>, h_weight: T, g_weight: T) {
+        if h_weight != T::zero() {
+            self.block_h.ger(h_weight, a, a, T::one());
+        }
+        self.block_g.axpy(g_weight, a, T::one());
+        self.in_block += 1;
+        if self.in_block == 512 {
+            self.flush();
+        }
+    }
+
+    fn flush(&mut self) {
+        self.h += self.block_h;
+        self.g += self.block_g;
+        self.block_h.fill(T::zero());
+        self.block_g.fill(T::zero());
+        self.in_block = 0;
+    }
+
+    fn finish(mut self) -> (M9<T>, V9<T>) {
+        self.flush();
+        (self.h, self.g)
+    }
+}
+
+/// Weighted histogram of |r| with 4 bins per octave over `[2⁻³², 2⁸)`, plus an underflow bin
+/// (bin 0) and the last bin catching everything above. The bin is read from the exponent and
+/// top two mantissa bits of the `f64` value, so filling costs no logarithm.
+struct Histogram<T> {
+    bins: [T; HIST_BINS],
+    total: T,
+}
+
+const HIST_MIN_EXP: i64 = -32;
+const HIST_OCTAVES: usize = 40;
+const HIST_BINS: usize = 1 + 4 * HIST_OCTAVES;
+
+impl<T: Real> Histogram<T> {
+    fn new() -> Self {
+        Histogram {
+            bins: [T::zero(); HIST_BINS],
+            total: T::zero(),
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, value: T, weight: T) {
+        let v: f64 = nalgebra::try_convert::<T, f64>(value.abs()).unwrap_or(f64::INFINITY);
+        if let Some(bin) = self.bins.get_mut(hist_bin(v)) {
+            *bin += weight;
+        }
+        self.total += weight;
+    }
+
+    /// The weighted median, interpolated linearly inside its bin; `None` when empty.
+    fn median(&self) -> Option<T> {
+        if self.total <= T::zero() {
+            return None;
+        }
+        let half = self.total * c::<T>(0.5);
+        let mut below = T::zero();
+        for (i, &w) in self.bins.iter().enumerate() {
+            if w > T::zero() && below + w >= half {
+                let (lo, hi) = hist_edges(i);
+                let frac = ((half - below) / w).min(T::one()).max(T::zero());
+                return Some(c::<T>(lo) + frac * c::<T>(hi - lo));
+            }
+            below += w;
+        }
+        None
+    }
+
+    /// `1.4826 · median`, at least `floor`; `None` when empty.
+    fn sigma(&self, floor: T) -> Option<T> {
+        self.median()
+            .map(|m| (m * c::<T>(1.4826)).max(floor))
+            .filter(|s| s.is_finite())
+    }
+}
+
+fn hist_bin(v: f64) -> usize {
+    if v.is_nan() || v < pow2(HIST_MIN_EXP) {
+        return 0;
+    }
+    if !v.is_finite() {
+        return HIST_BINS - 1;
+    }
+    let bits = v.to_bits();
+    let exponent = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let quarter = ((bits >> 50) & 3) as usize;
+    let octave = (exponent - HIST_MIN_EXP).max(0) as usize;
+    (1 + 4 * octave + quarter).min(HIST_BINS - 1)
+}
+
+/// `2^e` for a normal exponent.
+fn pow2(e: i64) -> f64 {
+    f64::from_bits(((e + 1023) as u64) << 52)
+}
+
+fn hist_edges(bin: usize) -> (f64, f64) {
+    if bin == 0 {
+        return (0.0, pow2(HIST_MIN_EXP));
+    }
+    let octave = (bin - 1) / 4;
+    let quarter = (bin - 1) % 4;
+    let base = pow2(HIST_MIN_EXP + octave as i64);
+    let lo = base * (1.0 + quarter as f64 / 4.0);
+    (lo, lo + base / 4.0)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Preparation: rough pass and the algebraic normal equations
+// ---------------------------------------------------------------------------------------------
+
+/// `y = (x − centre) / scale`.
+#[derive(Debug, Clone, Copy)]
+struct Frame<T> {
+    centre: Vector3<T>,
+    scale: T,
+    inv_scale: T,
+}
+
+impl<T: Real> Frame<T> {
+    #[inline]
+    fn map(&self, x: &Vector3<T>) -> Vector3<T> {
+        (x - self.centre) * self.inv_scale
+    }
+}
+
+/// Below this ratio of smallest to largest covariance eigenvalue (out-of-plane rms under 1% of
+/// the spread), the points are planar for the 3-D models.
+const PLANAR_RATIO: f64 = 1e-4;
+
+#[derive(Debug, Clone, Copy)]
+struct Prepared<T> {
+    frame: Frame<T>,
+    valid: usize,
+    skipped: usize,
+    /// Covariance eigenvalues over the largest, ascending.
+    relative_eigenvalues: Vector3<T>,
+    /// Covariance eigenvectors, columns in ascending eigenvalue order (column 0: plane normal).
+    axes: Matrix3<T>,
+    normal: M9<T>,
+    rhs: V9<T>,
+    input_coverage: Coverage<T>,
+}
+
+fn prepare<T: Real, P: Points<T> + ?Sized>(points: &P) -> Result<Prepared<T>, FitError> {
+    // Pass 1: weighted mean and covariance, shifted by the first valid point.
+    let mut shift: Option<Vector3<T>> = None;
+    let (mut valid, mut skipped) = (0usize, 0usize);
+    let mut sw = T::zero();
+    let mut s1 = Vector3::<T>::zeros();
+    let mut s2 = Matrix3::<T>::zeros();
+    points.for_each(|x, w| {
+        if !valid_point(&x, w) {
+            skipped += 1;
+            return;
+        }
+        let origin = *shift.get_or_insert(x);
+        let d = x - origin;
+        valid += 1;
+        sw += w;
+        s1 += d * w;
+        s2.ger(w, &d, &d, T::one());
+    });
+    let Some(origin) = shift else {
+        return Err(FitError::TooFewPoints { valid, needed: 1 });
+    };
+    if !(sw.is_finite() && sw > T::zero()) {
+        return Err(FitError::Singular);
+    }
+    let delta = s1 / sw;
+    let mean = origin + delta;
+    let cov = s2 / sw - delta * delta.transpose();
+    let cov = (cov + cov.transpose()) * c::<T>(0.5);
+    let spread2 = cov.trace();
+    if !(spread2.is_finite() && mean.iter().all(|v| v.is_finite())) {
+        return Err(FitError::Singular);
+    }
+    let eps = T::default_epsilon();
+    let spread = spread2.max(T::zero()).sqrt();
+    if spread <= eps * c(100.0) * (mean.norm() + spread) || valid < 2 {
+        return Err(FitError::Identical);
+    }
+    let eigen = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    let ev = eigen.eigenvalues;
+    let value = |i: usize| match i {
+        0 => ev.x,
+        1 => ev.y,
+        _ => ev.z,
+    };
+    order.sort_unstable_by(|&a, &b| {
+        value(a)
+            .partial_cmp(&value(b))
+            .unwrap_or(core::cmp::Ordering::Equal)
+    });
+    let [i0, i1, i2] = order;
+    let largest = value(i2);
+    let relative = Vector3::new(value(i0), value(i1), largest) / largest;
+    let axes = Matrix3::from_columns(&[
+        eigen.eigenvectors.column(i0).into_owned(),
+        eigen.eigenvectors.column(i1).into_owned(),
+        eigen.eigenvectors.column(i2).into_owned(),
+    ]);
+    // Rounding of the coordinates alone gives relative eigenvalues ~ (ε·|x|/spread)².
+    let rounding = eps * c(100.0) * (T::one() + mean.norm() / spread);
+    let degenerate = c::<T>(1e-8) + rounding * rounding;
+    if relative.y < degenerate {
+        return Err(FitError::Collinear);
+    }
+    let frame = Frame {
+        centre: mean,
+        scale: spread,
+        inv_scale: spread.recip(),
+    };
+
+    // Pass 2: the algebraic normal equations and the coverage of the raw directions.
+    let mut normal = Normal::new();
+    let mut input_coverage = Coverage::new();
+    points.for_each(|x, w| {
+        if !valid_point(&x, w) {
+            return;
+        }
+        let y = frame.map(&x);
+        normal.add(&quadric_row(&y), w, T::one());
+        input_coverage.add_weighted(&y, w);
+    });
+    let (normal, rhs) = normal.finish();
+    Ok(Prepared {
+        frame,
+        valid,
+        skipped,
+        relative_eigenvalues: relative,
+        axes,
+        normal,
+        rhs,
+        input_coverage,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Model subspaces
+// ---------------------------------------------------------------------------------------------
+
+/// Columns spanning the model's quadric coefficients `[A00, A11, A22, A01, A02, A12, b0, b1, b2]`
+/// (first `k` columns used, the rest zero).
+fn algebraic_basis<T: Real>(model: EllipsoidModel, axes: &Matrix3<T>) -> (M9<T>, usize) {
+    let mut b = M9::zeros();
+    let e = |i: usize| V9::<T>::ith(i, T::one());
+    let trace = V9::from([
+        T::one(),
+        T::one(),
+        T::one(),
+        T::zero(),
+        T::zero(),
+        T::zero(),
+        T::zero(),
+        T::zero(),
+        T::zero(),
+    ]);
+    let linear = |v: Vector3<T>| {
+        let mut out = V9::zeros();
+        out.fixed_rows_mut::<3>(6).copy_from(&v);
+        out
+    };
+    let k = match model {
+        EllipsoidModel::Full => {
+            b = M9::identity();
+            9
+        }
+        EllipsoidModel::Diagonal => {
+            for (j, i) in [0, 1, 2, 6, 7, 8].into_iter().enumerate() {
+                b.set_column(j, &e(i));
+            }
+            6
+        }
+        EllipsoidModel::Sphere => {
+            b.set_column(0, &trace);
+            for j in 0..3 {
+                b.set_column(j + 1, &e(6 + j));
+            }
+            4
+        }
+        EllipsoidModel::Circle => {
+            b.set_column(0, &trace);
+            b.set_column(1, &linear(axes.column(2).into_owned()));
+            b.set_column(2, &linear(axes.column(1).into_owned()));
+            3
+        }
+    };
+    (b, k)
+}
+
+/// Columns spanning the model's geometric parameters `[c0, c1, c2, W00, W11, W22, W01, W02,
+/// W12]` (first `k` used).
+fn geometric_basis<T: Real>(model: EllipsoidModel, axes: &Matrix3<T>) -> (M9<T>, usize) {
+    let mut b = M9::zeros();
+    let e = |i: usize| V9::<T>::ith(i, T::one());
+    let trace = V9::from([
+        T::zero(),
+        T::zero(),
+        T::zero(),
+        T::one(),
+        T::one(),
+        T::one(),
+        T::zero(),
+        T::zero(),
+        T::zero(),
+    ]);
+    let centre = |v: Vector3<T>| {
+        let mut out = V9::zeros();
+        out.fixed_rows_mut::<3>(0).copy_from(&v);
+        out
+    };
+    let k = match model {
+        EllipsoidModel::Full => {
+            b = M9::identity();
+            9
+        }
+        EllipsoidModel::Diagonal => {
+            for j in 0..6 {
+                b.set_column(j, &e(j));
+            }
+            6
+        }
+        EllipsoidModel::Sphere => {
+            for j in 0..3 {
+                b.set_column(j, &e(j));
+            }
+            b.set_column(3, &trace);
+            4
+        }
+        EllipsoidModel::Circle => {
+            b.set_column(0, &centre(axes.column(2).into_owned()));
+            b.set_column(1, &centre(axes.column(1).into_owned()));
+            b.set_column(2, &trace);
+            3
+        }
+    };
+    (b, k)
+}
+
+/// A normal matrix projected onto a model subspace and Jacobi-scaled, decomposed once so that
+/// damped solves `(S + λI)⁻¹` cost no further factorisation.
+struct Projected<T> {
+    basis: M9<T>,
+    /// `D = diag(H_B)^(−1/2)` (1 on unused parameters).
+    scale: V9<T>,
+    /// Eigen-decomposition of `S = D·H_B·D` (identity block on unused parameters).
+    values: V9<T>,
+    vectors: M9<T>,
+    /// `D·Bᵀ·g`.
+    rhs: V9<T>,
+}
+
+impl<T: Real> Projected<T> {
+    /// Fails ([`FitError::Singular`]) when a used parameter has no information or the scaled
+    /// matrix's eigenvalue ratio is below `100·ε` (or not finite).
+    fn new(h: &M9<T>, g: &V9<T>, basis: &M9<T>, k: usize) -> Result<Self, FitError> {
+        let mut hb = basis.transpose() * h * basis;
+        let gb = basis.transpose() * g;
+        let mut scale = V9::from_element(T::one());
+        for (i, s) in scale.iter_mut().enumerate() {
+            if i >= k {
+                continue;
+            }
+            let d = hb.get((i, i)).copied().unwrap_or(T::zero());
+            if !(d.is_finite() && d > T::zero()) {
+                return Err(FitError::Singular);
+            }
+            *s = d.sqrt().recip();
+        }
+        for i in k..9 {
+            if let Some(v) = hb.get_mut((i, i)) {
+                *v = T::one();
+            }
+        }
+        let sm = hb.component_mul(&(scale * scale.transpose()));
+        let sm = (sm + sm.transpose()) * c::<T>(0.5);
+        if !sm.iter().all(|v| v.is_finite()) {
+            return Err(FitError::Singular);
+        }
+        let eigen = SymmetricEigen::new(sm);
+        let (lo, hi) = min_max(&eigen.eigenvalues);
+        if !(lo > hi * T::default_epsilon() * c(100.0)) {
+            return Err(FitError::Singular);
+        }
+        Ok(Projected {
+            basis: *basis,
+            scale,
+            values: eigen.eigenvalues,
+            vectors: eigen.eigenvectors,
+            rhs: gb.component_mul(&scale),
+        })
+    }
+
+    /// `B·(H_B + λ·diag(H_B))⁻¹·Bᵀ·g`: the full parameter vector of the damped solution.
+    fn solve(&self, damping: T) -> V9<T> {
+        let t = self.vectors.transpose() * self.rhs;
+        let t = t.zip_map(&self.values, |a, l| a / (l + damping));
+        self.basis * (self.vectors * t).component_mul(&self.scale)
+    }
+
+    /// `δᵀ·H_B·δ` for the damped step `δ` of [`solve`](Self::solve): the drop of the weighted
+    /// sum of squares the linear model predicts.
+    fn predicted(&self, damping: T) -> T {
+        let t = self.vectors.transpose() * self.rhs;
+        t.iter()
+            .zip(self.values.iter())
+            .fold(T::zero(), |acc, (&a, &l)| {
+                let s = a / (l + damping);
+                acc + l * s * s
+            })
+    }
+
+    /// λmin/λmax of the scaled matrix.
+    fn ratio(&self) -> T {
+        let (lo, hi) = min_max(&self.values);
+        lo / hi
+    }
+
+    /// `B·(H_B)⁻¹·Bᵀ`.
+    fn covariance(&self) -> M9<T> {
+        let inv = self.vectors
+            * M9::from_diagonal(&self.values.map(|l| l.recip()))
+            * self.vectors.transpose();
+        let d = M9::from_diagonal(&self.scale);
+        self.basis * d * inv * d * self.basis.transpose()
+    }
+}
+
+fn min_max<T: Real>(v: &V9<T>) -> (T, T) {
+    (v.min(), v.max())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Parameters and the algebraic solution
+// ---------------------------------------------------------------------------------------------
+
+/// Ellipsoid parameters in the rough frame `y`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Params<T> {
+    centre: Vector3<T>,
+    w: Matrix3<T>,
+}
+
+impl<T: Real> Params<T> {
+    fn unit_sphere() -> Self {
+        Params {
+            centre: Vector3::zeros(),
+            w: Matrix3::identity(),
+        }
+    }
+
+    fn to_vector(self) -> V9<T> {
+        let (c, w) = (self.centre, self.w);
+        V9::from([c.x, c.y, c.z, w.m11, w.m22, w.m33, w.m12, w.m13, w.m23])
+    }
+
+    fn from_vector(v: &V9<T>) -> Self {
+        let [c0, c1, c2, w00, w11, w22, w01, w02, w12]: [T; 9] = (*v).into();
+        Params {
+            centre: Vector3::new(c0, c1, c2),
+            w: Matrix3::new(w00, w01, w02, w01, w11, w12, w02, w12, w22),
+        }
+    }
+
+    #[inline]
+    fn residual(&self, y: &Vector3<T>) -> T {
+        (self.w * (y - self.centre)).norm() - T::one()
+    }
+}
+
+/// Largest semi-axis ratio to the rough radius accepted from the algebraic fit (both ways).
+const AXIS_LIMIT: f64 = 1e3;
+
+fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<Params<T>, FitError> {
+    let [a00, a11, a22, a01, a02, a12, b0, b1, b2]: [T; 9] = (*v).into();
+    let a = Matrix3::new(a00, a01, a02, a01, a11, a12, a02, a12, a22);
+    let b = Vector3::new(b0, b1, b2);
+    let a_inv = a.try_inverse().ok_or(FitError::NotAnEllipsoid)?;
+    let centre = -(a_inv * b);
+    let k = T::one() + centre.dot(&(a * centre));
+    if !(k.is_finite() && k != T::zero()) {
+        return Err(FitError::NotAnEllipsoid);
+    }
+    let an = a / k;
+    let eigen = SymmetricEigen::new(an);
+    let (lo, hi): (T, T) = (
+        c(1.0 / (AXIS_LIMIT * AXIS_LIMIT)),
+        c(AXIS_LIMIT * AXIS_LIMIT),
+    );
+    if !eigen
+        .eigenvalues
+        .iter()
+        .all(|&l| l.is_finite() && l > lo && l < hi)
+    {
+        return Err(FitError::NotAnEllipsoid);
+    }
+    let w = symmetric_sqrt(&an).ok_or(FitError::NotAnEllipsoid)?;
+    if !centre.iter().all(|x| x.is_finite()) {
+        return Err(FitError::NotAnEllipsoid);
+    }
+    Ok(Params { centre, w })
+}
+
+fn solve_algebraic<T: Real>(
+    h: &M9<T>,
+    g: &V9<T>,
+    model: EllipsoidModel,
+    axes: &Matrix3<T>,
+) -> Result<Params<T>, FitError> {
+    let (basis, k) = algebraic_basis(model, axes);
+    let v = Projected::new(h, g, &basis, k)?.solve(T::zero());
+    if !finite9(&v) {
+        return Err(FitError::Singular);
+    }
+    ellipsoid_from_quadric(&v)
+}
+
+/// One pass: the algebraic normal equations over the points whose residual w.r.t. `current`
+/// is within `threshold`, and the histogram of all residuals.
+fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    frame: &Frame<T>,
+    current: &Params<T>,
+    threshold: T,
+) -> (M9<T>, V9<T>, Histogram<T>) {
+    let mut normal = Normal::new();
+    let mut hist = Histogram::new();
+    points.for_each(|x, w| {
+        if !valid_point(&x, w) {
+            return;
+        }
+        let y = frame.map(&x);
+        let r = current.residual(&y);
+        hist.add(r, w);
+        if r.abs() <= threshold {
+            normal.add(&quadric_row(&y), w, T::one());
+        }
+    });
+    let (h, g) = normal.finish();
+    (h, g, hist)
+}
+
+fn histogram_pass<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    frame: &Frame<T>,
+    current: &Params<T>,
+) -> Histogram<T> {
+    let mut hist = Histogram::new();
+    points.for_each(|x, w| {
+        if valid_point(&x, w) {
+            hist.add(current.residual(&frame.map(&x)), w);
+        }
+    });
+    hist
+}
+
+// ---------------------------------------------------------------------------------------------
+// Geometric refinement
+// ---------------------------------------------------------------------------------------------
+
+struct GeometricPass<T> {
+    h: M9<T>,
+    g: V9<T>,
+    cost: T,
+    sum_r2: T,
+    sum_w: T,
+    used: usize,
+    rejected: usize,
+    hist: Histogram<T>,
+    coverage: Coverage<T>,
+}
+
+fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    frame: &Frame<T>,
+    params: &Params<T>,
+    huber: T,
+    reject: T,
+) -> GeometricPass<T> {
+    let mut normal = Normal::new();
+    let mut out = GeometricPass {
+        h: M9::zeros(),
+        g: V9::zeros(),
+        cost: T::zero(),
+        sum_r2: T::zero(),
+        sum_w: T::zero(),
+        used: 0,
+        rejected: 0,
+        hist: Histogram::new(),
+        coverage: Coverage::new(),
+    };
+    let half: T = c(0.5);
+    let huber = huber.min(reject);
+    let capped = huber * (reject - half * huber);
+    let w_mat = params.w;
+    points.for_each(|x, weight| {
+        if !valid_point(&x, weight) {
+            return;
+        }
+        let d = frame.map(&x) - params.centre;
+        let u = w_mat * d;
+        let n = u.norm();
+        if !(n.is_finite() && n > T::zero()) {
+            out.rejected += 1;
+            return;
+        }
+        let r = n - T::one();
+        let ra = r.abs();
+        out.hist.add(ra, weight);
+        if ra > reject {
+            out.rejected += 1;
+            out.cost += weight * capped;
+            return;
+        }
+        // Newton weights of the Huber loss: ψ'(r) (1 or 0) in H, ψ(r) = clamp(r, ±huber) in g.
+        let (curvature, influence) = if ra <= huber {
+            out.cost += weight * half * r * r;
+            (weight, weight * r)
+        } else {
+            out.cost += weight * huber * (ra - half * huber);
+            (T::zero(), weight * huber * r.signum())
+        };
+        out.used += 1;
+        out.sum_r2 += weight * r * r;
+        out.sum_w += weight;
+        out.coverage.add_weighted(&u, weight);
+        // dr/dc = −W·u/n; dr/dW_ij = (u_i d_j + u_j d_i)/n for i ≠ j, u_i d_i/n on the diagonal.
+        let inv = n.recip();
+        let jc = -(w_mat * u) * inv;
+        let un = u * inv;
+        let j = V9::from([
+            jc.x,
+            jc.y,
+            jc.z,
+            un.x * d.x,
+            un.y * d.y,
+            un.z * d.z,
+            un.x * d.y + un.y * d.x,
+            un.x * d.z + un.z * d.x,
+            un.y * d.z + un.z * d.y,
+        ]);
+        normal.add_split(&j, curvature, influence);
+    });
+    let (h, g) = normal.finish();
+    out.h = h;
+    out.g = g;
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// The fit
+// ---------------------------------------------------------------------------------------------
+
+/// Fits `model` to `points` with outlier rejection and geometric refinement (see the
+/// [module documentation](self) for the algorithm and its cost).
+///
+/// # Errors
+/// [`FitError::TooFewPoints`] (fewer valid points than parameters), [`FitError::Identical`],
+/// [`FitError::Collinear`], [`FitError::Planar`] (for the 3-D models; use
+/// [`EllipsoidModel::Circle`]), [`FitError::NotAnEllipsoid`], [`FitError::Singular`]. Never a
+/// non-finite or non-positive-definite result.
+pub fn fit<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    model: EllipsoidModel,
+    options: &FitOptions<T>,
+) -> Result<EllipsoidFit<T>, FitError> {
+    let prepared = prepare(points)?;
+    fit_prepared(points, &prepared, model, options)
+}
+
+/// The plain algebraic fit of step 2 alone (two passes, no rejection, no refinement): the
+/// classic least-squares quadric, for comparison and as a cheap estimate.
+///
+/// # Errors
+/// As [`fit`].
+pub fn fit_algebraic<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    model: EllipsoidModel,
+) -> Result<Ellipsoid<T>, FitError> {
+    let prepared = prepare(points)?;
+    check_model(&prepared, model)?;
+    let params = solve_algebraic(&prepared.normal, &prepared.rhs, model, &prepared.axes)?;
+    to_input_units(&prepared.frame, &params)
+}
+
+fn check_model<T: Real>(prepared: &Prepared<T>, model: EllipsoidModel) -> Result<(), FitError> {
+    let needed = model.parameters();
+    if prepared.valid < needed {
+        return Err(FitError::TooFewPoints {
+            valid: prepared.valid,
+            needed,
+        });
+    }
+    if model != EllipsoidModel::Circle && prepared.relative_eigenvalues.x < c(PLANAR_RATIO) {
+        return Err(FitError::Planar);
+    }
+    Ok(())
+}
+
+fn to_input_units<T: Real>(frame: &Frame<T>, params: &Params<T>) -> Result<Ellipsoid<T>, FitError> {
+    let centre = frame.centre + params.centre * frame.scale;
+    let mut w = params.w * frame.inv_scale;
+    // |W d| depends only on W·W: restore the positive-definite root if a sign flipped.
+    if SymmetricEigen::new(w)
+        .eigenvalues
+        .iter()
+        .any(|l| !(*l > T::zero()))
+    {
+        w = symmetric_sqrt(&(w * w)).ok_or(FitError::NotAnEllipsoid)?;
+    }
+    let finite = centre.iter().chain(w.iter()).all(|v| v.is_finite());
+    if !finite || !(w.determinant() > T::zero()) {
+        return Err(FitError::Singular);
+    }
+    Ok(Ellipsoid { centre, matrix: w })
+}
+
+struct Accepted<T> {
+    params: Params<T>,
+    pass: GeometricPass<T>,
+    projected: Projected<T>,
+}
+
+fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    prepared: &Prepared<T>,
+    model: EllipsoidModel,
+    options: &FitOptions<T>,
+) -> Result<EllipsoidFit<T>, FitError> {
+    check_model(prepared, model)?;
+    let frame = &prepared.frame;
+    let axes = &prepared.axes;
+    let floor = options.min_sigma.max(T::zero());
+
+    // Step 2: algebraic fit (falling back to a sphere, then the rough sphere, as the reference
+    // for the first rejection pass only).
+    let first = solve_algebraic(&prepared.normal, &prepared.rhs, model, axes);
+    let mut model_ok = first.is_ok();
+    let mut current = first
+        .or_else(|_| {
+            solve_algebraic(
+                &prepared.normal,
+                &prepared.rhs,
+                EllipsoidModel::Sphere,
+                axes,
+            )
+        })
+        .unwrap_or_else(|_| Params::unit_sphere());
+
+    // Step 3: rejection passes.
+    let big: T = c(1e30);
+    let mut sigma = big;
+    if options.rejection_passes > 0 {
+        sigma = histogram_pass(points, frame, &current)
+            .sigma(floor)
+            .unwrap_or(big);
+        for _ in 0..options.rejection_passes {
+            let (h, g, hist) = algebraic_pass(points, frame, &current, options.reject * sigma);
+            if let Some(s) = hist.sigma(floor) {
+                sigma = sigma.min(s);
+            }
+            match solve_algebraic(&h, &g, model, axes) {
+                Ok(p) => {
+                    current = p;
+                    model_ok = true;
+                }
+                Err(_) => break,
+            }
+        }
+    }
+    if !model_ok {
+        return Err(FitError::NotAnEllipsoid);
+    }
+
+    // Step 4: Levenberg-Marquardt with truncated Huber weights at a fixed σ, σ refreshed at
+    // the solution.
+    let (basis, k) = geometric_basis(model, axes);
+    let mut updates_left = options.sigma_updates;
+    let mut candidate = current;
+    let mut accepted: Option<Accepted<T>> = None;
+    let mut damping: T = c(1e-4);
+    let mut iterations = 0u32;
+    let mut converged = false;
+    loop {
+        if iterations >= u32::from(options.max_iterations.max(1)) {
+            break;
+        }
+        iterations += 1;
+        let pass = geometric_pass(
+            points,
+            frame,
+            &candidate,
+            options.huber * sigma,
+            options.reject * sigma,
+        );
+        let better = accepted.as_ref().is_none_or(|a| pass.cost <= a.pass.cost);
+        if better {
+            let projected = Projected::new(&pass.h, &pass.g, &basis, k)?;
+            accepted = Some(Accepted {
+                params: candidate,
+                pass,
+                projected,
+            });
+            damping = (damping * c(0.1)).max(c(1e-12));
+        } else {
+            damping *= c(10.0);
+        }
+        let Some(state) = accepted.as_ref() else {
+            return Err(FitError::Singular);
+        };
+        let step = -state.projected.solve(damping);
+        let stalled = damping > c(1e8);
+        if !finite9(&step) {
+            return Err(FitError::Singular);
+        }
+        // The step in units of the parameters' standard errors: below 1% it changes nothing
+        // that the data can tell.
+        let scale = state.pass.hist.sigma(floor).unwrap_or(sigma);
+        let mean_weight = state.pass.sum_w / c::<T>(state.pass.used.max(1) as f64);
+        let significance = state.projected.predicted(damping) / (scale * scale * mean_weight);
+        if step.norm() <= options.tolerance || significance < c(1e-4) || stalled {
+            converged = true;
+            let fresh = state.pass.hist.sigma(floor).unwrap_or(sigma);
+            let moved = fresh > sigma * c(1.25) || fresh < sigma * c(0.8);
+            if updates_left > 0 && moved {
+                updates_left -= 1;
+                sigma = fresh;
+                candidate = state.params;
+                accepted = None;
+                damping = c(1e-4);
+                converged = false;
+                continue;
+            }
+            break;
+        }
+        candidate = Params::from_vector(&(state.params.to_vector() + step));
+    }
+    let Some(state) = accepted else {
+        return Err(FitError::Singular);
+    };
+
+    let ellipsoid = to_input_units(frame, &state.params)?;
+    let pass = &state.pass;
+    if pass.used < k || !(pass.sum_w > T::zero()) {
+        return Err(FitError::TooFewPoints {
+            valid: pass.used,
+            needed: k,
+        });
+    }
+    let rms = (pass.sum_r2 / pass.sum_w).sqrt();
+    let final_sigma = pass.hist.sigma(floor).unwrap_or(sigma);
+    let mean_weight = pass.sum_w / c::<T>(pass.used as f64);
+    let cov = state.projected.covariance() * (final_sigma * final_sigma * mean_weight);
+    let diag = cov.diagonal().map(|v| v.max(T::zero()).sqrt());
+    let centre_std: Vector3<T> = diag.fixed_rows::<3>(0).into_owned() * frame.scale;
+    let w_scale = state.params.w.determinant().abs().cbrt();
+    let matrix_std = diag.iter().skip(3).fold(T::zero(), |m, &v| m.max(v)) / w_scale;
+    let conditioning = Conditioning {
+        ratio: state.projected.ratio(),
+        centre_std,
+        matrix_std,
+    };
+    let all_finite = rms.is_finite()
+        && final_sigma.is_finite()
+        && conditioning.ratio.is_finite()
+        && centre_std.iter().all(|v| v.is_finite())
+        && matrix_std.is_finite();
+    if !all_finite {
+        return Err(FitError::Singular);
+    }
+    let undetermined = (model == EllipsoidModel::Circle).then(|| axes.column(0).into_owned());
+    Ok(EllipsoidFit {
+        ellipsoid,
+        model,
+        rms,
+        sigma: final_sigma,
+        used: pass.used,
+        rejected: pass.rejected,
+        skipped: prepared.skipped,
+        iterations,
+        converged,
+        conditioning,
+        coverage: pass.coverage,
+        undetermined,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Model choice
+// ---------------------------------------------------------------------------------------------
+
+/// Smallest [`Conditioning::ratio`] of a full fit that [`choose_model`] trusts.
+pub const FULL_MIN_RATIO: f64 = 0.02;
+/// Smallest covered fraction of the sphere for a full fit.
+pub const FULL_MIN_FRACTION: f64 = 0.6;
+/// Below this covered fraction, or [`SPHERE_MAX_SPREAD`] spread, only a sphere is fitted.
+pub const SPHERE_MAX_FRACTION: f64 = 0.2;
+/// Below this [`Coverage::spread`] (and above the planar limit), only a sphere is fitted.
+pub const SPHERE_MAX_SPREAD: f64 = 0.05;
+/// Smallest [`Conditioning::ratio`] of a diagonal fit that [`fit_auto`] trusts.
+pub const DIAGONAL_MIN_RATIO: f64 = 0.02;
+
+/// Why [`choose_model`] or [`fit_auto`] chose a model. Fractions are of the sphere's area,
+/// spreads as [`Coverage::spread`], ratios as [`Conditioning::ratio`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ModelReason<T> {
+    /// Coverage and conditioning support the full ellipsoid.
+    WellConditioned {
+        /// Covered fraction.
+        fraction: T,
+        /// Conditioning ratio of the full fit.
+        ratio: T,
+    },
+    /// The full fit is ill-conditioned (partial coverage): offset and diagonal scale only.
+    IllConditioned {
+        /// Covered fraction.
+        fraction: T,
+        /// Conditioning ratio of the full fit.
+        ratio: T,
+    },
+    /// Too little of the sphere is covered for the full fit.
+    PartialCoverage {
+        /// Covered fraction.
+        fraction: T,
+    },
+    /// No full fit was available to judge (it was not attempted).
+    NoFullFit,
+    /// The full fit failed.
+    FullFailed(FitError),
+    /// The diagonal fit failed or was ill-conditioned too (`None`: failed): offset only.
+    DiagonalUnreliable(Option<T>),
+    /// The directions cover a small part of the sphere: offset and radius only.
+    SparseCoverage {
+        /// Covered fraction.
+        fraction: T,
+        /// Spread in the worst direction.
+        spread: T,
+    },
+    /// The directions are planar: only a circle in the plane; the offset along its normal is
+    /// not determined.
+    Planar {
+        /// Spread in the worst direction.
+        spread: T,
+    },
+}
+
+impl<T: Real + fmt::Display> fmt::Display for ModelReason<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ModelReason::WellConditioned { fraction, ratio } => write!(
+                f,
+                "{:.0}% of the sphere covered, conditioning {ratio:.3}: full ellipsoid",
+                *fraction * c(100.0)
+            ),
+            ModelReason::IllConditioned { fraction, ratio } => write!(
+                f,
+                "full ellipsoid ill-conditioned ({ratio:.4} with {:.0}% of the sphere covered): \
+                 offset and axis scales only",
+                *fraction * c(100.0)
+            ),
+            ModelReason::PartialCoverage { fraction } => write!(
+                f,
+                "only {:.0}% of the sphere covered: offset and axis scales only",
+                *fraction * c(100.0)
+            ),
+            ModelReason::NoFullFit => f.write_str("no full fit to judge: offset and axis scales"),
+            ModelReason::FullFailed(e) => {
+                write!(
+                    f,
+                    "full ellipsoid failed ({e}): offset and axis scales only"
+                )
+            }
+            ModelReason::DiagonalUnreliable(Some(ratio)) => write!(
+                f,
+                "axis-scale fit ill-conditioned ({ratio:.4}): offset and radius only"
+            ),
+            ModelReason::DiagonalUnreliable(None) => {
+                f.write_str("axis-scale fit failed: offset and radius only")
+            }
+            ModelReason::SparseCoverage { fraction, spread } => write!(
+                f,
+                "only {:.0}% of the sphere covered (spread {spread:.3}): offset and radius only",
+                *fraction * c(100.0)
+            ),
+            ModelReason::Planar { spread } => write!(
+                f,
+                "planar data (spread {spread:.4}): circle in the plane; the offset along the \
+                 normal is not determined"
+            ),
+        }
+    }
+}
+
+/// Chooses the richest model the data support, from the coverage of the directions and the
+/// conditioning of a full fit (`None` when no full fit is available):
+///
+/// | condition | model |
+/// |---|---|
+/// | [`Coverage::is_planar`] | [`Circle`](EllipsoidModel::Circle) |
+/// | fraction < [`SPHERE_MAX_FRACTION`] or spread < [`SPHERE_MAX_SPREAD`] | [`Sphere`](EllipsoidModel::Sphere) |
+/// | no full fit, fraction < [`FULL_MIN_FRACTION`] or ratio < [`FULL_MIN_RATIO`] | [`Diagonal`](EllipsoidModel::Diagonal) |
+/// | otherwise | [`Full`](EllipsoidModel::Full) |
+pub fn choose_model<T: Real>(
+    coverage: &Coverage<T>,
+    full: Option<&Conditioning<T>>,
+) -> (EllipsoidModel, ModelReason<T>) {
+    let fraction = coverage.fraction();
+    let spread = coverage.spread();
+    if coverage.is_planar() {
+        return (EllipsoidModel::Circle, ModelReason::Planar { spread });
+    }
+    if fraction < c(SPHERE_MAX_FRACTION) || spread < c(SPHERE_MAX_SPREAD) {
+        return (
+            EllipsoidModel::Sphere,
+            ModelReason::SparseCoverage { fraction, spread },
+        );
+    }
+    let Some(conditioning) = full else {
+        return (EllipsoidModel::Diagonal, ModelReason::NoFullFit);
+    };
+    let ratio = conditioning.ratio;
+    if ratio < c(FULL_MIN_RATIO) {
+        return (
+            EllipsoidModel::Diagonal,
+            ModelReason::IllConditioned { fraction, ratio },
+        );
+    }
+    if fraction < c(FULL_MIN_FRACTION) {
+        return (
+            EllipsoidModel::Diagonal,
+            ModelReason::PartialCoverage { fraction },
+        );
+    }
+    (
+        EllipsoidModel::Full,
+        ModelReason::WellConditioned { fraction, ratio },
+    )
+}
+
+/// The result of [`fit_auto`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutoFit<T> {
+    /// The fit of the chosen model (`fit.model`).
+    pub fit: EllipsoidFit<T>,
+    /// Why that model.
+    pub reason: ModelReason<T>,
+    /// Coverage of the raw directions `x − mean` (all valid points, outliers included).
+    pub input_coverage: Coverage<T>,
+}
+
+/// Fits the richest trustworthy model: the full ellipsoid, then [`choose_model`] on the
+/// coverage of its inliers and its conditioning; if that says otherwise, the diagonal model,
+/// falling back to the sphere when the diagonal fit fails or its ratio is below
+/// [`DIAGONAL_MIN_RATIO`]; planar data get the circle. Costs one full fit, plus one fit of the
+/// fallback model when there is one (the rough and algebraic passes are shared).
+///
+/// # Errors
+/// As [`fit`], when not even the fallback model can be fitted.
+pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    options: &FitOptions<T>,
+) -> Result<AutoFit<T>, FitError> {
+    let prepared = prepare(points)?;
+    let input_coverage = prepared.input_coverage;
+    let done = |fit, reason| {
+        Ok(AutoFit {
+            fit,
+            reason,
+            input_coverage,
+        })
+    };
+    let planar_points = prepared.relative_eigenvalues.x < c(PLANAR_RATIO);
+    if planar_points || input_coverage.is_planar() {
+        let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)?;
+        let spread = input_coverage.spread();
+        return done(fit, ModelReason::Planar { spread });
+    }
+    let full = fit_prepared(points, &prepared, EllipsoidModel::Full, options);
+    let (model, reason) = match &full {
+        Ok(f) => choose_model(&f.coverage, Some(&f.conditioning)),
+        Err(e) => {
+            let (model, reason) = choose_model(&input_coverage, None);
+            (
+                model,
+                match reason {
+                    ModelReason::NoFullFit => ModelReason::FullFailed(*e),
+                    other => other,
+                },
+            )
+        }
+    };
+    match model {
+        EllipsoidModel::Full => {
+            let fit = full?;
+            done(fit, reason)
+        }
+        EllipsoidModel::Diagonal => {
+            let diagonal = fit_prepared(points, &prepared, EllipsoidModel::Diagonal, options);
+            let trouble = match &diagonal {
+                Ok(d) if d.conditioning.ratio >= c(DIAGONAL_MIN_RATIO) => None,
+                Ok(d) => Some(Some(d.conditioning.ratio)),
+                Err(_) => Some(None),
+            };
+            match (diagonal, trouble) {
+                (Ok(fit), None) => done(fit, reason),
+                (_, why) => {
+                    let fit = fit_prepared(points, &prepared, EllipsoidModel::Sphere, options)?;
+                    done(fit, ModelReason::DiagonalUnreliable(why.flatten()))
+                }
+            }
+        }
+        other => {
+            let fit = fit_prepared(points, &prepared, other, options)?;
+            done(fit, reason)
+        }
+    }
+}
