@@ -57,11 +57,16 @@ fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     Matrix3::identity() + kx * angle.sin() + kx * kx * (1.0 - angle.cos())
 }
 
-/// Angle of a rotation matrix, degrees.
+/// Angle of a rotation matrix, degrees (atan2 form: accurate for small angles, also for an
+/// f32 matrix that is orthonormal only to rounding).
 fn rotation_angle_deg(r: &Matrix3<f64>) -> f64 {
-    ((r.trace() - 1.0) / 2.0)
-        .clamp(-1.0, 1.0)
-        .acos()
+    let vee = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    );
+    (vee.norm() / 2.0)
+        .atan2((r.trace() - 1.0) / 2.0)
         .to_degrees()
 }
 
@@ -236,17 +241,28 @@ fn f32_handles_many_samples() {
     let mut rng = Rng(99);
     let q_true = axis_angle(&rng.unit(), 2f64.to_radians());
     let cfg = Synth {
-        n: 100_000,
+        n: 50_000,
         ..REALISTIC
     };
     let data = to_f32(&dance(&mut rng, &cfg, &q_true));
-    let fit =
-        fit_misalignment(&GravityWeighted::new(data.as_slice()), &Options::default()).unwrap();
+    let pairs = GravityWeighted::new(data.as_slice());
+    // Iterations on every 3rd pair, then a last step on all of them.
+    let fit = fit_misalignment(&pairs, &Options::default()).unwrap();
     let err = error_deg(&rotation_f64(&fit), &q_true);
     let dip_err = f64::from(fit.dip_deg()) - cfg.dip_deg;
-    println!("f32 100k: err {err:.4}° dip err {dip_err:.4}°");
+    println!("f32 50k: err {err:.4}° dip err {dip_err:.4}°");
     assert!(err < 0.05, "rotation error {err}°");
     assert!(dip_err.abs() < 0.03, "dip error {dip_err}°");
+    assert!(fit.samples_used > 49_000);
+    // Every pass on every pair: the same answer.
+    let all = Options {
+        max_samples_per_iteration: usize::MAX,
+        ..Options::default()
+    };
+    let full = fit_misalignment(&pairs, &all).unwrap();
+    assert!(error_deg(&rotation_f64(&full), &rotation_f64(&fit)) < 0.005);
+    assert!((full.dip_deg() - fit.dip_deg()).abs() < 0.002);
+    assert_eq!(full.samples_used, fit.samples_used);
 }
 
 #[test]

@@ -24,15 +24,21 @@
 //!    projected onto SO(3) by SVD (nearest rotation). Because `N` is the least-squares cost as a
 //!    quadratic form, the start is whichever of that rotation and the identity costs less (the
 //!    linear estimate is meaningless when coverage is poor; the identity is then as good a start as
-//!    any, and step 3 rejects the data anyway).
-//! 2. **Robust Gauss-Newton** (one pass per iteration, at most [`Options::max_iterations`]) on
-//!    four parameters: a rotation vector θ (left update `Q ← exp([θ]×)·Q`) and `s`. The Jacobian of
-//!    `rᵢ` is `[(Q m̂ᵢ) × âᵢ, −1]`; the pass accumulates the fixed 4×4 normal equations with
-//!    iteratively re-weighted robust weights (Huber or Tukey, [`Loss`]) on the residual scaled by a
-//!    robust σ = 1.4826 · median |r|. The median comes from a 64-bin logarithmic histogram of |r|
-//!    (10⁻⁷ to 2, bins 30 % wide, interpolated) filled during the previous pass, so no residual is
-//!    stored. The first iteration uses Huber with σ = the RMS residual of the start, the second
-//!    Huber with the histogram σ, later ones the chosen loss. Solved by Cholesky (checked).
+//!    any, and step 3 rejects the data anyway). A start needs no more than
+//!    [`Options::max_samples_per_iteration`] pairs: after that many the pass takes every second
+//!    pair, then every fourth, ….
+//! 2. **Robust Gauss-Newton** on four parameters: a rotation vector θ (left update
+//!    `Q ← exp([θ]×)·Q`) and `s`. The Jacobian of `rᵢ` is `[(Q m̂ᵢ) × âᵢ, −1]`; each pass
+//!    accumulates the fixed 4×4 normal equations with iteratively re-weighted robust weights
+//!    (Huber or Tukey, [`Loss`]) on the residual scaled by a robust σ = 1.4826 · median |r|. The
+//!    median comes from a logarithmic histogram of |r| (104 bins, four per octave from 6·10⁻⁸ to
+//!    4, interpolated; a few per cent) filled during the previous pass, so no residual is stored.
+//!    The first iteration uses Huber with σ = the RMS residual of the start, the second Huber with
+//!    the histogram σ, later ones the chosen loss; σ is frozen once the steps fall below 10⁻³ rad
+//!    so that the re-weighting converges (by about 5× per iteration). Solved by Cholesky
+//!    (checked). The iterations visit every k-th pair, k = ⌈n / `max_samples_per_iteration`⌉
+//!    (k = 1 up to 20 000 pairs by default); after convergence one more Gauss-Newton step on all
+//!    pairs gives the result and its statistics.
 //! 3. **Observability**. The rotation is observable only when the samples span enough
 //!    orientations: for a turn on a table every `J_θ = (Q m̂) × â` is horizontal, and a rotation
 //!    about the vertical changes no residual. Each pass computes the Schur complement
@@ -43,9 +49,12 @@
 //!    (mean cos² δ < 0.01) makes every `J_θ` vanish: [`MisalignmentError::FieldNearVertical`].
 //!
 //! ## Bounds
-//! - Passes over the data: `1 + max_iterations` at most (default 21); per sample two square roots
-//!   and about 100 multiply-adds, no transcendental function.
-//! - Memory: fixed, about 130 floats of sums and histogram plus the 10×10 eigen-decomposition,
+//! - Passes over the data: at most `2 + max_iterations` (default 22); typically 5-7. Per pair
+//!   and pass one square root, one division and about 80 multiply-adds; no transcendental
+//!   function.
+//! - Cost: 300 000 pairs in `f32` take about 13 ms on a (busy) host core in release (the linear
+//!   pass and the final step on every pair, the iterations on 20 000).
+//! - Memory: fixed, about 170 floats of sums and histogram plus the 10×10 eigen-decomposition,
 //!   on the stack; no heap.
 //! - Sums are accumulated in blocks of 256 samples and then added to a running total, so the
 //!   rounding error of a sum grows like `(256 + n/256)·ε` rather than `n·ε`; `f32` works for a few
@@ -53,14 +62,14 @@
 //! - [`Misalignment::rotation_std`] is the Gauss-Newton standard error of the rotation (worst
 //!   axis), assuming independent residuals; hand-motion residuals are correlated in time, so take
 //!   it as a lower bound.
-//!
+
 //! ## Weights
 //! Only still samples carry the dip reliably: a hand-held linear acceleration tilts `a`. Each
 //! pair carries a weight ≥ 0: from the caller (e.g. a stillness detector), or
 //! [`gravity_weight`], a biweight of `| |a| − 1 g |` ([`GravityWeighted`], [`Corrected`]).
 //! Pairs with a non-finite or zero vector, or a non-finite, zero or negative weight, are skipped.
 
-use crate::fit::Samples;
+use crate::fit::{Sample, Samples};
 use crate::{c, degrees, AccelCalibration, MagCalibration, Real};
 use nalgebra::{
     Cholesky, Matrix3, Matrix4, Matrix6, Rotation3, SMatrix, SVector, SymmetricEigen,
@@ -77,11 +86,32 @@ use nalgebra::{
 pub trait Pairs<T> {
     /// Calls `f(a, m, w)` for every pair, in order.
     fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F);
+
+    /// Calls `f(a, m, w)` for pairs 0, `stride`, 2·`stride`, … (`stride` ≥ 1). The default skips
+    /// inside [`for_each_pair`](Self::for_each_pair); implementations may skip cheaper (before
+    /// applying a calibration or computing a weight).
+    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
+        let mut skip = 0usize;
+        self.for_each_pair(|a, m, w| {
+            if skip > 0 {
+                skip -= 1;
+            } else {
+                skip = stride.max(1) - 1;
+                f(a, m, w);
+            }
+        });
+    }
 }
 
 impl<T: Copy> Pairs<T> for [(Vector3<T>, Vector3<T>, T)] {
     fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F) {
         self.iter().for_each(|(a, m, w)| f(a, m, *w));
+    }
+
+    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
+        self.iter()
+            .step_by(stride.max(1))
+            .for_each(|(a, m, w)| f(a, m, *w));
     }
 }
 
@@ -89,6 +119,27 @@ impl<T: Copy, const N: usize> Pairs<T> for [(Vector3<T>, Vector3<T>, T); N] {
     fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F) {
         self.as_slice().for_each_pair(f);
     }
+
+    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, f: F) {
+        self.as_slice().for_each_pair_every(stride, f);
+    }
+}
+
+/// Calls `f` on every `stride`-th sample of `samples`.
+fn samples_every<T, S: Samples<T> + ?Sized, F: FnMut(&Sample<T>)>(
+    samples: &S,
+    stride: usize,
+    mut f: F,
+) {
+    let mut skip = 0usize;
+    samples.for_each(|s| {
+        if skip > 0 {
+            skip -= 1;
+        } else {
+            skip = stride.max(1) - 1;
+            f(s);
+        }
+    });
 }
 
 /// The default stillness weight of a calibrated accelerometer vector (in g): a biweight of the
@@ -133,10 +184,15 @@ impl<'a, S: ?Sized, T: Real> GravityWeighted<'a, S, T> {
 }
 
 impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for GravityWeighted<'_, S, T> {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F) {
+    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F) {
+        self.for_each_pair_every(1, f);
+    }
+
+    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
         let tolerance = self.tolerance;
-        self.samples
-            .for_each(|s| f(&s.accel, &s.mag, gravity_weight(&s.accel, tolerance)));
+        samples_every(self.samples, stride, |s| {
+            f(&s.accel, &s.mag, gravity_weight(&s.accel, tolerance));
+        });
     }
 }
 
@@ -169,8 +225,12 @@ impl<'a, S: ?Sized, T: Real> Corrected<'a, S, T> {
 }
 
 impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for Corrected<'_, S, T> {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F) {
-        self.samples.for_each(|s| {
+    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F) {
+        self.for_each_pair_every(1, f);
+    }
+
+    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
+        samples_every(self.samples, stride, |s| {
             let a = self.accel.apply(&s.accel);
             let m = self.mag.apply(&s.mag);
             f(&a, &m, gravity_weight(&a, self.tolerance));
@@ -213,27 +273,34 @@ pub enum Loss<T> {
 pub struct Options<T> {
     /// The robust loss; default `Tukey(4.685)` (after two Huber warm-up iterations).
     pub loss: Loss<T>,
-    /// Maximum Gauss-Newton iterations (one pass each); default 20.
+    /// Maximum Gauss-Newton iterations before the final step on all pairs (one pass each);
+    /// default 20.
     pub max_iterations: u32,
     /// Convergence: the last step rotated `Q` by less than this and moved `sin δ` by less than
-    /// this (radians); default `max(1e-6, 100·ε)`.
+    /// this (radians); default `max(1e-5, 100·ε)` (0.0006°; the re-weighted iterations contract
+    /// by about 5× per step, so the remaining error is a quarter of the last step).
     pub tolerance: T,
     /// Minimum [`Misalignment::observability`]; default 0.05.
     pub min_observability: T,
     /// Minimum number of pairs with a positive weight; default 16.
     pub min_samples: usize,
+    /// The iterations use every k-th pair, k chosen so that at most this many are visited
+    /// per iteration, then one last Gauss-Newton step uses them all; default 20 000 (so data
+    /// sets up to that size are used whole in every pass).
+    pub max_samples_per_iteration: usize,
 }
 
 impl<T: Real> Default for Options<T> {
     fn default() -> Self {
         let eps100 = T::default_epsilon() * c(100.0);
-        let tolerance = c::<T>(1e-6).max(eps100);
+        let tolerance = c::<T>(1e-5).max(eps100);
         Self {
             loss: Loss::Tukey(c(4.685)),
             max_iterations: 20,
             tolerance,
             min_observability: c(0.05),
             min_samples: 16,
+            max_samples_per_iteration: 20_000,
         }
     }
 }
@@ -266,7 +333,8 @@ pub struct Misalignment<T> {
     pub robust_scale: T,
     /// Fraction of the sample weight whose residual is beyond 4 robust σ (outliers).
     pub outlier_fraction: T,
-    /// Number of pairs with finite vectors and a positive weight.
+    /// Number of pairs with finite, non-zero vectors and a positive weight (all of them, also
+    /// when the iterations used a subset).
     pub samples_used: usize,
     /// Sum of their weights.
     pub weight: T,
@@ -278,7 +346,7 @@ pub struct Misalignment<T> {
     /// Standard error of the rotation about its worst-determined axis, radians (a lower bound:
     /// assumes independent residuals).
     pub rotation_std: T,
-    /// Gauss-Newton iterations (data passes after the first).
+    /// Gauss-Newton passes (data passes after the first), the final step on all pairs included.
     pub iterations: u32,
     /// Where the iterations started.
     pub start: Start,
@@ -423,18 +491,6 @@ impl<S: Copy + core::ops::AddAssign> Sum<S> {
     }
 }
 
-/// Unit vectors and weight of a usable pair, or `None`.
-#[inline(always)]
-fn unitize<T: Real>(a: &Vector3<T>, m: &Vector3<T>, w: T) -> Option<(Vector3<T>, Vector3<T>, T)> {
-    let (na, nm) = (a.norm(), m.norm());
-    let ok = |x: T| x.is_finite() && x > T::zero();
-    if ok(na) && ok(nm) && ok(w) {
-        Some((a / na, m / nm, w))
-    } else {
-        None
-    }
-}
-
 /// The symmetric part of `v vᵀ`: (xx, yy, zz, xy, xz, yz).
 #[inline(always)]
 fn sym6<T: Real>(v: &Vector3<T>) -> Vector6<T> {
@@ -478,28 +534,59 @@ fn frobenius_dot<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> T {
     a.component_mul(b).sum()
 }
 
-/// The sums of the linear pass, normalised by the total weight.
+/// The sums of the linear pass, normalised by the weight they include.
 struct Linear<T: Real> {
     /// 9×9 block of `N`: `Σ w (m̂ ⊗ â)(m̂ ⊗ â)ᵀ / Σw`, column-major `vec`.
     n9: SMatrix<T, 9, 9>,
     /// `Σ w â m̂ᵀ / Σw`.
     am: Matrix3<T>,
+    /// Usable pairs (finite, non-zero vectors, positive finite weight), all of them.
     used: usize,
-    weight: T,
+    /// Pairs visited.
+    visited: usize,
 }
 
-fn linear_pass<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Linear<T> {
+/// `1/(|a|·|m|)` and the weight of a usable pair, or `None`.
+#[inline(always)]
+fn usable<T: Real>(a: &Vector3<T>, m: &Vector3<T>, w: T) -> Option<(T, T)> {
+    let k2 = a.norm_squared() * m.norm_squared();
+    if k2.is_finite() && k2 > T::zero() && w.is_finite() && w > T::zero() {
+        Some((T::one() / k2.sqrt(), w))
+    } else {
+        None
+    }
+}
+
+/// The linear pass. It accumulates every usable pair until `cap` of them are in, then every
+/// second, every fourth, … (the stride doubles each time another `cap` are in), so at most about
+/// `cap·log₂(n/cap)` pairs are computed. The start needs no more, only a spread of orientations.
+fn linear_pass<T: Real, P: Pairs<T> + ?Sized>(pairs: &P, cap: usize) -> Linear<T> {
     let mut s6 = Sum::new(Matrix6::<T>::zeros());
     let mut am = Sum::new(Matrix3::<T>::zeros());
     let mut ws = Sum::new(T::zero());
     let mut used = 0usize;
+    let mut visited = 0usize;
+    let (mut stride, mut skip, mut taken) = (1usize, 0usize, 0usize);
     pairs.for_each_pair(|a, m, w| {
-        if let Some((a, m, w)) = unitize(a, m, w) {
-            s6.add(sym6(&a) * (sym6(&m) * w).transpose());
-            am.add(a * (m * w).transpose());
-            ws.add(w);
-            used += 1;
+        visited += 1;
+        let Some((k, w)) = usable(a, m, w) else {
+            return;
+        };
+        used += 1;
+        if skip > 0 {
+            skip -= 1;
+            return;
         }
+        skip = stride - 1;
+        taken += 1;
+        if taken >= cap {
+            taken = 0;
+            stride = stride.saturating_mul(2);
+        }
+        // sym6(â)·sym6(m̂)ᵀ = sym6(a)·sym6(m)ᵀ·k², â·m̂ᵀ = a·mᵀ·k.
+        s6.add(sym6(a) * (sym6(m) * (w * k * k)).transpose());
+        am.add(a * (m * (w * k)).transpose());
+        ws.add(w);
     });
     let weight = ws.value();
     let inv = if weight > T::zero() {
@@ -519,7 +606,7 @@ fn linear_pass<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Linear<T> {
         n9,
         am: am.value() * inv,
         used,
-        weight,
+        visited,
     }
 }
 
@@ -561,45 +648,49 @@ impl<T: Real> Linear<T> {
     }
 }
 
-/// Logarithmic histogram of |r| for a robust scale without storing residuals.
+/// Logarithmic histogram of |r| for a robust scale without storing residuals: four bins per
+/// octave from 2⁻²⁴ (6·10⁻⁸) to 4, indexed straight from the bits of the `f64` value (exponent
+/// and two leading mantissa bits), so adding a value costs a conversion and a shift.
 struct Histogram<T> {
-    /// Bin edges `LO·RATIO^k`, k = 0..=BINS.
-    edges: [T; BINS + 1],
-    /// Weight per bin: below the first edge, between edges, above the last.
+    /// Weight per bin: below the range, the `BINS` bins, above the range.
     bins: [T; BINS + 2],
-    ratio: T,
 }
 
-const BINS: usize = 64;
-const HIST_LO: f64 = 1e-7;
-const HIST_HI: f64 = 2.0;
+/// `bits >> 50` of the lowest edge, 2⁻²⁴.
+const HIST_LO_INDEX: u64 = (1023 - 24) * 4;
+/// Bins: 26 octaves × 4.
+const BINS: usize = 26 * 4;
+/// Smallest residual scale used (below the histogram's resolution).
+const SIGMA_FLOOR: f64 = 1e-7;
 
 impl<T: Real> Histogram<T> {
     fn new() -> Self {
-        let lo: T = c(HIST_LO);
-        let ratio = c::<T>(HIST_HI / HIST_LO).powf(T::one() / c(BINS as f64));
-        let mut edges = [lo; BINS + 1];
-        let mut e = lo;
-        for edge in edges.iter_mut() {
-            *edge = e;
-            e *= ratio;
-        }
         Self {
-            edges,
             bins: [T::zero(); BINS + 2],
-            ratio,
         }
+    }
+
+    /// The lower edge of bin `i` (1..=BINS+1), as `f64`.
+    fn edge(i: usize) -> f64 {
+        f64::from_bits((HIST_LO_INDEX + i as u64 - 1) << 50)
     }
 
     #[inline(always)]
     fn add(&mut self, abs_r: T, w: T) {
-        let i = self.edges.partition_point(|e| *e <= abs_r);
+        let x: f64 = abs_r.to_subset().unwrap_or(0.0);
+        let raw = x.to_bits() >> 50;
+        let i = if raw < HIST_LO_INDEX {
+            0
+        } else {
+            ((raw - HIST_LO_INDEX) as usize + 1).min(BINS + 1)
+        };
         if let Some(b) = self.bins.get_mut(i) {
             *b += w;
         }
     }
 
-    /// Approximate weighted median (geometric interpolation inside the bin; ~±5 %).
+    /// Approximate weighted median, interpolated linearly inside its bin (bins are 12-25 %
+    /// wide, so a few per cent).
     fn median(&self) -> T {
         let total = self.bins.iter().fold(T::zero(), |s, &b| s + b);
         let half = total * c(0.5);
@@ -607,17 +698,22 @@ impl<T: Real> Histogram<T> {
         for (i, &b) in self.bins.iter().enumerate() {
             if b > T::zero() && cum + b >= half {
                 let f = ((half - cum) / b).max(T::zero()).min(T::one());
-                return match i.checked_sub(1).and_then(|k| self.edges.get(k)) {
-                    None => self.edges.first().copied().unwrap_or_else(T::zero) * f,
-                    Some(&lo) if i <= BINS => lo * self.ratio.powf(f),
-                    Some(&lo) => lo,
+                let (lo, hi) = match i {
+                    0 => (0.0, Self::edge(1)),
+                    i if i > BINS => (Self::edge(BINS + 1), Self::edge(BINS + 1)),
+                    i => (Self::edge(i), Self::edge(i + 1)),
                 };
+                return c::<T>(lo) + f * c::<T>(hi - lo);
             }
             cum += b;
         }
         T::zero()
     }
 }
+
+/// Number of sums of a Gauss-Newton pass: 10 (upper triangle of H), 4 (g), `Σwψr²`, prior
+/// weight, outlier weight.
+const GN_SUMS: usize = 17;
 
 /// Result of one Gauss-Newton pass.
 struct Pass<T: Real> {
@@ -632,73 +728,92 @@ struct Pass<T: Real> {
     hist: Histogram<T>,
 }
 
+/// One pass at (`q`, `s`) over every `stride`-th visited pair.
 fn gn_pass<T: Real, P: Pairs<T> + ?Sized>(
     pairs: &P,
+    stride: usize,
     q: &Matrix3<T>,
     s: T,
     sigma: T,
     loss: Loss<T>,
 ) -> Pass<T> {
-    let mut h = Sum::new(Matrix4::<T>::zeros());
-    let mut g = Sum::new(Vector4::<T>::zeros());
-    let mut wr2 = Sum::new(T::zero());
-    let mut outlier = Sum::new(T::zero());
-    let mut prior = Sum::new(T::zero());
+    let mut acc = Sum::new(SVector::<T, GN_SUMS>::zeros());
     let mut hist = Histogram::new();
     let mut used = 0usize;
     let inv_sigma = T::one() / sigma;
+    let inv_cutoff = match loss {
+        Loss::Tukey(cc) => inv_sigma / cc,
+        _ => T::zero(),
+    };
     let four: T = c(4.0);
-    pairs.for_each_pair(|a, m, w| {
-        let Some((a, m, w)) = unitize(a, m, w) else {
+    let (zero, one) = (T::zero(), T::one());
+    pairs.for_each_pair_every(stride, |a, m, w| {
+        // One square root: r = a·(Q m)/(|a||m|) − s, J = (Q m × a)/(|a||m|).
+        let Some((k, w)) = usable(a, m, w) else {
             return;
         };
         let v = q * m;
-        let r = a.dot(&v) - s;
+        let r = a.dot(&v) * k - s;
         if !r.is_finite() {
             return;
         }
         used += 1;
-        let u = r.abs() * inv_sigma;
-        hist.add(r.abs(), w);
-        prior.add(w);
-        if u > four {
-            outlier.add(w);
-        }
+        let abs_r = r.abs();
+        let u = abs_r * inv_sigma;
+        hist.add(abs_r, w);
         let psi = match loss {
-            Loss::LeastSquares => T::one(),
-            Loss::Huber(k) => {
-                if u <= k {
-                    T::one()
+            Loss::LeastSquares => one,
+            Loss::Huber(h) => {
+                if u <= h {
+                    one
                 } else {
-                    k / u
+                    h / u
                 }
             }
-            Loss::Tukey(cc) => {
-                if u < cc {
-                    let t = u / cc;
-                    let t = T::one() - t * t;
+            Loss::Tukey(_) => {
+                let t = abs_r * inv_cutoff;
+                if t < one {
+                    let t = one - t * t;
                     t * t
                 } else {
-                    T::zero()
+                    zero
                 }
             }
         };
         let wp = w * psi;
-        if wp > T::zero() {
-            let jt = v.cross(&a);
-            let j = Vector4::new(jt.x, jt.y, jt.z, -T::one());
-            let jw = j * wp;
-            h.add(jw * j.transpose());
-            g.add(jw * r);
-            wr2.add(wp * r * r);
-        }
+        let j = v.cross(a) * k;
+        let (jx, jy, jz) = (j.x * wp, j.y * wp, j.z * wp);
+        let out = if u > four { w } else { zero };
+        acc.add(SVector::from([
+            jx * j.x,
+            jx * j.y,
+            jx * j.z,
+            -jx,
+            jy * j.y,
+            jy * j.z,
+            -jy,
+            jz * j.z,
+            -jz,
+            wp,
+            jx * r,
+            jy * r,
+            jz * r,
+            -wp * r,
+            wp * r * r,
+            w,
+            out,
+        ]));
     });
+    let [h00, h01, h02, h03, h11, h12, h13, h22, h23, h33, g0, g1, g2, g3, wr2, prior, outlier]: [T;
+        GN_SUMS] = acc.value().into();
     Pass {
-        h: h.value(),
-        g: g.value(),
-        wr2: wr2.value(),
-        outlier: outlier.value(),
-        prior: prior.value(),
+        h: Matrix4::new(
+            h00, h01, h02, h03, h01, h11, h12, h13, h02, h12, h22, h23, h03, h13, h23, h33,
+        ),
+        g: Vector4::new(g0, g1, g2, g3),
+        wr2,
+        outlier,
+        prior,
         used,
         hist,
     }
@@ -749,7 +864,7 @@ fn conditioning<T: Real>(h: &Matrix4<T>) -> Option<Conditioning<T>> {
 /// Fits the rotation `Q` and the dip δ with `âᵢ·(Q m̂ᵢ) = sin δ` (see the module documentation
 /// for the algorithm, its bounds and its checks).
 ///
-/// `pairs` is visited `1 + iterations` times (at most `1 + options.max_iterations`). Never
+/// `pairs` is visited `1 + iterations` times (at most `2 + options.max_iterations`). Never
 /// returns a non-finite value or a rotation the data do not determine: poor coverage gives
 /// [`MisalignmentError::Unobservable`].
 pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
@@ -757,8 +872,9 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
     options: &Options<T>,
 ) -> Result<Misalignment<T>, MisalignmentError<T>> {
     let required = options.min_samples.max(4);
-    let lin = linear_pass(pairs);
-    if lin.used < required || !(lin.weight > T::zero()) {
+    let cap = options.max_samples_per_iteration.max(required);
+    let lin = linear_pass(pairs, cap);
+    if lin.used < required {
         return Err(MisalignmentError::TooFewSamples {
             used: lin.used,
             required,
@@ -783,20 +899,25 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
     }
     let clamp1 = |x: T| x.max(-T::one()).min(T::one());
     let mut s = clamp1(lin.cost(&q).1);
-    let floor = c::<T>(HIST_LO).max(T::default_epsilon() * c(8.0));
+    let floor = c::<T>(SIGMA_FLOOR).max(T::default_epsilon() * c(8.0));
     let mut sigma = cost0.max(T::zero()).sqrt().max(floor);
     let huber = Loss::Huber(c(1.345));
+    let max_iterations = options.max_iterations.max(1);
+    // Iterate on every `stride`-th pair, then polish once on all of them.
+    let stride = lin.visited.div_ceil(cap).max(1);
+    let freeze_below: T = c(1e-3);
 
     let mut iterations = 0u32;
-    let mut last_step = T::max_value().unwrap_or_else(T::one);
-    let mut final_pass: Option<(Pass<T>, Conditioning<T>, T)> = None;
-    while iterations < options.max_iterations.max(1) {
+    let mut frozen = false;
+    let mut polishing = false;
+    let (pass, cond) = loop {
         let loss = match (options.loss, iterations) {
             (Loss::LeastSquares, _) => Loss::LeastSquares,
             (_, 0 | 1) => huber,
             (l, _) => l,
         };
-        let pass = gn_pass(pairs, &q, s, sigma, loss);
+        let this_stride = if polishing { 1 } else { stride };
+        let pass = gn_pass(pairs, this_stride, &q, s, sigma, loss);
         iterations += 1;
         let Some(cond) = conditioning(&pass.h) else {
             return Err(MisalignmentError::TooFewSamples {
@@ -823,20 +944,28 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
         let rot = UnitQuaternion::from_scaled_axis(dtheta).to_rotation_matrix();
         q = rot.into_inner() * q;
         s = clamp1(s + step.w);
-        last_step = dtheta.norm().max(step.w.abs());
-        let sigma_used = sigma;
-        sigma = (c::<T>(1.4826) * pass.hist.median()).max(floor);
-        final_pass = Some((pass, cond, sigma_used));
-        if last_step < options.tolerance {
-            break;
+        let last_step = dtheta.norm().max(step.w.abs());
+        if polishing {
+            break (pass, cond);
         }
-    }
-    if !(last_step < options.tolerance) {
-        return Err(MisalignmentError::NotConverged { last_step });
-    }
-    let Some((pass, cond, _)) = final_pass else {
-        return Err(MisalignmentError::Numerical);
+        // The scale follows the residuals until the final loss is in use and the steps are
+        // small, then stays fixed so that the re-weighting converges.
+        let final_loss = matches!(options.loss, Loss::LeastSquares) || iterations > 2;
+        if !frozen {
+            sigma = (c::<T>(1.4826) * pass.hist.median()).max(floor);
+            frozen = final_loss && last_step < freeze_below;
+        }
+        let converged = final_loss && last_step < options.tolerance;
+        if converged && stride == 1 {
+            break (pass, cond);
+        }
+        if converged {
+            polishing = true;
+        } else if iterations >= max_iterations {
+            return Err(MisalignmentError::NotConverged { last_step });
+        }
     };
+    let sigma = (c::<T>(1.4826) * pass.hist.median()).max(floor);
 
     // Re-orthonormalise through a unit quaternion, which also gives axis and angle.
     let uq = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(q));
@@ -870,8 +999,8 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
         dip_spread,
         robust_scale,
         outlier_fraction,
-        samples_used: lin.used,
-        weight: lin.weight,
+        samples_used: pass.used,
+        weight: pass.prior,
         observability: cond.observability,
         condition: cond.condition,
         rotation_std,
