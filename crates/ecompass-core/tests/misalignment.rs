@@ -562,6 +562,19 @@ fn degenerate_inputs_give_typed_errors() {
         }
         Err(e) => assert!(!e.to_string().is_empty()),
     }
+    // Too few iterations allowed: a typed error, not a half-converged rotation.
+    let mut rng = Rng(72);
+    let q_true = axis_angle(&rng.unit(), 2f64.to_radians());
+    let data = dance(&mut rng, &REALISTIC, &q_true);
+    let short = Options {
+        max_iterations: 2,
+        ..Options::default()
+    };
+    let r = fit_misalignment(&GravityWeighted::new(data.as_slice()), &short);
+    assert!(
+        matches!(r, Err(MisalignmentError::NotConverged { last_step }) if last_step > 0.0),
+        "{r:?}"
+    );
     // Every error displays a reason.
     for e in [
         MisalignmentError::TooFewSamples {
