@@ -1,6 +1,6 @@
 //! The compass: raw readings in, attitude or a typed reason out.
 
-use crate::attitude::{attitude_vector, pitch_beyond, wrap_two_pi, Attitude};
+use crate::attitude::{atan2, attitude_vector, pitch_beyond, sqrt, wrap_two_pi, Attitude};
 use crate::{c, AxisMap, Calibration, Real};
 use core::fmt;
 use nalgebra::Vector3;
@@ -144,15 +144,94 @@ struct Thresholds<T> {
     magnetic: Option<(T, T, T, T)>,
 }
 
+/// The calibration with the axis maps folded in, for raw counts in chip axes.
+///
+/// With `S` the signed permutation of an axis map (body = `S`·chip), `P·(S·R) + P0` is
+/// `(P·S)·R + P0` and `P·(S·R − P0)` is `(P·S)·(R − S⁻¹·P0)`. `P·S` only moves and negates
+/// entries of `P`, so it is exact; the matrix–vector product then sums over chip axes instead of
+/// body axes, which can change the last bit of a component (nothing else), and needs no branch
+/// per axis. Negation happens in floating point, so a `−32768` count on a negated axis maps to
+/// `+32768` (negating the `i16` would overflow).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RawModel<T> {
+    accel_matrix: [[T; 3]; 3],
+    accel_offset: [T; 3],
+    mag_matrix: [[T; 3]; 3],
+    mag_offset: [T; 3],
+}
+
+/// `P·S` and `S⁻¹·v` for the signed permutation `S` of `map`, found by mapping the probe
+/// `(1, 2, 3)`: body axis `j` is `sign_j · chip[k_j]` with `probe_j = sign_j·(k_j + 1)`.
+fn fold<T: Real>(map: &AxisMap, matrix: &[[T; 3]; 3], v: &[T; 3]) -> ([[T; 3]; 3], [T; 3]) {
+    let probe = map.apply_array(&[1i8, 2, 3]);
+    let mut folded = [[T::zero(); 3]; 3];
+    let mut moved = [T::zero(); 3];
+    for (j, p) in probe.iter().enumerate() {
+        let k = usize::from(p.unsigned_abs() - 1);
+        let signed = |x: T| if *p < 0 { -x } else { x };
+        for (row_out, row_in) in folded.iter_mut().zip(matrix) {
+            if let (Some(out), Some(x)) = (row_out.get_mut(k), row_in.get(j)) {
+                *out = signed(*x);
+            }
+        }
+        if let (Some(out), Some(x)) = (moved.get_mut(k), v.get(j)) {
+            *out = signed(*x);
+        }
+    }
+    (folded, moved)
+}
+
+impl<T: Real> RawModel<T> {
+    fn new(calibration: &Calibration<T>, accel_axes: &AxisMap, mag_axes: &AxisMap) -> Self {
+        let (accel_matrix, _) = fold(accel_axes, &calibration.accel.matrix, &[T::zero(); 3]);
+        let (mag_matrix, mag_offset) =
+            fold(mag_axes, &calibration.mag.matrix, &calibration.mag.offset);
+        RawModel {
+            accel_matrix,
+            accel_offset: calibration.accel.offset,
+            mag_matrix,
+            mag_offset,
+        }
+    }
+
+    /// Calibrated A and M (body axes) from raw chip counts.
+    #[inline(always)]
+    fn apply(&self, accel: &[i16; 3], mag: &[i16; 3]) -> (Vector3<T>, Vector3<T>) {
+        let [x, y, z] = accel.map(T::from);
+        let [[a, b, c], [d, e, f], [g, h, i]] = self.accel_matrix;
+        let [o0, o1, o2] = self.accel_offset;
+        let acc = Vector3::new(
+            (a * x + b * y + c * z) + o0,
+            (d * x + e * y + f * z) + o1,
+            (g * x + h * y + i * z) + o2,
+        );
+        let [o0, o1, o2] = self.mag_offset;
+        let [x, y, z] = mag.map(T::from);
+        let (x, y, z) = (x - o0, y - o1, z - o2);
+        let [[a, b, c], [d, e, f], [g, h, i]] = self.mag_matrix;
+        let m = Vector3::new(
+            a * x + b * y + c * z,
+            d * x + e * y + f * z,
+            g * x + h * y + i * z,
+        );
+        (acc, m)
+    }
+}
+
 /// A calibrated compass: applies the axis maps and the calibration to raw readings and returns
 /// roll, pitch and heading, or the reason they cannot be trusted.
 ///
 /// The heading is magnetic unless a declination was set with [`Compass::with_declination`].
+///
+/// In `f32` the angles come from a polynomial `atan2` (largest error 2.0·10⁻⁷ rad against
+/// libm's 2.5·10⁻⁷) and square roots from the FPU on hard-float ARM: on a Cortex-M4F a raw
+/// reading costs under 400 instructions. `f64` uses libm throughout.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Compass<T> {
     calibration: Calibration<T>,
     accel_axes: AxisMap,
     mag_axes: AxisMap,
+    raw: RawModel<T>,
     limits: Limits<T>,
     declination: T,
     thresholds: Thresholds<T>,
@@ -166,6 +245,7 @@ impl<T: Real> Compass<T> {
             calibration,
             accel_axes: AxisMap::IDENTITY,
             mag_axes: AxisMap::IDENTITY,
+            raw: RawModel::new(&calibration, &AxisMap::IDENTITY, &AxisMap::IDENTITY),
             limits,
             declination: T::zero(),
             thresholds: Self::thresholds(&calibration, &limits),
@@ -177,6 +257,7 @@ impl<T: Real> Compass<T> {
     pub fn with_axes(mut self, accel: AxisMap, mag: AxisMap) -> Self {
         self.accel_axes = accel;
         self.mag_axes = mag;
+        self.raw = RawModel::new(&self.calibration, &accel, &mag);
         self
     }
 
@@ -228,11 +309,8 @@ impl<T: Real> Compass<T> {
     /// Raw chip counts in: maps axes, applies the calibration, evaluates.
     #[inline]
     pub fn update_raw(&self, accel: [i16; 3], mag: [i16; 3]) -> Result<Attitude<T>, Invalid<T>> {
-        let to_t = |v: [i16; 3]| Vector3::new(T::from(v[0]), T::from(v[1]), T::from(v[2]));
-        self.update(
-            &to_t(self.accel_axes.apply_array(&accel)),
-            &to_t(self.mag_axes.apply_array(&mag)),
-        )
+        let (a, m) = self.raw.apply(&accel, &mag);
+        self.evaluate_inline(&a, &m)
     }
 
     /// Raw readings already in body axes (any unit the calibration expects) in: applies the
@@ -247,26 +325,38 @@ impl<T: Real> Compass<T> {
     /// Calibrated vectors in (A in g, gravity-positive; M in the calibrated unit): checks every
     /// validity condition and computes the attitude.
     pub fn evaluate(&self, a: &Vector3<T>, m: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
-        if !(a.iter().chain(m.iter()).all(|x| x.is_finite())) {
-            return Err(Invalid::NonFinite);
-        }
+        self.evaluate_inline(a, m)
+    }
+
+    /// [`Compass::evaluate`], inlined into [`Compass::update_raw`].
+    #[inline(always)]
+    fn evaluate_inline(&self, a: &Vector3<T>, m: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
+        let all_finite = || a.iter().chain(m.iter()).all(|x| x.is_finite());
         let th = &self.thresholds;
         let a2 = a.norm_squared();
-        // Written so that NaN (from an overflowing square) also fails.
+        // Written so that NaN (from an overflowing square) also fails. A non-finite A always
+        // fails here, so the finiteness of every component is only examined on this branch
+        // (and below, when |M|² is not finite): the reasons are those of checking it first.
         if !(a2 >= th.accel_min2 && a2 <= th.accel_max2) {
+            if !all_finite() {
+                return Err(Invalid::NonFinite);
+            }
             return Err(Invalid::Acceleration {
-                magnitude: a2.sqrt(),
+                magnitude: sqrt(a2),
             });
+        }
+        let m2 = m.norm_squared();
+        if !m2.is_finite() && !all_finite() {
+            return Err(Invalid::NonFinite);
         }
         if pitch_beyond(a, th.sin2_max_pitch, th.cos2_max_pitch) {
             return Err(Invalid::NearVertical {
-                pitch: (-a.x).atan2((a.y * a.y + a.z * a.z).sqrt()),
+                pitch: atan2(-a.x, sqrt(a.y * a.y + a.z * a.z)),
             });
         }
-        let norm_a = a2.sqrt();
+        let norm_a = sqrt(a2);
         let mut attitude = attitude_vector(a, m, norm_a);
         let (roll, pitch) = (attitude.roll, attitude.pitch);
-        let m2 = m.norm_squared();
         let east2 = a.cross(m).norm_squared();
         // |A × M|² = |A|²|M|² sin²(angle): no horizontal field when the angle is within ~0.06°.
         if !(east2 > a2 * m2 * c(1e-6)) {
@@ -277,12 +367,12 @@ impl<T: Real> Compass<T> {
         {
             if !(m2 >= f_lo2 && m2 <= f_hi2) {
                 return Err(Invalid::FieldStrength {
-                    ratio: m2.sqrt() / reference.field,
+                    ratio: sqrt(m2) / reference.field,
                     roll,
                     pitch,
                 });
             }
-            let sin_dip = a.dot(m) / (norm_a * m2.sqrt());
+            let sin_dip = a.dot(m) / (norm_a * sqrt(m2));
             if !(sin_dip >= sin_lo && sin_dip <= sin_hi) {
                 return Err(Invalid::Dip {
                     dip: sin_dip.max(-T::one()).min(T::one()).asin(),
