@@ -289,7 +289,8 @@ pub struct StillDetector<T, const CAP: usize = 64> {
     use_mag: bool,
     open: Option<Open<T>>,
     last_end: usize,
-    stats: Option<WindowStats<T>>,
+    /// (mean, accelerometer variance, magnetometer variance, still) of the last full window.
+    raw: Option<(Vector3<T>, T, T, bool)>,
 }
 
 impl<T: Real> StillDetector<T> {
@@ -317,7 +318,7 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
             use_mag: config.mag_threshold.is_some(),
             open: None,
             last_end: 0,
-            stats: None,
+            raw: None,
         }
     }
 
@@ -339,7 +340,20 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
     /// Statistics of the window ending at the last pushed sample; `None` until the window is
     /// full (and after a non-finite sample, until it has refilled).
     pub fn window(&self) -> Option<WindowStats<T>> {
-        self.stats
+        let (mean, var, mag_var, still) = self.raw?;
+        let norm = mean.norm();
+        let rel = if norm > T::zero() {
+            var.sqrt() / norm
+        } else {
+            T::max_value().unwrap_or_else(T::one)
+        };
+        Some(WindowStats {
+            accel: mean,
+            accel_rel_std: rel,
+            mag_std: mag_var.sqrt(),
+            still,
+            weight: stillness_weight(rel, self.config.accel_threshold),
+        })
     }
 
     fn slot(&self, index: usize) -> Option<&(Vector3<T>, Vector3<T>)> {
@@ -358,7 +372,7 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
         let finite = accel.iter().chain(mag.iter()).all(|x| x.is_finite());
         if !finite {
             self.len = 0;
-            self.stats = None;
+            self.raw = None;
             return self.close();
         }
         // Drop the oldest sample of a full window, then store and add the new one.
@@ -389,12 +403,11 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
             self.rebuild(k, accel, mag);
         }
         if self.len < self.window {
-            self.stats = None;
+            self.raw = None;
             return self.close();
         }
-        let stats = self.evaluate();
-        self.stats = Some(stats);
-        if stats.still {
+        let still = self.evaluate();
+        if still {
             self.extend(k);
             None
         } else {
@@ -415,7 +428,7 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
         }
         let event = self.emit();
         self.len = 0;
-        self.stats = None;
+        self.raw = None;
         event
     }
 
@@ -435,29 +448,21 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
         self.since_rebuild = 0;
     }
 
-    fn evaluate(&self) -> WindowStats<T> {
+    /// Tests the full window (squared quantities: no square root or division per sample) and
+    /// records its statistics for [`window`](Self::window).
+    fn evaluate(&mut self) -> bool {
         let (mean, var) = self.accel.stats(self.len);
         let mag_var = if self.use_mag {
             self.mag.stats(self.len).1
         } else {
             T::zero()
         };
-        let norm = mean.norm();
-        let rel = if norm > T::zero() {
-            var.sqrt() / norm
-        } else {
-            T::max_value().unwrap_or_else(T::one)
-        };
-        let mag_std = mag_var.sqrt();
-        let accel_ok = rel <= self.config.accel_threshold;
-        let mag_ok = self.config.mag_threshold.is_none_or(|t| mag_std <= t);
-        WindowStats {
-            accel: mean,
-            accel_rel_std: rel,
-            mag_std,
-            still: accel_ok && mag_ok,
-            weight: stillness_weight(rel, self.config.accel_threshold),
-        }
+        let t = self.config.accel_threshold;
+        let accel_ok = var <= t * t * mean.norm_squared() && mean.norm_squared() > T::zero();
+        let mag_ok = self.config.mag_threshold.is_none_or(|t| mag_var <= t * t);
+        let still = accel_ok && mag_ok;
+        self.raw = Some((mean, var, mag_var, still));
+        still
     }
 
     fn add_to_open(&mut self, j: usize) {
