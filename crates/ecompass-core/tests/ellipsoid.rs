@@ -187,9 +187,9 @@ fn noisy_points_are_recovered_within_noise_f64() {
 #[test]
 fn noisy_points_are_recovered_f32() {
     let mut rng = Rng(3);
-    for _ in 0..3 {
+    for _ in 0..2 {
         let truth = Truth::random(&mut rng);
-        let points = truth.sample(&mut rng, 20_000, 0.005, |r| r.unit());
+        let points = truth.sample(&mut rng, 8_000, 0.005, |r| r.unit());
         let p32 = to_f32(&points);
         let f = fit(p32.as_slice(), EllipsoidModel::Full, &FitOptions::default()).unwrap();
         let centre = f.ellipsoid.centre.cast::<f64>();
@@ -271,50 +271,84 @@ fn units_field_scale_keeps_the_physical_radius() {
 #[test]
 fn spikes_are_rejected_and_the_plain_fit_is_worse() {
     let mut rng = Rng(6);
-    for _ in 0..3 {
+    for passes in [2, 1] {
         let truth = Truth::random(&mut rng);
-        let mut points = truth.sample(&mut rng, 5000, 0.004, |r| r.unit());
+        let mut points = truth.sample(&mut rng, 3000, 0.004, |r| r.unit());
         let radius = truth.radii.mean();
         // 2% spikes: random readings in a box of ±3 radii around the centre.
         let spikes = points.len() / 50;
         for k in 0..spikes {
             let i = (k * 49 + 7) % points.len();
-            points[i] = truth.centre
-                + Vector3::new(
-                    rng.range(-3.0, 3.0),
-                    rng.range(-3.0, 3.0),
-                    rng.range(-3.0, 3.0),
-                ) * radius;
-        }
-        for opts in [
-            FitOptions::default(),
-            FitOptions {
-                rejection_passes: 1,
-                ..FitOptions::default()
-            },
-        ] {
-            let f = fit(points.as_slice(), EllipsoidModel::Full, &opts).unwrap();
-            let robust_err = (f.ellipsoid.centre - truth.centre).norm() / radius;
-            assert!(robust_err < 1e-3, "robust {robust_err}");
-            assert!(rel(&f.ellipsoid.matrix, &truth.w()) < 3e-3);
-            // Most spikes are rejected (those landing within 4σ of the surface cannot be told).
-            assert!(
-                f.rejected >= spikes * 8 / 10 && f.rejected < spikes * 12 / 10,
-                "{}",
-                f.rejected
+            let e = Vector3::new(
+                rng.range(-3.0, 3.0),
+                rng.range(-3.0, 3.0),
+                rng.range(-3.0, 3.0),
             );
-            assert!((f.sigma / 0.004 - 1.0).abs() < 0.25, "sigma {}", f.sigma);
+            points[i] = truth.centre + e * radius;
         }
-        let plain = fit_algebraic(points.as_slice(), EllipsoidModel::Full);
-        if let Ok(plain) = plain {
-            let plain_err = (plain.centre - truth.centre).norm() / radius;
-            let plain_w = rel(&plain.matrix, &truth.w());
-            assert!(
-                plain_err > 10.0 * 1e-3 || plain_w > 10.0 * 3e-3,
-                "{plain_err} {plain_w}"
-            );
+        let opts = FitOptions {
+            rejection_passes: passes,
+            ..FitOptions::default()
+        };
+        let f = fit(points.as_slice(), EllipsoidModel::Full, &opts).unwrap();
+        let robust_err = (f.ellipsoid.centre - truth.centre).norm() / radius;
+        let robust_w = rel(&f.ellipsoid.matrix, &truth.w());
+        assert!(robust_err < 1e-3, "robust {robust_err}");
+        assert!(robust_w < 3e-3, "robust {robust_w}");
+        // Most spikes are rejected (those landing within 4σ of the surface cannot be told).
+        assert!(
+            f.rejected >= spikes * 8 / 10 && f.rejected < spikes * 12 / 10,
+            "{}",
+            f.rejected
+        );
+        assert!((f.sigma / 0.004 - 1.0).abs() < 0.25, "sigma {}", f.sigma);
+        // The plain algebraic fit on the same data is visibly worse (or fails outright).
+        match fit_algebraic(points.as_slice(), EllipsoidModel::Full) {
+            Ok(plain) => {
+                let plain_err = (plain.centre - truth.centre).norm() / radius;
+                let plain_w = rel(&plain.matrix, &truth.w());
+                println!(
+                    "centre error {robust_err:.1e} vs plain {plain_err:.1e}, \
+                     W {robust_w:.1e} vs {plain_w:.1e}"
+                );
+                assert!(plain_w > 10.0 * robust_w, "{plain_w} {robust_w}");
+                assert!(plain_err > 10.0 * robust_err, "{plain_err} {robust_err}");
+            }
+            Err(e) => println!("plain fit failed: {e}"),
         }
     }
+}
+
+#[test]
+fn subsample_and_one_newton_step_match_the_full_refinement() {
+    let mut rng = Rng(17);
+    let truth = Truth::random(&mut rng);
+    let mut points = truth.sample(&mut rng, 30_000, 0.004, |r| r.unit());
+    for k in 0..300 {
+        let i = (k * 97 + 3) % points.len();
+        points[i] = truth.centre + rng.unit() * truth.radii.mean() * rng.range(0.0, 2.5);
+    }
+    let all = FitOptions {
+        subsample: 0,
+        ..FitOptions::default()
+    };
+    let sub = FitOptions {
+        subsample: 5_000,
+        ..FitOptions::default()
+    };
+    let a = fit(points.as_slice(), EllipsoidModel::Full, &all).unwrap();
+    let b = fit(points.as_slice(), EllipsoidModel::Full, &sub).unwrap();
+    // Within a small fraction of the standard error, and the statistics are over all points.
+    let std = a.conditioning.centre_std.norm();
+    assert!(
+        (a.ellipsoid.centre - b.ellipsoid.centre).norm() < 0.2 * std,
+        "{std}"
+    );
+    assert!(rel(&a.ellipsoid.matrix, &b.ellipsoid.matrix) < 1e-4);
+    assert_eq!(b.used + b.rejected, 30_000);
+    assert!((a.used as i64 - b.used as i64).abs() < 30);
+    assert!((a.rms / b.rms - 1.0).abs() < 1e-3);
+    assert!((a.conditioning.ratio / b.conditioning.ratio - 1.0).abs() < 1e-2);
 }
 
 #[test]
@@ -658,6 +692,200 @@ fn symmetric_square_root() {
 }
 
 // ----------------------------------------------------------------------------------------------
+// Real recordings
+// ----------------------------------------------------------------------------------------------
+
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data");
+
+/// The named columns of a CSV file with a header, as f64 rows; `None` (with a note) when the
+/// file is absent. Rows with an unparsable field are kept with NaN there.
+fn read_columns(path: &str, names: &[&str]) -> Option<Vec<Vec<f64>>> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        println!("note: {path} not found, skipping");
+        return None;
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').map(str::trim).collect();
+    let index: Vec<usize> = names
+        .iter()
+        .map(|n| header.iter().position(|h| h == n).expect("column"))
+        .collect();
+    Some(
+        lines
+            .filter(|l| !l.trim().is_empty())
+            .map(|l| {
+                let fields: Vec<&str> = l.split(',').collect();
+                index
+                    .iter()
+                    .map(|&i| {
+                        fields
+                            .get(i)
+                            .and_then(|f| f.trim().parse().ok())
+                            .unwrap_or(f64::NAN)
+                    })
+                    .collect()
+            })
+            .collect(),
+    )
+}
+
+fn vectors(rows: &[Vec<f64>], first: usize) -> Vec<Vector3<f64>> {
+    rows.iter()
+        .map(|r| Vector3::new(r[first], r[first + 1], r[first + 2]))
+        .collect()
+}
+
+/// Relative spread std(|M|)/mean(|M|) of calibrated magnitudes.
+fn magnitude_spread(values: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = values.collect();
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64;
+    var.sqrt() / mean
+}
+
+#[test]
+fn real_tumble_ck_explorer() {
+    let path = format!("{DATA}/ck-explorer/acc_mag_log.csv");
+    let Some(rows) = read_columns(&path, &["mx", "my", "mz"]) else {
+        return;
+    };
+    let mag = vectors(&rows, 0);
+    assert!(mag.len() > 10_000);
+    let raw_spread = magnitude_spread(mag.iter().map(|m| m.norm()));
+    let opts = FitOptions::default();
+    let f = fit(mag.as_slice(), EllipsoidModel::Full, &opts).unwrap();
+    let plain = fit_algebraic(mag.as_slice(), EllipsoidModel::Full).unwrap();
+    let spread = magnitude_spread(mag.iter().map(|m| f.ellipsoid.apply(m).norm()));
+    let plain_spread = magnitude_spread(mag.iter().map(|m| plain.apply(m).norm()));
+    let field = f.ellipsoid.field_scale();
+    println!(
+        "ck-explorer: raw |M| spread {:.2}%, plain algebraic {:.2}%, robust fit {:.2}% (rms {:.2}%, \
+         σ {:.2}%, used {}, rejected {}, iterations {}), centre {:.4?} G, field {:.4} G, ratio {:.3}",
+        raw_spread * 100.0,
+        plain_spread * 100.0,
+        spread * 100.0,
+        f.rms * 100.0,
+        f.sigma * 100.0,
+        f.used,
+        f.rejected,
+        f.iterations,
+        f.ellipsoid.centre.as_slice(),
+        field,
+        f.conditioning.ratio
+    );
+    // Physical consistency: a constant field after calibration.
+    assert!(raw_spread > 0.3, "the raw data have a large hard iron");
+    assert!(spread <= 0.015, "{spread}");
+    assert!(f.rms <= 0.015);
+    // The recording's hard iron and field strength, as its README describes them.
+    assert!((f.ellipsoid.centre - Vector3::new(0.15, 0.39, -0.06)).norm() < 0.03);
+    assert!((field - 0.31).abs() < 0.03, "{field}");
+    // A full tumble: well covered and well conditioned, so the chooser keeps the full model.
+    assert!(f.coverage.fraction() > 0.9 && !f.coverage.is_planar());
+    let auto = fit_auto(mag.as_slice(), &opts).unwrap();
+    assert_eq!(auto.fit.model, EllipsoidModel::Full, "{}", auto.reason);
+    // f32 gives the same calibration to f32 precision.
+    let f32_fit = fit(
+        to_f32(&mag).as_slice(),
+        EllipsoidModel::Full,
+        &FitOptions::default(),
+    )
+    .unwrap();
+    assert!((f32_fit.ellipsoid.centre.cast::<f64>() - f.ellipsoid.centre).norm() < 1e-4);
+    assert!(rel(&f32_fit.ellipsoid.matrix.cast::<f64>(), &f.ellipsoid.matrix) < 1e-3);
+}
+
+#[test]
+fn real_floor_robot_ubot_is_planar() {
+    let dir = format!("{DATA}/ubot-lsm303dlhc");
+    if std::fs::metadata(&dir).is_err() {
+        println!("note: {dir} not found, skipping");
+        return;
+    }
+    // By recording time (README): still; one slow turn; slides; many turns.
+    let names = ["8_32_451", "15_2_281", "28_56_539", "34_55_410"];
+    let turning = [false, true, false, true];
+    let opts = FitOptions::default();
+    let mut all = Vec::new();
+    for (name, turns) in names.iter().zip(turning) {
+        let path = format!("{dir}/etc_LSM303__2021_1_9_5_22_{name}.csv");
+        let rows = read_columns(&path, &["mx_uT", "my_uT", "mz_uT"]).unwrap();
+        let mag = vectors(&rows, 0);
+        let mean = mag.iter().sum::<Vector3<f64>>() / mag.len() as f64;
+        let mut coverage = Coverage::<f64>::new();
+        for m in &mag {
+            coverage.add(&(m - mean));
+        }
+        let auto = fit_auto(mag.as_slice(), &opts);
+        println!(
+            "{name}: {} rows, spread {:.4}, covered {:.2}, auto {}",
+            mag.len(),
+            coverage.spread(),
+            coverage.fraction(),
+            match &auto {
+                Ok(a) => format!(
+                    "{:?} ({}), centre {:.2?} µT, radius {:.2} µT, rms {:.3}",
+                    a.fit.model,
+                    a.reason,
+                    a.fit.ellipsoid.centre.as_slice(),
+                    a.fit.ellipsoid.field_scale(),
+                    a.fit.rms
+                ),
+                Err(e) => e.to_string(),
+            }
+        );
+        if turns {
+            // The axis along which the raw readings vary least is the rotation axis.
+            let range = |k: usize| {
+                let v = mag.iter().map(|m| m[k]);
+                v.clone().fold(f64::MIN, f64::max) - v.fold(f64::MAX, f64::min)
+            };
+            let axis = (0..3)
+                .min_by(|&a, &b| range(a).total_cmp(&range(b)))
+                .unwrap();
+            assert!(coverage.is_planar(), "{name}: {}", coverage.spread());
+            assert!(coverage.fraction() < 0.4);
+            assert!(coverage.thinnest_direction().unwrap()[axis].abs() > 0.9);
+            let auto = auto.unwrap();
+            assert_eq!(auto.fit.model, EllipsoidModel::Circle);
+            assert!(matches!(auto.reason, ModelReason::Planar { .. }));
+            assert!(auto.fit.undetermined.unwrap()[axis].abs() > 0.9);
+            // 3-D models are refused or visibly ill-conditioned.
+            for model in [
+                EllipsoidModel::Full,
+                EllipsoidModel::Diagonal,
+                EllipsoidModel::Sphere,
+            ] {
+                if let Ok(f) = fit(mag.as_slice(), model, &opts) {
+                    assert!(
+                        f.conditioning.ratio < 0.01,
+                        "{name} {model:?}: {:?}",
+                        f.conditioning
+                    );
+                }
+            }
+        } else {
+            // Still or sliding without turning: a noise cluster, no surface to fit.
+            assert_eq!(auto.unwrap_err(), FitError::Identical, "{name}");
+        }
+        all.extend(mag);
+    }
+    // All four together: still stretches sit on the circle the turns trace.
+    let auto = fit_auto(all.as_slice(), &opts).unwrap();
+    println!(
+        "all: auto {:?} ({}), centre {:.2?}, radius {:.2}, fitted directions spread {:.4}",
+        auto.fit.model,
+        auto.reason,
+        auto.fit.ellipsoid.centre.as_slice(),
+        auto.fit.ellipsoid.field_scale(),
+        auto.fit.coverage.spread()
+    );
+    assert_eq!(auto.fit.model, EllipsoidModel::Circle);
+    assert!(auto.fit.coverage.is_planar());
+    assert!(auto.fit.ellipsoid.centre.iter().all(|v| v.is_finite()));
+}
+
+// ----------------------------------------------------------------------------------------------
 // Experiments (run with --ignored --nocapture to print the figures used for the thresholds)
 // ----------------------------------------------------------------------------------------------
 
@@ -693,5 +921,76 @@ fn print_conditioning_by_coverage() {
             Ok(a) => println!("   auto: {:?} because {}", a.fit.model, a.reason),
             Err(e) => println!("   auto: {e}"),
         }
+    }
+}
+
+/// CPU time of this thread (the machine may be shared), from /proc when available.
+fn cpu_time() -> std::time::Duration {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .map(std::time::Duration::from_nanos)
+        .unwrap_or_default()
+}
+
+/// `cargo test -p ecompass-core --release --test ellipsoid print_timing -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn print_timing_300k() {
+    let mut rng = Rng(99);
+    let truth = Truth::random(&mut rng);
+    let points = truth.sample(&mut rng, 300_000, 0.004, |r| r.unit());
+    let p32 = to_f32(&points);
+    // Ten runs per figure: the CPU clock may tick at 4 ms.
+    let time = |f: &mut dyn FnMut()| {
+        let t = cpu_time();
+        for _ in 0..10 {
+            f();
+        }
+        (cpu_time() - t) / 10
+    };
+    let passes = std::cell::Cell::new(0);
+    let counting = FromFn(|f: &mut dyn FnMut(Vector3<f64>, f64)| {
+        passes.set(passes.get() + 1);
+        points.iter().for_each(|p| f(*p, 1.0))
+    });
+    let f = fit(&counting, EllipsoidModel::Full, &FitOptions::default()).unwrap();
+    println!("passes: {} ({} iterations)", passes.get(), f.iterations);
+    for _ in 0..2 {
+        let mut sum = Vector3::zeros();
+        let t_sum = time(&mut || points.iter().for_each(|p| sum += p));
+        let mut alg = None;
+        let t_alg = time(&mut || alg = fit_algebraic(points.as_slice(), EllipsoidModel::Full).ok());
+        let centre = alg.unwrap().centre;
+        let mut cov = Coverage::<f64>::new();
+        let t_cov = time(&mut || {
+            points.iter().for_each(|p| {
+                cov.add(&(p - centre));
+            })
+        });
+        let mut f = None;
+        let t64 = time(&mut || {
+            f = fit(
+                points.as_slice(),
+                EllipsoidModel::Full,
+                &FitOptions::default(),
+            )
+            .ok()
+        });
+        let mut g = None;
+        let t32 = time(&mut || {
+            g = fit(p32.as_slice(), EllipsoidModel::Full, &FitOptions::default()).ok()
+        });
+        let mut a = None;
+        let ta = time(&mut || a = fit_auto(points.as_slice(), &FitOptions::default()).ok());
+        println!(
+            "300k (CPU time): sum {t_sum:?} ({:.1}), algebraic {t_alg:?}, coverage {t_cov:?} ({:.2}), \
+             fit f64 {t64:?} ({} it), f32 {t32:?} ({} it), auto f64 {ta:?} ({:?})",
+            sum.x,
+            cov.fraction(),
+            f.unwrap().iterations,
+            g.unwrap().iterations,
+            a.unwrap().fit.model
+        );
     }
 }

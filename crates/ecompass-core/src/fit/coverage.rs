@@ -17,7 +17,8 @@
 //!   areas (Archimedes). Band 0 is around **+z**, band 5 around **−z**; the boundaries are at
 //!   latitudes ±19.5° and ±41.8° and the equator.
 //! - sector `s` (0..12) holds the longitudes `φ = atan2(y, x)` in `[30°·s − 15°, 30°·s + 15°)`
-//!   (mod 360°): sector 0 is centred on **+x**, sector 3 on **+y**, 6 on **−x**, 9 on **−y**.
+//!   (mod 360°): sector 0 is centred on **+x**, sector 3 on **+y**, 6 on **−x**, 9 on **−y**
+//!   (the poles `x = y = 0` are in sector 0).
 //! - cell index = `b · 12 + s`, so a terminal map is 6 rows (bands, +z at the top) of 12 columns
 //!   (sectors, +x first).
 //!
@@ -53,6 +54,7 @@
 //! ```
 
 use crate::{c, Real};
+use core::f64::consts::FRAC_1_SQRT_2;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 /// Number of latitude bands (rows of the map), equal steps in `z`.
@@ -121,7 +123,16 @@ impl<T: Real> Coverage<T> {
             return None;
         }
         let d = direction / norm;
-        let cell = cell_of_unit(&d);
+        self.add_unit(&d, weight)
+    }
+
+    /// [`add_weighted`](Self::add_weighted) for a vector already of unit length (not checked
+    /// beyond finiteness).
+    pub(crate) fn add_unit(&mut self, d: &Vector3<T>, weight: T) -> Option<usize> {
+        if !(d.x.is_finite() && d.y.is_finite() && d.z.is_finite()) {
+            return None;
+        }
+        let cell = cell_of_unit(d);
         if let Some(count) = self.counts.get_mut(cell) {
             *count = count.saturating_add(1);
         }
@@ -260,48 +271,48 @@ pub fn cell_centre<T: Real>(cell: usize) -> Option<Vector3<T>> {
     Some(Vector3::new(horizontal * cos, horizontal * sin, z))
 }
 
-/// The cell of a unit vector, without trigonometry: the band from `z` by comparisons, the
-/// sector by a 15° rotation, the quadrant and two tangent comparisons.
+/// The cell of a unit vector, without trigonometry or branches: the band counts the band
+/// boundaries above `z`, the sector counts the half-planes of the six lines at 15°, 45°, ...,
+/// 165° that hold `(x, y)`.
+#[inline]
 fn cell_of_unit<T: Real>(d: &Vector3<T>) -> usize {
-    let mut band = 0;
-    for k in 1..BANDS {
-        let boundary: T = T::one() - c::<T>(2.0 * k as f64 / BANDS as f64);
-        if d.z < boundary {
-            band = k;
-        }
-    }
+    let band = (1..BANDS)
+        .filter(|&k| d.z < T::one() - c::<T>(2.0 * k as f64 / BANDS as f64))
+        .count();
     band * SECTORS + sector_of(d.x, d.y)
 }
 
+/// `(cos θ, sin θ)` of the sector boundary lines θ = 15° + 30°·k.
+const LINES: [(f64, f64); 6] = [
+    (0.965_925_826_289_068_3, 0.258_819_045_102_520_76),
+    (FRAC_1_SQRT_2, FRAC_1_SQRT_2),
+    (0.258_819_045_102_520_8, 0.965_925_826_289_068_2),
+    (-0.258_819_045_102_520_7, 0.965_925_826_289_068_3),
+    (-FRAC_1_SQRT_2, FRAC_1_SQRT_2),
+    (-0.965_925_826_289_068_3, 0.258_819_045_102_520_8),
+];
+
+#[inline]
 fn sector_of<T: Real>(x: T, y: T) -> usize {
-    // Rotate by +15° so that sector s is φ' in [30°·s, 30°·s + 30°).
-    let (sin, cos): (T, T) = (c(0.258_819_045_102_520_76), c(0.965_925_826_289_068_3));
-    let xr = x * cos - y * sin;
-    let yr = x * sin + y * cos;
-    let zero = T::zero();
-    if xr == zero && yr == zero {
+    // φ in [θ_k, θ_k + 180°] ⟺ cos θ_k·y − sin θ_k·x ≥ 0. Sectors 0..=6 hold that for the
+    // first `sector` lines (counting from θ_0); sectors 7..=11 for the last 12 − sector.
+    if x == T::zero() && y == T::zero() {
         return 0;
     }
-    // Quadrant of φ' and the local coordinates (a, b) of angle φ' − 90°·q in [0°, 90°).
-    let (quadrant, a, b) = if xr > zero && yr >= zero {
-        (0, xr, yr)
-    } else if xr <= zero && yr > zero {
-        (1, yr, -xr)
-    } else if xr < zero && yr <= zero {
-        (2, -xr, -yr)
+    let mut count = 0;
+    let mut first = false;
+    for (k, &(cos, sin)) in LINES.iter().enumerate() {
+        let inside = c::<T>(cos) * y - c::<T>(sin) * x >= T::zero();
+        count += usize::from(inside);
+        if k == 0 {
+            first = inside;
+        }
+    }
+    if first || count == 0 {
+        count
     } else {
-        (3, -yr, xr)
-    };
-    let tan30: T = c(0.577_350_269_189_625_8);
-    let tan60: T = c(1.732_050_807_568_877_2);
-    let local = if b < tan30 * a {
-        0
-    } else if b < tan60 * a {
-        1
-    } else {
-        2
-    };
-    quadrant * 3 + local
+        SECTORS - count
+    }
 }
 
 #[cfg(test)]

@@ -46,30 +46,40 @@
 //!    point, so f32 keeps its digits with a large hard-iron offset); `s = √trace(cov)`. All later
 //!    sums use `y = (x − m)/s`, which are O(1). The covariance's eigenvalues give the typed
 //!    refusals: identical, collinear, planar (for the 3-D models).
-//! 2. **Algebraic fit** (one pass): the general quadric `v·[y², y², z², 2xy, 2xz, 2yz, 2x, 2y,
-//!    2z] = 1`, weighted least squares on the 9×9 normal matrix (restricted to the model's
-//!    subspace: diagonal, sphere, or circle in the data plane). Solved after Jacobi scaling by a
-//!    symmetric eigen-decomposition; refused as [`FitError::Singular`] when the scaled matrix's
-//!    eigenvalue ratio is below `100·ε`. The quadric `yᵀA y + 2bᵀy = 1` gives `c = −A⁻¹b`,
-//!    `A' = A / (1 + cᵀAc)`, which must be positive definite with semi-axes within
-//!    `10⁻³..10³` rough radii ([`FitError::NotAnEllipsoid`] otherwise), and `W = √A'`
-//!    ([`symmetric_sqrt`]).
+//! 2. **Algebraic fit** (one pass): the general quadric `v·[x², y², z², 2xy, 2xz, 2yz, 2x, 2y,
+//!    2z] = 1` (in `y` coordinates), weighted least squares on the 9×9 normal matrix
+//!    (restricted to the model's subspace: diagonal, sphere, or circle in the data plane).
+//!    Solved after Jacobi scaling by a symmetric eigen-decomposition; refused as
+//!    [`FitError::Singular`] when the scaled matrix's eigenvalue ratio is below `100·ε`. The
+//!    quadric `yᵀA y + 2bᵀy = 1` gives `c = −A⁻¹b`, `A' = A / (1 + cᵀAc)`, which must be
+//!    positive definite with semi-axes within `10⁻³..10³` rough radii
+//!    ([`FitError::NotAnEllipsoid`] otherwise), and `W = √A'` ([`symmetric_sqrt`]).
 //! 3. **Rejection** (`rejection_passes` passes, default 2): residuals `r = |W(y − c)| − 1` of the
-//!    previous fit; `σ = 1.4826 · median |r|` from a histogram of |r| (4 bins per octave from
-//!    2⁻³² to 2⁸, relative to the unit radius: the median is good to a few percent);
-//!    points with `|r| > reject·σ` (default 4σ) are dropped and the algebraic fit is redone. The
-//!    σ used in a pass comes from the pass before (a conservative, larger threshold).
+//!    previous fit; points with `|r| > reject·σ` (default 4σ) are dropped and the algebraic fit
+//!    is redone. The first σ is the RMS residual of the algebraic fit, read off its normal
+//!    equations (no pass; inflated by outliers, so it only removes gross ones); later ones are
+//!    `σ = 1.4826 · median |r|` from a histogram of |r| filled in the pass before (4 bins per
+//!    octave from 2⁻³² to 2⁸ relative to the unit radius, read from the float's exponent
+//!    bits: the median is good to a few percent).
 //! 4. **Geometric refinement**: Levenberg-Marquardt on `r_i = |W(y_i − c)| − 1` over the
 //!    model's parameters (centre and the 6, 3 or 1 free entries of W), one pass per iteration
-//!    accumulating `JᵀΩJ` and `JᵀΩr` (fixed 9×9), with truncated-Huber weights Ω: 1 for
-//!    `|r| ≤ huber·σ`, `huber·σ/|r|` up to `reject·σ`, 0 beyond (counted as rejected). A step is
-//!    kept only if the robust cost drops; otherwise the damping grows tenfold and the step is
-//!    recomputed from the stored decomposition, without a pass. Stops when the step (in rough
-//!    radii) is below `tolerance`, or after `max_iterations` passes. Then σ is re-estimated at
-//!    the solution and, if it moved by more than 25%, refined again (`sigma_updates`, default 2).
+//!    accumulating the normal matrix and gradient (fixed 9×9) of a truncated Huber loss:
+//!    quadratic for `|r| ≤ huber·σ`, linear up to `reject·σ`, constant beyond (those points
+//!    count as rejected); Newton weights (ψ' in the matrix, ψ in the gradient). A step is kept
+//!    only if the robust cost drops; otherwise the damping grows tenfold and the step is
+//!    recomputed from the stored decomposition, without a pass. Stops when the next step is
+//!    below 1% of a standard error (`δᵀHδ < 10⁻⁴·σ²`), below `tolerance` in rough radii, or
+//!    after `max_iterations` passes; typically 2-3. Then σ is re-estimated at the solution and,
+//!    if it moved by more than 25%, refined again (`sigma_updates`, default 2).
+//! 5. **Large sets**: above `subsample` points (default 20,000) steps 2-4 use every k-th point
+//!    (`k = n / subsample`), and a final pass over all points takes one Newton step from that
+//!    solution (a consistent start plus one Newton step is as efficient as iterating to the
+//!    end) and gives the reported statistics. Should that step be implausibly large (more
+//!    than 25·k·parameters in squared standard errors) the refinement iterates on all points.
 //!
-//! A fit of `n` points costs about `7 + iterations` passes of `O(n)` with a 9×9 rank-1 update
-//! each.
+//! A fit costs two full passes (rough, final step) plus about six subsampled ones: for
+//! 300,000 points about 25 ms (f64) or 20 ms (f32) on a 2020s x86 core. Below `subsample`
+//! points, about `4 + iterations` passes.
 //!
 //! ## Units
 //! The fit is normalised to unit radius: `|W·(x − c)| = 1` on the surface, so
@@ -228,6 +238,26 @@ impl<T: Real, S: Samples<T> + ?Sized> Points<T> for AccelOf<'_, S> {
     }
 }
 
+/// Every `stride`-th point of `inner` (the first, then every `stride`-th after it).
+struct Strided<'a, P: ?Sized> {
+    inner: &'a P,
+    stride: usize,
+}
+
+impl<T, P: Points<T> + ?Sized> Points<T> for Strided<'_, P> {
+    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
+        let stride = self.stride.max(1);
+        let mut countdown = 0usize;
+        self.inner.for_each(|x, w| {
+            if countdown == 0 {
+                f(x, w);
+                countdown = stride;
+            }
+            countdown -= 1;
+        });
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Public types
 // ---------------------------------------------------------------------------------------------
@@ -370,6 +400,10 @@ pub struct FitOptions<T> {
     /// How many times σ may be re-estimated at the solution and the refinement restarted
     /// (default 2).
     pub sigma_updates: u8,
+    /// With more points than this, every k-th point (k = n / `subsample`) is used for the
+    /// algebraic and rejection passes and the refinement, then one Newton step on all points
+    /// gives the final estimate and statistics (default 20,000; 0: always all points).
+    pub subsample: usize,
 }
 
 impl<T: Real> Default for FitOptions<T> {
@@ -383,6 +417,7 @@ impl<T: Real> Default for FitOptions<T> {
             tolerance: c::<T>(1e-10).max(eps * c(100.0)),
             min_sigma: eps * c(1000.0),
             sigma_updates: 2,
+            subsample: 20_000,
         }
     }
 }
@@ -457,7 +492,9 @@ pub enum FitError {
         /// Points needed.
         needed: usize,
     },
-    /// All points are the same (to rounding).
+    /// All points are the same: to rounding, or to within their own noise (their rms distance
+    /// from their mean is below [`MIN_SPAN`] residual σ, as in a still recording: they trace no
+    /// surface).
     Identical,
     /// The points lie on a line.
     Collinear,
@@ -470,13 +507,20 @@ pub enum FitError {
     Singular,
 }
 
+/// Smallest spread of the points (rms distance from their mean) in units of the residual σ
+/// (in input units) for a fit to count as tracing a surface; below it, [`FitError::Identical`].
+pub const MIN_SPAN: f64 = 6.0;
+
 impl fmt::Display for FitError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             FitError::TooFewPoints { valid, needed } => {
                 write!(f, "too few valid points: {valid}, need at least {needed}")
             }
-            FitError::Identical => f.write_str("all points are identical"),
+            FitError::Identical => f.write_str(
+                "all points are the same to within their noise: they trace no surface \
+                 (was the sensor turned?)",
+            ),
             FitError::Collinear => f.write_str("the points lie on a line"),
             FitError::Planar => f.write_str(
                 "the points lie in a plane: the offset along its normal cannot be determined",
@@ -523,9 +567,9 @@ fn finite9<T: Real>(v: &V9<T>) -> bool {
 
 /// The nine terms of the general quadric for a point: `[x², y², z², 2xy, 2xz, 2yz, 2x, 2y, 2z]`.
 #[inline]
-fn quadric_row<T: Real>(y: &Vector3<T>) -> V9<T> {
+fn quadric_row<T: Real>(y: &Vector3<T>) -> [T; 9] {
     let two = y * c::<T>(2.0);
-    V9::from([
+    [
         y.x * y.x,
         y.y * y.y,
         y.z * y.z,
@@ -535,16 +579,18 @@ fn quadric_row<T: Real>(y: &Vector3<T>) -> V9<T> {
         two.x,
         two.y,
         two.z,
-    ])
+    ]
 }
 
 /// Normal equations `Σ w·a·aᵀ`, `Σ w·t·a` accumulated in blocks of 512 points, so rounding
-/// grows like `(512 + n/512)·ε` instead of `n·ε` (matters for f32 over 10⁵ points).
+/// grows like `(512 + n/512)·ε` instead of `n·ε` (matters for f32 over 10⁵ points). The block
+/// sums are plain arrays updated with zipped iterators, which the compiler unrolls and
+/// vectorises (a 9×9 rank-1 update is the inner loop of every pass).
 struct Normal<T> {
     h: M9<T>,
     g: V9<T>,
-    block_h: M9<T>,
-    block_g: V9<T>,
+    block_h: [[T; 9]; 9],
+    block_g: [T; 9],
     in_block: u32,
 }
 
@@ -553,25 +599,34 @@ impl<T: Real> Normal<T> {
         Normal {
             h: M9::zeros(),
             g: V9::zeros(),
-            block_h: M9::zeros(),
-            block_g: V9::zeros(),
+            block_h: [[T::zero(); 9]; 9],
+            block_g: [T::zero(); 9],
             in_block: 0,
         }
     }
 
     /// `H += weight·a·aᵀ`, `g += weight·target·a`.
     #[inline]
-    fn add(&mut self, a: &V9<T>, weight: T, target: T) {
+    fn add(&mut self, a: &[T; 9], weight: T, target: T) {
         self.add_split(a, weight, weight * target);
     }
 
     /// `H += h_weight·a·aᵀ`, `g += g_weight·a`.
     #[inline]
-    fn add_split(&mut self, a: &V9<T>, h_weight: T, g_weight: T) {
+    fn add_split(&mut self, a: &[T; 9], h_weight: T, g_weight: T) {
         if h_weight != T::zero() {
-            self.block_h.ger(h_weight, a, a, T::one());
+            // The full 81 multiply-adds: fixed trip counts, unrolled and vectorised (an
+            // upper-triangle loop is half the arithmetic but does not vectorise).
+            for (row, &ai) in self.block_h.iter_mut().zip(a.iter()) {
+                let wi = h_weight * ai;
+                for (e, &aj) in row.iter_mut().zip(a.iter()) {
+                    *e += wi * aj;
+                }
+            }
         }
-        self.block_g.axpy(g_weight, a, T::one());
+        for (e, &ai) in self.block_g.iter_mut().zip(a.iter()) {
+            *e += g_weight * ai;
+        }
         self.in_block += 1;
         if self.in_block == 512 {
             self.flush();
@@ -579,10 +634,16 @@ impl<T: Real> Normal<T> {
     }
 
     fn flush(&mut self) {
-        self.h += self.block_h;
-        self.g += self.block_g;
-        self.block_h.fill(T::zero());
-        self.block_g.fill(T::zero());
+        self.h += M9::from_fn(|i, j| {
+            self.block_h
+                .get(i)
+                .and_then(|row| row.get(j))
+                .copied()
+                .unwrap_or(T::zero())
+        });
+        self.g += V9::from(self.block_g);
+        self.block_h = [[T::zero(); 9]; 9];
+        self.block_g = [T::zero(); 9];
         self.in_block = 0;
     }
 
@@ -705,6 +766,10 @@ struct Prepared<T> {
     frame: Frame<T>,
     valid: usize,
     skipped: usize,
+    /// Pass 2 and the fits before the final step use every `stride`-th point.
+    stride: usize,
+    /// Σw over the valid points of the subsample.
+    weight: T,
     /// Covariance eigenvalues over the largest, ascending.
     relative_eigenvalues: Vector3<T>,
     /// Covariance eigenvectors, columns in ascending eigenvalue order (column 0: plane normal).
@@ -714,13 +779,17 @@ struct Prepared<T> {
     input_coverage: Coverage<T>,
 }
 
-fn prepare<T: Real, P: Points<T> + ?Sized>(points: &P) -> Result<Prepared<T>, FitError> {
+fn prepare<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    with_coverage: bool,
+    subsample: usize,
+) -> Result<Prepared<T>, FitError> {
     // Pass 1: weighted mean and covariance, shifted by the first valid point.
     let mut shift: Option<Vector3<T>> = None;
     let (mut valid, mut skipped) = (0usize, 0usize);
     let mut sw = T::zero();
     let mut s1 = Vector3::<T>::zeros();
-    let mut s2 = Matrix3::<T>::zeros();
+    let mut s2 = [T::zero(); 6];
     points.for_each(|x, w| {
         if !valid_point(&x, w) {
             skipped += 1;
@@ -730,9 +799,18 @@ fn prepare<T: Real, P: Points<T> + ?Sized>(points: &P) -> Result<Prepared<T>, Fi
         let d = x - origin;
         valid += 1;
         sw += w;
-        s1 += d * w;
-        s2.ger(w, &d, &d, T::one());
+        let wd = d * w;
+        s1 += wd;
+        let [xx, yy, zz, xy, xz, yz] = &mut s2;
+        *xx += wd.x * d.x;
+        *yy += wd.y * d.y;
+        *zz += wd.z * d.z;
+        *xy += wd.x * d.y;
+        *xz += wd.x * d.z;
+        *yz += wd.y * d.z;
     });
+    let [xx, yy, zz, xy, xz, yz] = s2;
+    let s2 = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     let Some(origin) = shift else {
         return Err(FitError::TooFewPoints { valid, needed: 1 });
     };
@@ -785,22 +863,39 @@ fn prepare<T: Real, P: Points<T> + ?Sized>(points: &P) -> Result<Prepared<T>, Fi
         inv_scale: spread.recip(),
     };
 
-    // Pass 2: the algebraic normal equations and the coverage of the raw directions.
+    // Pass 2: the algebraic normal equations and the coverage of the raw directions (on the
+    // subsample).
+    let total = valid + skipped;
+    let stride = if subsample > 0 && total > subsample {
+        total / subsample
+    } else {
+        1
+    };
     let mut normal = Normal::new();
+    let mut sub_weight = T::zero();
     let mut input_coverage = Coverage::new();
-    points.for_each(|x, w| {
+    Strided {
+        inner: points,
+        stride,
+    }
+    .for_each(|x, w| {
         if !valid_point(&x, w) {
             return;
         }
         let y = frame.map(&x);
         normal.add(&quadric_row(&y), w, T::one());
-        input_coverage.add_weighted(&y, w);
+        sub_weight += w;
+        if with_coverage {
+            input_coverage.add_weighted(&y, w);
+        }
     });
     let (normal, rhs) = normal.finish();
     Ok(Prepared {
         frame,
         valid,
         skipped,
+        stride,
+        weight: sub_weight,
         relative_eigenvalues: relative,
         axes,
         normal,
@@ -1045,7 +1140,8 @@ impl<T: Real> Params<T> {
 /// Largest semi-axis ratio to the rough radius accepted from the algebraic fit (both ways).
 const AXIS_LIMIT: f64 = 1e3;
 
-fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<Params<T>, FitError> {
+/// The ellipsoid of a quadric `v`, and its normalisation `k = 1 + cᵀAc`.
+fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<(Params<T>, T), FitError> {
     let [a00, a11, a22, a01, a02, a12, b0, b1, b2]: [T; 9] = (*v).into();
     let a = Matrix3::new(a00, a01, a02, a01, a11, a12, a02, a12, a22);
     let b = Vector3::new(b0, b1, b2);
@@ -1072,21 +1168,29 @@ fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<Params<T>, FitError> {
     if !centre.iter().all(|x| x.is_finite()) {
         return Err(FitError::NotAnEllipsoid);
     }
-    Ok(Params { centre, w })
+    Ok((Params { centre, w }, k))
 }
 
+/// The algebraic solution, and the RMS of its residual estimated from the normal equations
+/// alone: `Σw(Dv − 1)² = vᵀHv − 2vᵀg + Σw`, and `Dv − 1 = k·((1 + r)² − 1) ≈ 2k·r` near the
+/// surface, with `k = 1 + cᵀAc` the normalisation. Not robust (outliers inflate it): used only
+/// as the first rejection threshold.
 fn solve_algebraic<T: Real>(
     h: &M9<T>,
     g: &V9<T>,
+    weight: T,
     model: EllipsoidModel,
     axes: &Matrix3<T>,
-) -> Result<Params<T>, FitError> {
+) -> Result<(Params<T>, T), FitError> {
     let (basis, k) = algebraic_basis(model, axes);
     let v = Projected::new(h, g, &basis, k)?.solve(T::zero());
     if !finite9(&v) {
         return Err(FitError::Singular);
     }
-    ellipsoid_from_quadric(&v)
+    let (params, norm) = ellipsoid_from_quadric(&v)?;
+    let sum = (v.dot(&(h * v)) - (v.dot(g) * c(2.0)) + weight).max(T::zero());
+    let rms = (sum / weight).sqrt() / (norm.abs() * c(2.0));
+    Ok((params, rms))
 }
 
 /// One pass: the algebraic normal equations over the points whose residual w.r.t. `current`
@@ -1096,9 +1200,10 @@ fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
     frame: &Frame<T>,
     current: &Params<T>,
     threshold: T,
-) -> (M9<T>, V9<T>, Histogram<T>) {
+) -> (M9<T>, V9<T>, T, Histogram<T>) {
     let mut normal = Normal::new();
     let mut hist = Histogram::new();
+    let mut weight = T::zero();
     points.for_each(|x, w| {
         if !valid_point(&x, w) {
             return;
@@ -1108,24 +1213,11 @@ fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
         hist.add(r, w);
         if r.abs() <= threshold {
             normal.add(&quadric_row(&y), w, T::one());
+            weight += w;
         }
     });
     let (h, g) = normal.finish();
-    (h, g, hist)
-}
-
-fn histogram_pass<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    frame: &Frame<T>,
-    current: &Params<T>,
-) -> Histogram<T> {
-    let mut hist = Histogram::new();
-    points.for_each(|x, w| {
-        if valid_point(&x, w) {
-            hist.add(current.residual(&frame.map(&x)), w);
-        }
-    });
-    hist
+    (h, g, weight, hist)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1197,12 +1289,12 @@ fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
         out.used += 1;
         out.sum_r2 += weight * r * r;
         out.sum_w += weight;
-        out.coverage.add_weighted(&u, weight);
         // dr/dc = −W·u/n; dr/dW_ij = (u_i d_j + u_j d_i)/n for i ≠ j, u_i d_i/n on the diagonal.
         let inv = n.recip();
-        let jc = -(w_mat * u) * inv;
         let un = u * inv;
-        let j = V9::from([
+        let _ = out.coverage.add_unit(&un, weight);
+        let jc = -(w_mat * un);
+        let j = [
             jc.x,
             jc.y,
             jc.z,
@@ -1212,7 +1304,7 @@ fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
             un.x * d.y + un.y * d.x,
             un.x * d.z + un.z * d.x,
             un.y * d.z + un.z * d.y,
-        ]);
+        ];
         normal.add_split(&j, curvature, influence);
     });
     let (h, g) = normal.finish();
@@ -1238,7 +1330,7 @@ pub fn fit<T: Real, P: Points<T> + ?Sized>(
     model: EllipsoidModel,
     options: &FitOptions<T>,
 ) -> Result<EllipsoidFit<T>, FitError> {
-    let prepared = prepare(points)?;
+    let prepared = prepare(points, false, options.subsample)?;
     fit_prepared(points, &prepared, model, options)
 }
 
@@ -1251,9 +1343,15 @@ pub fn fit_algebraic<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     model: EllipsoidModel,
 ) -> Result<Ellipsoid<T>, FitError> {
-    let prepared = prepare(points)?;
+    let prepared = prepare(points, false, 0)?;
     check_model(&prepared, model)?;
-    let params = solve_algebraic(&prepared.normal, &prepared.rhs, model, &prepared.axes)?;
+    let (params, _) = solve_algebraic(
+        &prepared.normal,
+        &prepared.rhs,
+        prepared.weight,
+        model,
+        &prepared.axes,
+    )?;
     to_input_units(&prepared.frame, &params)
 }
 
@@ -1295,62 +1393,52 @@ struct Accepted<T> {
     projected: Projected<T>,
 }
 
-fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
+/// What the refinement needs besides the points.
+struct Geometry<'a, T> {
+    frame: &'a Frame<T>,
+    basis: &'a M9<T>,
+    k: usize,
+    floor: T,
+}
+
+struct Refined<T> {
+    state: Accepted<T>,
+    iterations: u32,
+    converged: bool,
+    sigma: T,
+}
+
+/// `δᵀHδ / (σ²·w̄)`: the squared length of the damped step in standard errors.
+fn significance<T: Real>(
+    pass: &GeometricPass<T>,
+    projected: &Projected<T>,
+    damping: T,
+    sigma: T,
+    floor: T,
+) -> T {
+    let scale = pass.hist.sigma(floor).unwrap_or(sigma);
+    let mean_weight = pass.sum_w / c::<T>(pass.used.max(1) as f64);
+    projected.predicted(damping) / (scale * scale * mean_weight)
+}
+
+/// Levenberg-Marquardt from `start` at a fixed σ, one pass per iteration; σ re-estimated at
+/// the solution (at most `sigma_updates` times) and the refinement restarted when it moved by
+/// more than 25%.
+fn refine<T: Real, P: Points<T> + ?Sized>(
     points: &P,
-    prepared: &Prepared<T>,
-    model: EllipsoidModel,
+    geometry: &Geometry<'_, T>,
+    start: Params<T>,
+    mut sigma: T,
     options: &FitOptions<T>,
-) -> Result<EllipsoidFit<T>, FitError> {
-    check_model(prepared, model)?;
-    let frame = &prepared.frame;
-    let axes = &prepared.axes;
-    let floor = options.min_sigma.max(T::zero());
-
-    // Step 2: algebraic fit (falling back to a sphere, then the rough sphere, as the reference
-    // for the first rejection pass only).
-    let first = solve_algebraic(&prepared.normal, &prepared.rhs, model, axes);
-    let mut model_ok = first.is_ok();
-    let mut current = first
-        .or_else(|_| {
-            solve_algebraic(
-                &prepared.normal,
-                &prepared.rhs,
-                EllipsoidModel::Sphere,
-                axes,
-            )
-        })
-        .unwrap_or_else(|_| Params::unit_sphere());
-
-    // Step 3: rejection passes.
-    let big: T = c(1e30);
-    let mut sigma = big;
-    if options.rejection_passes > 0 {
-        sigma = histogram_pass(points, frame, &current)
-            .sigma(floor)
-            .unwrap_or(big);
-        for _ in 0..options.rejection_passes {
-            let (h, g, hist) = algebraic_pass(points, frame, &current, options.reject * sigma);
-            if let Some(s) = hist.sigma(floor) {
-                sigma = sigma.min(s);
-            }
-            match solve_algebraic(&h, &g, model, axes) {
-                Ok(p) => {
-                    current = p;
-                    model_ok = true;
-                }
-                Err(_) => break,
-            }
-        }
-    }
-    if !model_ok {
-        return Err(FitError::NotAnEllipsoid);
-    }
-
-    // Step 4: Levenberg-Marquardt with truncated Huber weights at a fixed σ, σ refreshed at
-    // the solution.
-    let (basis, k) = geometric_basis(model, axes);
+) -> Result<Refined<T>, FitError> {
+    let Geometry {
+        frame,
+        basis,
+        k,
+        floor,
+    } = *geometry;
     let mut updates_left = options.sigma_updates;
-    let mut candidate = current;
+    let mut candidate = start;
     let mut accepted: Option<Accepted<T>> = None;
     let mut damping: T = c(1e-4);
     let mut iterations = 0u32;
@@ -1369,7 +1457,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
         );
         let better = accepted.as_ref().is_none_or(|a| pass.cost <= a.pass.cost);
         if better {
-            let projected = Projected::new(&pass.h, &pass.g, &basis, k)?;
+            let projected = Projected::new(&pass.h, &pass.g, basis, k)?;
             accepted = Some(Accepted {
                 params: candidate,
                 pass,
@@ -1389,9 +1477,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
         }
         // The step in units of the parameters' standard errors: below 1% it changes nothing
         // that the data can tell.
-        let scale = state.pass.hist.sigma(floor).unwrap_or(sigma);
-        let mean_weight = state.pass.sum_w / c::<T>(state.pass.used.max(1) as f64);
-        let significance = state.projected.predicted(damping) / (scale * scale * mean_weight);
+        let significance = significance(&state.pass, &state.projected, damping, sigma, floor);
         if step.norm() <= options.tolerance || significance < c(1e-4) || stalled {
             converged = true;
             let fresh = state.pass.hist.sigma(floor).unwrap_or(sigma);
@@ -1409,11 +1495,127 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
         }
         candidate = Params::from_vector(&(state.params.to_vector() + step));
     }
-    let Some(state) = accepted else {
-        return Err(FitError::Singular);
-    };
+    let state = accepted.ok_or(FitError::Singular)?;
+    Ok(Refined {
+        state,
+        iterations,
+        converged,
+        sigma,
+    })
+}
 
-    let ellipsoid = to_input_units(frame, &state.params)?;
+fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    prepared: &Prepared<T>,
+    model: EllipsoidModel,
+    options: &FitOptions<T>,
+) -> Result<EllipsoidFit<T>, FitError> {
+    check_model(prepared, model)?;
+    let stride = prepared.stride;
+    let view = &Strided {
+        inner: points,
+        stride,
+    };
+    let frame = &prepared.frame;
+    let axes = &prepared.axes;
+    let floor = options.min_sigma.max(T::zero());
+
+    // Step 2: algebraic fit (falling back to a sphere, then the rough sphere, as the reference
+    // for the first rejection pass only).
+    let first = solve_algebraic(
+        &prepared.normal,
+        &prepared.rhs,
+        prepared.weight,
+        model,
+        axes,
+    );
+    let mut model_ok = first.is_ok();
+    let (mut current, rms) = first
+        .or_else(|_| {
+            solve_algebraic(
+                &prepared.normal,
+                &prepared.rhs,
+                prepared.weight,
+                EllipsoidModel::Sphere,
+                axes,
+            )
+        })
+        .unwrap_or_else(|_| (Params::unit_sphere(), c(1e30)));
+
+    // Step 3: rejection passes. The first threshold comes from the (non-robust) RMS of the
+    // algebraic fit; each pass's histogram gives σ for the next (and for step 4).
+    let big: T = c(1e30);
+    let mut sigma = big;
+    if options.rejection_passes > 0 {
+        sigma = rms.max(floor);
+        for _ in 0..options.rejection_passes {
+            let (h, g, weight, hist) =
+                algebraic_pass(view, frame, &current, options.reject * sigma);
+            if let Some(s) = hist.sigma(floor) {
+                sigma = sigma.min(s);
+            }
+            match solve_algebraic(&h, &g, weight, model, axes) {
+                Ok((p, _)) => {
+                    current = p;
+                    model_ok = true;
+                }
+                Err(_) => break,
+            }
+        }
+    }
+    if !model_ok {
+        return Err(FitError::NotAnEllipsoid);
+    }
+
+    // Step 4: Levenberg-Marquardt with truncated Huber weights at a fixed σ, σ refreshed at
+    // the solution; on the subsample, then one Newton step on all points.
+    let (basis, k) = geometric_basis(model, axes);
+    let geometry = Geometry {
+        frame,
+        basis: &basis,
+        k,
+        floor,
+    };
+    let mut refined = refine(view, &geometry, current, sigma, options)?;
+    let (state, params) = if stride > 1 {
+        let sigma = refined.sigma;
+        let pass = geometric_pass(
+            points,
+            frame,
+            &refined.state.params,
+            options.huber * sigma,
+            options.reject * sigma,
+        );
+        let projected = Projected::new(&pass.h, &pass.g, &basis, k)?;
+        let step = -projected.solve(T::zero());
+        refined.iterations += 1;
+        // A consistent start (the subsample's solution, off by about √(stride) standard
+        // errors) and one Newton step give the efficient estimate; if the step is far larger
+        // than that, iterate on all points instead.
+        let significance = significance(&pass, &projected, T::zero(), sigma, floor);
+        let expected = c::<T>((25 * k * stride) as f64);
+        if finite9(&step) && significance <= expected {
+            let params = Params::from_vector(&(refined.state.params.to_vector() + step));
+            let state = Accepted {
+                params: refined.state.params,
+                pass,
+                projected,
+            };
+            (state, params)
+        } else {
+            let more = refine(points, &geometry, refined.state.params, sigma, options)?;
+            refined.iterations += more.iterations;
+            refined.converged = more.converged;
+            let params = more.state.params;
+            (more.state, params)
+        }
+    } else {
+        let params = refined.state.params;
+        (refined.state, params)
+    };
+    let (iterations, converged, sigma) = (refined.iterations, refined.converged, refined.sigma);
+
+    let ellipsoid = to_input_units(frame, &params)?;
     let pass = &state.pass;
     if pass.used < k || !(pass.sum_w > T::zero()) {
         return Err(FitError::TooFewPoints {
@@ -1423,11 +1625,16 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
     }
     let rms = (pass.sum_r2 / pass.sum_w).sqrt();
     let final_sigma = pass.hist.sigma(floor).unwrap_or(sigma);
+    // In the rough frame the points' rms distance from their mean is 1.
+    let radius = params.w.determinant().abs().cbrt().recip();
+    if final_sigma * radius * c(MIN_SPAN) > T::one() {
+        return Err(FitError::Identical);
+    }
     let mean_weight = pass.sum_w / c::<T>(pass.used as f64);
     let cov = state.projected.covariance() * (final_sigma * final_sigma * mean_weight);
     let diag = cov.diagonal().map(|v| v.max(T::zero()).sqrt());
     let centre_std: Vector3<T> = diag.fixed_rows::<3>(0).into_owned() * frame.scale;
-    let w_scale = state.params.w.determinant().abs().cbrt();
+    let w_scale = params.w.determinant().abs().cbrt();
     let matrix_std = diag.iter().skip(3).fold(T::zero(), |m, &v| m.max(v)) / w_scale;
     let conditioning = Conditioning {
         ratio: state.projected.ratio(),
@@ -1473,6 +1680,9 @@ pub const SPHERE_MAX_FRACTION: f64 = 0.2;
 pub const SPHERE_MAX_SPREAD: f64 = 0.05;
 /// Smallest [`Conditioning::ratio`] of a diagonal fit that [`fit_auto`] trusts.
 pub const DIAGONAL_MIN_RATIO: f64 = 0.02;
+/// Smallest [`Conditioning::ratio`] of a sphere fit that [`fit_auto`] trusts (a sphere fit on a
+/// cap 60° across is near it; on planar data it is ~10⁻⁴).
+pub const SPHERE_MIN_RATIO: f64 = 0.001;
 
 /// Why [`choose_model`] or [`fit_auto`] chose a model. Fractions are of the sphere's area,
 /// spreads as [`Coverage::spread`], ratios as [`Conditioning::ratio`].
@@ -1622,19 +1832,27 @@ pub struct AutoFit<T> {
     pub input_coverage: Coverage<T>,
 }
 
-/// Fits the richest trustworthy model: the full ellipsoid, then [`choose_model`] on the
-/// coverage of its inliers and its conditioning; if that says otherwise, the diagonal model,
-/// falling back to the sphere when the diagonal fit fails or its ratio is below
-/// [`DIAGONAL_MIN_RATIO`]; planar data get the circle. Costs one full fit, plus one fit of the
-/// fallback model when there is one (the rough and algebraic passes are shared).
+/// Fits the richest trustworthy model and says why ([`AutoFit::reason`]):
+///
+/// 1. planar raw directions ([`Coverage::is_planar`] about the mean) or planar points: the
+///    circle;
+/// 2. otherwise the full ellipsoid, then [`choose_model`] on the coverage of its inliers'
+///    calibrated directions and its conditioning;
+/// 3. a diagonal choice falls to the sphere when the diagonal fit fails or its ratio is below
+///    [`DIAGONAL_MIN_RATIO`]; a sphere whose ratio is below [`SPHERE_MIN_RATIO`] falls to the
+///    circle when the raw spread is below [`SPHERE_MAX_SPREAD`] (nearly planar), and is refused
+///    ([`FitError::Singular`]) otherwise.
+///
+/// Costs one full fit plus one fit per fallback (the rough and algebraic passes are shared).
 ///
 /// # Errors
-/// As [`fit`], when not even the fallback model can be fitted.
+/// As [`fit`]: data errors ([`FitError::Identical`], [`FitError::TooFewPoints`], ...) at once,
+/// or when not even the last fallback can be fitted.
 pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     options: &FitOptions<T>,
 ) -> Result<AutoFit<T>, FitError> {
-    let prepared = prepare(points)?;
+    let prepared = prepare(points, true, options.subsample)?;
     let input_coverage = prepared.input_coverage;
     let done = |fit, reason| {
         Ok(AutoFit {
@@ -1650,6 +1868,9 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
         return done(fit, ModelReason::Planar { spread });
     }
     let full = fit_prepared(points, &prepared, EllipsoidModel::Full, options);
+    if let Err(e @ (FitError::Identical | FitError::TooFewPoints { .. })) = full {
+        return Err(e);
+    }
     let (model, reason) = match &full {
         Ok(f) => choose_model(&f.coverage, Some(&f.conditioning)),
         Err(e) => {
@@ -1663,29 +1884,34 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
             )
         }
     };
-    match model {
-        EllipsoidModel::Full => {
-            let fit = full?;
-            done(fit, reason)
+    let mut model = model;
+    let mut reason = reason;
+    if model == EllipsoidModel::Full {
+        let fit = full?;
+        return done(fit, reason);
+    }
+    if model == EllipsoidModel::Diagonal {
+        match fit_prepared(points, &prepared, EllipsoidModel::Diagonal, options) {
+            Ok(d) if d.conditioning.ratio >= c(DIAGONAL_MIN_RATIO) => return done(d, reason),
+            Ok(d) => reason = ModelReason::DiagonalUnreliable(Some(d.conditioning.ratio)),
+            Err(_) => reason = ModelReason::DiagonalUnreliable(None),
         }
-        EllipsoidModel::Diagonal => {
-            let diagonal = fit_prepared(points, &prepared, EllipsoidModel::Diagonal, options);
-            let trouble = match &diagonal {
-                Ok(d) if d.conditioning.ratio >= c(DIAGONAL_MIN_RATIO) => None,
-                Ok(d) => Some(Some(d.conditioning.ratio)),
-                Err(_) => Some(None),
-            };
-            match (diagonal, trouble) {
-                (Ok(fit), None) => done(fit, reason),
-                (_, why) => {
-                    let fit = fit_prepared(points, &prepared, EllipsoidModel::Sphere, options)?;
-                    done(fit, ModelReason::DiagonalUnreliable(why.flatten()))
-                }
+        model = EllipsoidModel::Sphere;
+    }
+    if model == EllipsoidModel::Sphere {
+        let sphere = fit_prepared(points, &prepared, EllipsoidModel::Sphere, options);
+        match sphere {
+            Ok(s) if s.conditioning.ratio >= c(SPHERE_MIN_RATIO) => return done(s, reason),
+            Ok(_) if input_coverage.spread() < c(SPHERE_MAX_SPREAD) => {
+                // A sphere through nearly planar data slides along the normal: a circle.
+                let spread = input_coverage.spread();
+                let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)?;
+                return done(fit, ModelReason::Planar { spread });
             }
-        }
-        other => {
-            let fit = fit_prepared(points, &prepared, other, options)?;
-            done(fit, reason)
+            Ok(_) => return Err(FitError::Singular),
+            Err(e) => return Err(e),
         }
     }
+    let fit = fit_prepared(points, &prepared, model, options)?;
+    done(fit, reason)
 }
