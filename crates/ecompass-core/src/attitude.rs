@@ -144,6 +144,56 @@ pub(crate) fn atan2_f32(y: f32, x: f32) -> f32 {
     ((p + offset_lo) + offset).copysign(y)
 }
 
+/// `(sin x, cos x)` for the [`Compass`](crate::Compass)'s thresholds: a polynomial for `f32`,
+/// `T::sin_cos` (libm) otherwise.
+///
+/// libm's `sinf`/`cosf` bring about 8 KiB of flash to a Cortex-M4F (the large-argument
+/// reduction and software `f64`) when a compass is built from a calibration known only at run
+/// time; [`sin_cos_f32`] is a few hundred bytes.
+#[inline]
+pub(crate) fn sin_cos<T: Real>(x: T) -> (T, T) {
+    use core::any::Any;
+    if let Some(&x32) = (&x as &dyn Any).downcast_ref::<f32>() {
+        let (s, c) = sin_cos_f32(x32);
+        if let (Some(&s), Some(&c)) = (
+            (&s as &dyn Any).downcast_ref::<T>(),
+            (&c as &dyn Any).downcast_ref::<T>(),
+        ) {
+            return (s, c);
+        }
+    }
+    x.sin_cos()
+}
+
+/// `(sin x, cos x)` in `f32`: Cody–Waite reduction by π/2 in three parts (exact products for
+/// |x| < 10⁴ or so) and Cephes' `sinf`/`cosf` polynomials on [−π/4, π/4]. Against `f64` over
+/// |x| ≤ 100: within 1.2·10⁻⁷ absolute; libm's `sinf`/`cosf` within 6·10⁻⁸. NaN and infinities
+/// give NaN; the sign of a zero sine is not kept.
+pub(crate) fn sin_cos_f32(x: f32) -> (f32, f32) {
+    const C1: f32 = 1.570_312_5; // π/2 in three parts; C1 and C2 have trailing zero bits
+    const C2: f32 = 4.837_513e-4;
+    const C3: f32 = 7.549_79e-8;
+    let k = x * core::f32::consts::FRAC_2_PI;
+    // Round to nearest (half away from zero); `as` saturates, and maps NaN to 0.
+    let k = (k + 0.5f32.copysign(k)) as i32;
+    let kf = k as f32;
+    let r = ((x - kf * C1) - kf * C2) - kf * C3;
+    let z = r * r;
+    let sin = r + r * z * ((-1.951_529_6e-4 * z + 8.332_161e-3) * z - 1.666_665_5e-1);
+    let cos = 1.0 - 0.5 * z + z * z * ((2.443_315_7e-5 * z - 1.388_731_6e-3) * z + 4.166_664_6e-2);
+    let (s, c) = match k & 3 {
+        0 => (sin, cos),
+        1 => (cos, -sin),
+        2 => (-sin, -cos),
+        _ => (-cos, sin),
+    };
+    if x.is_finite() {
+        (s, c)
+    } else {
+        (f32::NAN, f32::NAN)
+    }
+}
+
 /// Roll, pitch and heading in radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Attitude<T> {
@@ -396,6 +446,29 @@ mod tests {
         assert_eq!(atan2(y, x).to_bits(), y.atan2(x).to_bits());
         assert_eq!(sqrt(2.0f32), 2.0f32.sqrt());
         assert_eq!(sqrt(2.0f64), 2.0f64.sqrt());
+    }
+
+    #[test]
+    fn sin_cos_f32_is_within_its_bound() {
+        let (mut worst, mut worst_libm) = (0f64, 0f64);
+        for k in 0..=200_000 {
+            let x = -100.0 + k as f32 * 1e-3;
+            let (s, c) = sin_cos_f32(x);
+            let (es, ec) = (x as f64).sin_cos();
+            worst = worst.max((s as f64 - es).abs()).max((c as f64 - ec).abs());
+            let (ls, lc) = x.sin_cos();
+            worst_libm = worst_libm
+                .max((ls as f64 - es).abs())
+                .max((lc as f64 - ec).abs());
+        }
+        assert!(worst < 1.2e-7, "largest error {worst:e}");
+        assert!(worst_libm < 6e-8, "libm {worst_libm:e}");
+        assert_eq!(sin_cos_f32(0.0), (0.0, 1.0));
+        let (s, c) = sin_cos_f32(-0.0);
+        assert!(s == 0.0 && c == 1.0);
+        assert!(sin_cos_f32(f32::NAN).0.is_nan() && sin_cos_f32(f32::INFINITY).1.is_nan());
+        let (s, c) = sin_cos(0.5f64);
+        assert_eq!((s, c), 0.5f64.sin_cos());
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The compass: raw readings in, attitude or a typed reason out.
 
-use crate::attitude::{atan2, attitude_vector, pitch_beyond, sqrt, wrap_two_pi, Attitude};
+use crate::attitude::{atan2, attitude_vector, pitch_beyond, sin_cos, sqrt, wrap_two_pi, Attitude};
 use crate::{c, AxisMap, Calibration, Real};
 use core::fmt;
 use nalgebra::Vector3;
@@ -162,6 +162,7 @@ struct RawModel<T> {
 
 /// `P·S` and `S⁻¹·v` for the signed permutation `S` of `map`, found by mapping the probe
 /// `(1, 2, 3)`: body axis `j` is `sign_j · chip[k_j]` with `probe_j = sign_j·(k_j + 1)`.
+#[inline]
 fn fold<T: Real>(map: &AxisMap, matrix: &[[T; 3]; 3], v: &[T; 3]) -> ([[T; 3]; 3], [T; 3]) {
     let probe = map.apply_array(&[1i8, 2, 3]);
     let mut folded = [[T::zero(); 3]; 3];
@@ -182,6 +183,7 @@ fn fold<T: Real>(map: &AxisMap, matrix: &[[T; 3]; 3], v: &[T; 3]) -> ([[T; 3]; 3
 }
 
 impl<T: Real> RawModel<T> {
+    #[inline]
     fn new(calibration: &Calibration<T>, accel_axes: &AxisMap, mag_axes: &AxisMap) -> Self {
         let (accel_matrix, _) = fold(accel_axes, &calibration.accel.matrix, &[T::zero(); 3]);
         let (mag_matrix, mag_offset) =
@@ -239,6 +241,7 @@ pub struct Compass<T> {
 
 impl<T: Real> Compass<T> {
     /// A compass with identity axis maps, default [`Limits`] and no declination.
+    #[inline]
     pub fn new(calibration: Calibration<T>) -> Self {
         let limits = Limits::default();
         Compass {
@@ -254,6 +257,7 @@ impl<T: Real> Compass<T> {
 
     /// The same compass with chip-to-body axis maps for the raw readings of
     /// [`Compass::update_raw`] (see [`AxisMap`] for the accelerometer's sign).
+    #[inline]
     pub fn with_axes(mut self, accel: AxisMap, mag: AxisMap) -> Self {
         self.accel_axes = accel;
         self.mag_axes = mag;
@@ -285,7 +289,7 @@ impl<T: Real> Compass<T> {
     }
 
     fn thresholds(calibration: &Calibration<T>, limits: &Limits<T>) -> Thresholds<T> {
-        let (sin_p, cos_p) = limits.max_pitch.sin_cos();
+        let (sin_p, cos_p) = sin_cos(limits.max_pitch);
         let magnetic = calibration.reference.map(|r| {
             let lo = r.field * (T::one() - limits.field_tolerance);
             let hi = r.field * (T::one() + limits.field_tolerance);
@@ -293,8 +297,8 @@ impl<T: Real> Compass<T> {
             (
                 lo * lo,
                 hi * hi,
-                clamp(r.dip - limits.dip_tolerance).sin(),
-                clamp(r.dip + limits.dip_tolerance).sin(),
+                sin_cos(clamp(r.dip - limits.dip_tolerance)).0,
+                sin_cos(clamp(r.dip + limits.dip_tolerance)).0,
             )
         });
         Thresholds {
@@ -375,7 +379,11 @@ impl<T: Real> Compass<T> {
             let sin_dip = a.dot(m) / (norm_a * sqrt(m2));
             if !(sin_dip >= sin_lo && sin_dip <= sin_hi) {
                 return Err(Invalid::Dip {
-                    dip: sin_dip.max(-T::one()).min(T::one()).asin(),
+                    // asin by atan2 (no libm asin in firmware): clamped, so 1 − s² ≥ 0.
+                    dip: {
+                        let s = sin_dip.max(-T::one()).min(T::one());
+                        atan2(s, sqrt((T::one() - s) * (T::one() + s)))
+                    },
                     roll,
                     pitch,
                 });
