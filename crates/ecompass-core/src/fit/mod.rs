@@ -11,6 +11,7 @@
 //! - [`misalignment`]: the rotation between magnetometer and accelerometer from the constant dip.
 //! - [`coverage`]: how much of the sphere of directions the samples cover.
 //! - [`procrustes`]: the rotation that best maps one set of directions onto another.
+//! - [`session`]: a whole calibration (all of the above), its quality and its verdict.
 
 pub mod accel;
 pub mod coverage;
@@ -18,6 +19,7 @@ pub mod ellipsoid;
 pub mod misalignment;
 pub mod procrustes;
 pub mod seed;
+pub mod session;
 pub mod still;
 
 use crate::Real;

@@ -1,0 +1,289 @@
+//! A whole calibration on simulated sessions: heading error on the simulator's true test poses.
+
+use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
+use ecompass_core::fit::{Position, Sample};
+use ecompass_core::{Compass, Vector3};
+use ecompass_sim::{angle_diff_deg, circular_mean_deg, rms, Scenario, ScenarioData};
+
+fn to_sample(s: &ecompass_sim::Sample) -> (Sample<f64>, Option<Position>) {
+    (
+        Sample {
+            accel: Vector3::from(s.accel.map(f64::from)),
+            mag: Vector3::from(s.mag.map(f64::from)),
+        },
+        s.position.and_then(Position::from_number),
+    )
+}
+
+fn session(data: &ScenarioData) -> Vec<(Sample<f64>, Option<Position>)> {
+    data.positions
+        .iter()
+        .chain(data.dance.iter())
+        .map(to_sample)
+        .collect()
+}
+
+/// RMS and max of the per-pose mean heading error, degrees.
+fn heading_error(data: &ScenarioData, compass: &Compass<f64>) -> (f64, f64) {
+    let errors: Vec<f64> = data
+        .test_poses
+        .iter()
+        .map(|pose| {
+            let headings: Vec<f64> = pose
+                .samples
+                .iter()
+                .filter_map(|s| {
+                    let (sample, _) = to_sample(s);
+                    compass
+                        .update(&sample.accel, &sample.mag)
+                        .ok()
+                        .map(|a| a.heading_deg())
+                })
+                .collect();
+            angle_diff_deg(circular_mean_deg(&headings), pose.truth.heading_deg)
+        })
+        .collect();
+    (
+        rms(&errors),
+        errors.iter().fold(0.0f64, |m, e| m.max(e.abs())),
+    )
+}
+
+fn run(scenario: &Scenario) -> (ScenarioData, Report<f64>) {
+    let data = scenario.generate();
+    let samples = session(&data);
+    let report = calibrate(
+        AccelInput::Fit(samples.as_slice()),
+        samples.as_slice(),
+        &Options::default(),
+    )
+    .unwrap_or_else(|e| panic!("{}: {e}", scenario.name));
+    (data, report)
+}
+
+#[test]
+fn clean_sessions_reach_the_noise_floor() {
+    for seed in [1, 2, 3] {
+        let (data, report) = run(&Scenario::clean(seed));
+        let truth = &data.truth;
+        let true_cal = ecompass_core::Calibration::new(
+            ecompass_core::AccelCalibration::new(truth.accel_matrix, truth.accel_offset),
+            ecompass_core::MagCalibration::new(truth.mag_matrix, truth.mag_offset),
+        );
+        let (floor, _) = heading_error(&data, &Compass::new(true_cal));
+        let (ours, max) = heading_error(&data, &Compass::new(report.calibration));
+        eprintln!(
+            "clean {seed}: ours {ours:.3}° RMS (max {max:.3}°), truth {floor:.3}°, verdict {:?}",
+            report.verdict.accepted()
+        );
+        eprintln!("  {:?}", report.quality);
+        assert!(
+            report.verdict.accepted(),
+            "{:?}",
+            report.verdict.refusals().collect::<Vec<_>>()
+        );
+        assert!(
+            ours <= 0.25 && ours <= 2.0 * floor.max(0.1),
+            "clean {seed}: {ours}° vs floor {floor}°"
+        );
+        // The magnetometer matrix matches the truth up to scale: the rotation left between them
+        // (misalignment included) is a small fraction of the simulated 2°.
+        assert!(report.misalignment.is_ok());
+        let ours = report.calibration.mag.matrix();
+        let truth_p = true_cal.mag.matrix();
+        let r = ours * truth_p.try_inverse().unwrap();
+        let svd = r.svd(true, true);
+        let q = svd.u.unwrap() * svd.v_t.unwrap();
+        let angle = ((q.trace() - 1.0) / 2.0)
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
+        assert!(angle < 0.3, "mag frame off the truth by {angle}°");
+        assert!((report.quality.dip.to_degrees() - truth.dip_deg).abs() < 0.3);
+    }
+}
+
+#[test]
+fn placement_errors_do_not_bias_the_heading() {
+    // Every position tilted by exactly 2.5° about a random axis. The body frame is known only
+    // through the faces, so the achievable error depends on how the six errors happen to
+    // average; the target is about the typical (RMS over seeds) case.
+    let mut all = Vec::new();
+    for seed in 1..=10 {
+        let (data, report) = run(&Scenario::placement(seed));
+        let (ours, max) = heading_error(&data, &Compass::new(report.calibration));
+        eprintln!(
+            "placement {seed}: ours {ours:.3}° RMS (max {max:.3}°) accepted {}",
+            report.verdict.accepted()
+        );
+        assert!(ours <= 2.0, "placement {seed}: {ours}°");
+        all.push(ours);
+    }
+    let typical = rms(&all);
+    eprintln!("placement: RMS over seeds {typical:.3}°");
+    assert!(typical <= 1.0, "placement: {typical}° RMS over seeds");
+}
+
+#[test]
+fn harsh_sessions_are_accurate_or_refused() {
+    for seed in [1, 2, 3] {
+        let (data, report) = run(&Scenario::harsh(seed));
+        let (ours, max) = heading_error(&data, &Compass::new(report.calibration));
+        eprintln!(
+            "harsh {seed}: ours {ours:.3}° RMS (max {max:.3}°) accepted {} {:?} {:?}",
+            report.verdict.accepted(),
+            report.verdict.refusals().collect::<Vec<_>>(),
+            report.verdict.limitations().collect::<Vec<_>>()
+        );
+        if report.verdict.accepted() {
+            assert!(ours <= 3.0, "harsh {seed}: accepted with {ours}°");
+        }
+    }
+}
+
+#[test]
+#[ignore]
+fn diagnose() {
+    for scenario in [
+        Scenario::clean(1),
+        Scenario::clean(2),
+        Scenario::clean(3),
+        Scenario::clean(4),
+        Scenario::placement(2),
+    ] {
+        let (data, report) = run(&scenario);
+        let truth = &data.truth;
+        let true_accel =
+            ecompass_core::AccelCalibration::new(truth.accel_matrix, truth.accel_offset);
+        let true_mag = ecompass_core::MagCalibration::new(truth.mag_matrix, truth.mag_offset);
+        let ours = report.calibration;
+        let mixed_a = ecompass_core::Calibration::new(true_accel, ours.mag);
+        let mixed_m = ecompass_core::Calibration::new(ours.accel, true_mag);
+        let e = |c| heading_error(&data, &Compass::new(c)).0;
+        let accel = report.accel.unwrap();
+        eprintln!(
+            "{}: ours {:.3}, true accel+our mag {:.3}, our accel+true mag {:.3}",
+            scenario.name,
+            e(ours),
+            e(mixed_a),
+            e(mixed_m)
+        );
+        eprintln!(
+            "  accel method {} poses {} used {} sphere {:?}",
+            accel.method,
+            accel.poses,
+            accel.poses_used,
+            accel.sphere.map(|s| (s.rms, s.poses, s.distinct))
+        );
+        eprintln!("  still {:?}", report.still);
+        eprintln!(
+            "  mag model {} reason {} cond {:?}",
+            report.mag.fit.model, report.mag.reason, report.mag.fit.conditioning
+        );
+        eprintln!(
+            "  misalignment {:?}",
+            report
+                .misalignment
+                .map(|m| (m.angle_deg(), m.rotation_std, m.dip_spread_deg()))
+        );
+    }
+}
+
+#[test]
+#[ignore]
+fn diagnose_harsh_full() {
+    use ecompass_core::fit::ellipsoid::{fit, EllipsoidModel, FitOptions, MagOf};
+    for seed in [1, 2, 3, 4] {
+        let (data, report) = run(&Scenario::harsh(seed));
+        let samples: Vec<Sample<f64>> = session(&data).into_iter().map(|(s, _)| s).collect();
+        let full = fit(
+            &MagOf(samples.as_slice()),
+            EllipsoidModel::Full,
+            &FitOptions::default(),
+        )
+        .unwrap();
+        let truth = &data.truth;
+        let true_mag = ecompass_core::MagCalibration::new(truth.mag_matrix, truth.mag_offset);
+        // Our accel + full ellipsoid with the true rotation: isolates the ellipsoid's error.
+        let w = full.ellipsoid.matrix;
+        let p_true = true_mag.matrix();
+        // Best rotation mapping W onto P_true/scale (polar of P_true·W⁻¹).
+        let r = p_true * w.try_inverse().unwrap();
+        let svd = r.svd(true, true);
+        let q = svd.u.unwrap() * svd.v_t.unwrap();
+        let cal = ecompass_core::Calibration::new(
+            report.calibration.accel,
+            ecompass_core::MagCalibration::from_parts(&(q * w), &full.ellipsoid.centre),
+        );
+        let e = heading_error(&data, &Compass::new(cal)).0;
+        eprintln!("harsh {seed}: auto {} -> {:.3}°; full (cond {:.4}, cov {:.2}) with true rotation {:.3}°",
+            report.mag.fit.model, heading_error(&data, &Compass::new(report.calibration)).0,
+            full.conditioning.ratio, full.coverage.fraction(), e);
+    }
+}
+
+#[test]
+#[ignore]
+fn diagnose_accel() {
+    use ecompass_core::fit::accel::AccelCalibrator;
+    for seed in [1, 2, 3, 4] {
+        let data = Scenario::clean(seed).generate();
+        let samples = session(&data);
+        let report = calibrate(
+            AccelInput::Fit(samples.as_slice()),
+            samples.as_slice(),
+            &Options::default(),
+        )
+        .unwrap();
+        let truth = &data.truth;
+        let p_true = ecompass_core::AccelCalibration::new(truth.accel_matrix, truth.accel_offset);
+        let mut cal: AccelCalibrator<f64> = AccelCalibrator::new();
+        for (s, p) in &samples {
+            if let Some(p) = p {
+                cal.add(*p, &s.accel).unwrap();
+            }
+        }
+        let eq6 = cal.fit_six_position().unwrap().calibration;
+        let describe = |c: &ecompass_core::AccelCalibration<f64>| {
+            let r = c.matrix() * p_true.matrix().try_inverse().unwrap();
+            let svd = r.svd(true, true);
+            let q = svd.u.unwrap() * svd.v_t.unwrap();
+            let angle = ((q.trace() - 1.0) / 2.0)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees();
+            let s = q.transpose() * r;
+            let mut worst = 0.0f64;
+            // |A| error over the sphere of true gravity directions.
+            for i in 0..200 {
+                let z = 1.0 - 2.0 * (i as f64 + 0.5) / 200.0;
+                let a = i as f64 * 2.4;
+                let g = Vector3::new(
+                    (1.0 - z * z).sqrt() * a.cos(),
+                    (1.0 - z * z).sqrt() * a.sin(),
+                    z,
+                );
+                let raw = p_true.matrix().try_inverse().unwrap() * (g - p_true.offset());
+                worst = worst.max((c.apply(&raw) - g).norm());
+            }
+            format!(
+                "rot {angle:.3}°, sym-I {:.2e}, worst |A err| {:.2} mg",
+                (s - ecompass_core::Matrix3::identity()).norm(),
+                worst * 1e3
+            )
+        };
+        eprintln!(
+            "seed {seed}: ours {}; eq6 {}",
+            describe(&report.calibration.accel),
+            describe(&eq6)
+        );
+        let mixed = ecompass_core::Calibration::new(
+            eq6,
+            ecompass_core::MagCalibration::new(truth.mag_matrix, truth.mag_offset),
+        );
+        eprintln!(
+            "   heading with eq6 accel + true mag {:.3}",
+            heading_error(&data, &Compass::new(mixed)).0
+        );
+    }
+}
