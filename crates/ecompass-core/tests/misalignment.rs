@@ -9,6 +9,7 @@ use ecompass_core::fit::misalignment::{
     fit_misalignment, gravity_weight, Corrected, FromFn, GravityWeighted, Loss, Misalignment,
     MisalignmentError, Options, Pairs, Start, Visitor,
 };
+use ecompass_core::fit::still::{self, StillConfig};
 use ecompass_core::fit::Sample;
 use ecompass_core::{heading_vector, AccelCalibration, MagCalibration};
 use nalgebra::{Matrix3, Vector3};
@@ -780,6 +781,7 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
         let accel = true_accel(truth);
         assert!((1.0..3.0).contains(&rotation_angle_deg(&q_true)));
 
+        let raw = sim_samples(&data.dance);
         let still = still_weighted(&data, &accel, &ellipsoid, 0.0);
         let fit = fit_misalignment(still.as_slice(), &Options::default()).unwrap();
         let err = error_deg(&fit.rotation, &q_true);
@@ -798,13 +800,34 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
         assert!(dip_err.abs() < 0.05, "dip error {dip_err}°");
         assert!(fit.observability > 0.2);
 
+        // Weights from the still detector (window variance of the raw accelerometer) instead of
+        // the simulator's flag: the pipeline as a user runs it.
+        let mut w_still = vec![0.0; raw.len()];
+        still::weights(raw.as_slice(), &StillConfig::for_rate(50.0), |i, w| {
+            w_still[i] = w;
+        });
+        let detected: Vec<_> = raw
+            .iter()
+            .zip(&w_still)
+            .map(|(r, w)| {
+                let a = accel.apply(&r.accel);
+                (a, ellipsoid.apply(&r.mag), w * gravity_weight(&a, 0.05))
+            })
+            .collect();
+        let fit_det = fit_misalignment(detected.as_slice(), &Options::default()).unwrap();
+        let err_det = error_deg(&fit_det.rotation, &q_true);
+        println!("  still detector: err {err_det:.4}°");
+        assert!(
+            err_det < 0.15,
+            "still-detector-weighted rotation error {err_det}°"
+        );
+
         // Moving samples with a little weight: still fine.
         let some = still_weighted(&data, &accel, &ellipsoid, 0.05);
         let fit_some = fit_misalignment(some.as_slice(), &Options::default()).unwrap();
         assert!(error_deg(&fit_some.rotation, &q_true) < 0.15);
 
         // The default |A| weighting on raw counts through the calibrations: hand motion gets in.
-        let raw = sim_samples(&data.dance);
         let fit_g = fit_misalignment(
             &Corrected::new(raw.as_slice(), accel, ellipsoid),
             &Options::default(),

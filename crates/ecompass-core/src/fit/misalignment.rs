@@ -69,7 +69,7 @@
 //! [`gravity_weight`], a biweight of `| |a| − 1 g |` ([`GravityWeighted`], [`Corrected`]).
 //! Pairs with a non-finite or zero vector, or a non-finite, zero or negative weight, are skipped.
 
-use crate::fit::{Sample, Samples};
+use crate::fit::{procrustes, Sample, Samples};
 use crate::{c, degrees, AccelCalibration, MagCalibration, Real};
 use nalgebra::{
     Cholesky, Matrix3, Matrix4, Matrix6, Rotation3, SMatrix, SVector, SymmetricEigen,
@@ -516,19 +516,6 @@ const fn sym_index(i: usize, j: usize) -> usize {
     }
 }
 
-/// The nearest rotation (Frobenius norm) to `m`: `U·diag(1, 1, det(U·Vᵀ))·Vᵀ` from its SVD.
-///
-/// Exact to rounding when `m` has full rank; `None` when the SVD fails or is not finite.
-// TODO: switch to crate::fit::procrustes once it lands.
-fn nearest_rotation<T: Real>(m: &Matrix3<T>) -> Option<Matrix3<T>> {
-    let svd = m.try_svd(true, true, T::default_epsilon(), 200)?;
-    let (u, v_t) = (svd.u?, svd.v_t?);
-    let d = (u * v_t).determinant();
-    let sign = if d < T::zero() { -T::one() } else { T::one() };
-    let r = u * Matrix3::from_diagonal(&Vector3::new(T::one(), T::one(), sign)) * v_t;
-    r.iter().all(|x| x.is_finite()).then_some(r)
-}
-
 /// `⟨A, B⟩ = Σ Aᵢⱼ Bᵢⱼ`.
 fn frobenius_dot<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> T {
     a.component_mul(b).sum()
@@ -644,7 +631,7 @@ impl<T: Real> Linear<T> {
         let x = eig.eigenvectors.column(imin);
         let k = Matrix3::from_fn(|j, kk| x.get(j + 3 * kk).copied().unwrap_or_else(T::zero));
         let k = if k.determinant() < T::zero() { -k } else { k };
-        nearest_rotation(&k)
+        procrustes::nearest_rotation(&k).ok()
     }
 }
 
