@@ -27,3 +27,4 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
 
 step "cargo test"
 cargo test --workspace --all-features
+scripts/firmware.sh # firmware on an emulated Cortex-M4F (QEMU mps2-an386): checks, costs

@@ -1,0 +1,115 @@
+#!/usr/bin/env bash
+# Firmware proof on an emulated Cortex-M4F (QEMU mps2-an386, firmware/qemu-m4f):
+#   1. checks that the embedded calibration is what `ecompass-cli export --format rust` writes;
+#   2. builds the firmware (heading only, and heading + fits when the `fit` feature exists) and
+#      the size probes for thumbv7em-none-eabihf;
+#   3. runs the QEMU test (exit status non-zero on any mismatch, panic, fault or timeout);
+#   4. prints the cost figures: instructions per call (from the QEMU run, `-icount shift=0` +
+#      SysTick) and .text/.rodata/.data/.bss of every build (arm-none-eabi-size).
+# Installs qemu-system-arm and binutils-arm-none-eabi with apt-get when they are missing and it
+# runs as root. Set QEMU_TIMEOUT (seconds, default 120) to change the per-run timeout.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+FW=firmware/qemu-m4f
+TARGET=thumbv7em-none-eabihf
+TIMEOUT="${QEMU_TIMEOUT:-120}"
+
+step() { printf '\n==> %s\n' "$*"; }
+have() { command -v "$1" >/dev/null 2>&1; }
+
+step "tools: qemu-system-arm, arm-none-eabi-size, the $TARGET target"
+if ! have qemu-system-arm || ! have arm-none-eabi-size; then
+    if [ "$(id -u)" = 0 ] && have apt-get; then
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq qemu-system-arm binutils-arm-none-eabi >/dev/null
+    else
+        echo "qemu-system-arm and arm-none-eabi-size are needed:" >&2
+        echo "  apt-get install qemu-system-arm binutils-arm-none-eabi" >&2
+        exit 1
+    fi
+fi
+rustup target add "$TARGET" >/dev/null
+qemu-system-arm --version | head -n 1
+arm-none-eabi-size --version | head -n 1
+
+step "embedded calibration = ecompass-cli export -c $FW/data/calibration.json --format rust"
+cargo run -q -p ecompass-cli -- export -c "$FW/data/calibration.json" --format rust |
+    diff -u "$FW/src/generated/calibration.rs" - ||
+    { echo "$FW/src/generated/calibration.rs is stale (see tests/tests/firmware_data.rs)" >&2; exit 1; }
+echo "identical"
+
+# Builds every binary of the firmware crate with the given features and copies the ELFs to
+# $FW/target/elf/<name><suffix>.elf (one target dir, so the builds share dependencies).
+build() {
+    local suffix="$1"
+    shift
+    (cd "$FW" && cargo build -q --release --locked --target-dir target --bins "$@")
+    mkdir -p "$FW/target/elf"
+    local bin
+    for bin in qemu-m4f size-base size-heading size-heading-runtime size-fit; do
+        local elf="$FW/target/$TARGET/release/$bin"
+        [ -f "$elf" ] && cp "$elf" "$FW/target/elf/$bin$suffix.elf"
+    done
+    return 0
+}
+
+run_qemu() {
+    local status=0
+    timeout "$TIMEOUT" qemu-system-arm -machine mps2-an386 -cpu cortex-m4 -nographic \
+        -monitor none -semihosting-config enable=on,target=native -icount shift=0 \
+        -kernel "$1" || status=$?
+    if [ "$status" = 124 ]; then
+        echo "timeout after ${TIMEOUT}s: $1" >&2
+    fi
+    return "$status"
+}
+
+has_fit=false
+if grep -q '^fit = ' "$FW/Cargo.toml" && [ -f "$FW/src/fit.rs" ]; then
+    has_fit=true
+fi
+
+step "build: heading only (default features)"
+rm -rf "$FW/target/elf"
+build ""
+if $has_fit; then
+    step "build: heading + fits (--features fit)"
+    build "-fit" --features fit
+fi
+
+step "QEMU test: heading only"
+run_qemu "$FW/target/elf/qemu-m4f.elf"
+if $has_fit; then
+    step "QEMU test: heading + on-device calibration"
+    run_qemu "$FW/target/elf/qemu-m4f-fit.elf"
+fi
+
+step "sizes (bytes; arm-none-eabi-size -A; flash = .vector_table + .text + .rodata + .data)"
+section() { arm-none-eabi-size -A "$1" | awk -v s="$2" '$1 == s { print $2; found = 1 } END { if (!found) print 0 }'; }
+printf '%-28s %8s %8s %8s %8s %8s\n' build .text .rodata .data .bss flash
+row() {
+    local elf="$FW/target/elf/$1.elf"
+    [ -f "$elf" ] || return 0
+    local v t r d b
+    v=$(section "$elf" .vector_table)
+    t=$(section "$elf" .text)
+    r=$(section "$elf" .rodata)
+    d=$(section "$elf" .data)
+    b=$(section "$elf" .bss)
+    printf '%-28s %8d %8d %8d %8d %8d\n' "$1" "$t" "$r" "$d" "$b" $((v + t + r + d))
+}
+for name in qemu-m4f qemu-m4f-fit size-base size-heading size-heading-runtime size-fit-fit; do
+    row "$name"
+done
+flash() {
+    local elf="$FW/target/elf/$1.elf"
+    echo $(($(section "$elf" .text) + $(section "$elf" .rodata) + $(section "$elf" .data)))
+}
+base=$(flash size-base)
+echo
+echo "core heading path, constant calibration (size-heading - size-base): $(($(flash size-heading) - base)) bytes of flash"
+echo "core heading path, run-time calibration (size-heading-runtime - size-base): $(($(flash size-heading-runtime) - base)) bytes of flash"
+if [ -f "$FW/target/elf/size-fit-fit.elf" ]; then
+    echo "core heading path + fits (size-fit - size-base): $(($(flash size-fit-fit) - base)) bytes of flash"
+fi
