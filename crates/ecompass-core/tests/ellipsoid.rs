@@ -414,6 +414,61 @@ fn weights_act_like_repeated_points() {
 }
 
 #[test]
+fn few_weighted_pose_means_like_the_accelerometer() {
+    // 14 static poses of an accelerometer (1000 counts/g, scale errors, cross-axis, offset),
+    // each the mean of 20-200 samples with noise 3 counts/√count, weighted by the count.
+    let mut rng = Rng(18);
+    let p = Matrix3::new(1.02, 0.01, -0.005, 0.01, 0.98, 0.008, -0.005, 0.008, 1.01) * 1000.0;
+    let truth = Truth {
+        centre: Vector3::new(25.0, -40.0, 12.0),
+        rotation: Matrix3::identity(),
+        radii: Vector3::zeros(),
+    };
+    let poses: Vec<(Vector3<f64>, f64)> = (0..14)
+        .map(|_| {
+            let count = rng.range(20.0, 200.0).round();
+            let g = rng.unit();
+            let noise = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 3.0 / count.sqrt();
+            (truth.centre + p * g + noise, count)
+        })
+        .collect();
+    let w_true = symmetric_sqrt(&(p * p.transpose()).try_inverse().unwrap()).unwrap();
+    for opts in [FitOptions::default(), FitOptions::least_squares()] {
+        let f = fit(poses.as_slice(), EllipsoidModel::Full, &opts).unwrap();
+        assert!(
+            (f.ellipsoid.centre - truth.centre).norm() < 1.0,
+            "{}",
+            f.ellipsoid.centre
+        );
+        assert!(rel(&f.ellipsoid.matrix, &w_true) < 2e-3);
+        assert_eq!(f.used, 14);
+        let accel = f.ellipsoid.accel_calibration();
+        for (x, _) in &poses {
+            assert!((accel.apply(x).norm() - 1.0).abs() < 2e-3);
+        }
+        let f32_poses: Vec<(Vector3<f32>, f32)> =
+            poses.iter().map(|(x, w)| (x.cast(), *w as f32)).collect();
+        let opts32 = FitOptions::<f32> {
+            rejection_passes: opts.rejection_passes,
+            reject: opts.reject as f32,
+            huber: opts.huber as f32,
+            sigma_updates: opts.sigma_updates,
+            ..FitOptions::default()
+        };
+        let g = fit(f32_poses.as_slice(), EllipsoidModel::Full, &opts32).unwrap();
+        let d = (g.ellipsoid.centre.cast::<f64>() - f.ellipsoid.centre).norm();
+        // Least squares agrees to rounding; the robust fit of 14 points may put one point on
+        // the other side of the Huber threshold (σ is a median of 14), well within the
+        // standard error.
+        let std = f.conditioning.centre_std.norm();
+        println!("f32 vs f64 centre: {d} counts, standard error {std} counts");
+        assert!(std > 0.05 && std < 1.0, "{std}");
+        let limit = if opts.huber > 1e3 { 0.01 } else { 0.5 * std };
+        assert!(d < limit, "{d}");
+    }
+}
+
+#[test]
 fn closures_and_samples_are_point_sources() {
     let mut rng = Rng(10);
     let truth = Truth::random(&mut rng);
@@ -592,6 +647,19 @@ fn partial_coverage_is_ill_conditioned_and_the_chooser_falls_back() {
         let err = (auto.fit.ellipsoid.centre - truth.centre).norm() / truth.radii.mean();
         assert!(err < 0.5, "cap {half_deg}: {err}");
     }
+}
+
+#[test]
+fn a_small_cap_is_refused_not_misfitted() {
+    // A 60° cap (half-angle 30°, 7% of the sphere): nothing is determined well enough. The
+    // directions from its centroid look planar, but it is a disc, not a ring.
+    let mut rng = Rng(19);
+    let truth = Truth::random(&mut rng);
+    let cap = truth.sample(&mut rng, 2000, 0.004, |r| r.cap(30f64.to_radians()));
+    let err = fit_auto(cap.as_slice(), &FitOptions::default()).unwrap_err();
+    assert_eq!(err, FitError::Singular);
+    let full = fit(cap.as_slice(), EllipsoidModel::Full, &FitOptions::default()).unwrap();
+    assert!(full.conditioning.ratio < 1e-4);
 }
 
 #[test]

@@ -22,7 +22,7 @@
 //!     fn mag_calibration_scaled(&self) -> MagCalibration<T>  // |M| ≈ field_scale
 //!     fn accel_calibration(&self) -> AccelCalibration<T>     // A = W·R − W·c, |A| ≈ 1
 //! pub struct FitOptions<T> { rejection_passes, reject, huber, max_iterations, tolerance,
-//!                            min_sigma, sigma_updates }        // Default, least_squares()
+//!                            min_sigma, sigma_updates, subsample } // Default, least_squares()
 //! pub struct EllipsoidFit<T> { ellipsoid, model, rms, sigma, used, rejected, skipped,
 //!                              iterations, converged, conditioning, coverage, undetermined }
 //! pub struct Conditioning<T> { ratio, centre_std, matrix_std }
@@ -55,16 +55,16 @@
 //!    positive definite with semi-axes within `10⁻³..10³` rough radii
 //!    ([`FitError::NotAnEllipsoid`] otherwise), and `W = √A'` ([`symmetric_sqrt`]).
 //! 3. **Rejection** (`rejection_passes` passes, default 2): residuals `r = |W(y − c)| − 1` of the
-//!    previous fit; points with `|r| > reject·σ` (default 4σ) are dropped and the algebraic fit
-//!    is redone. The first σ is the RMS residual of the algebraic fit, read off its normal
+//!    previous fit, standardised to `z = r·√(w/w̄)` (see [`Points`]); points with
+//!    `|z| > reject·σ` (default 4σ) are dropped and the algebraic fit is redone. The first σ is the RMS residual of the algebraic fit, read off its normal
 //!    equations (no pass; inflated by outliers, so it only removes gross ones); later ones are
-//!    `σ = 1.4826 · median |r|` from a histogram of |r| filled in the pass before (4 bins per
+//!    `σ = 1.4826 · median |z|` from a histogram of |z| filled in the pass before (4 bins per
 //!    octave from 2⁻³² to 2⁸ relative to the unit radius, read from the float's exponent
 //!    bits: the median is good to a few percent).
 //! 4. **Geometric refinement**: Levenberg-Marquardt on `r_i = |W(y_i − c)| − 1` over the
 //!    model's parameters (centre and the 6, 3 or 1 free entries of W), one pass per iteration
-//!    accumulating the normal matrix and gradient (fixed 9×9) of a truncated Huber loss:
-//!    quadratic for `|r| ≤ huber·σ`, linear up to `reject·σ`, constant beyond (those points
+//!    accumulating the normal matrix and gradient (fixed 9×9) of a truncated Huber loss of z:
+//!    quadratic for `|z| ≤ huber·σ`, linear up to `reject·σ`, constant beyond (those points
 //!    count as rejected); Newton weights (ψ' in the matrix, ψ in the gradient). A step is kept
 //!    only if the robust cost drops; otherwise the damping grows tenfold and the step is
 //!    recomputed from the stored decomposition, without a pass. Stops when the next step is
@@ -158,7 +158,9 @@ type V9<T> = SVector<T, 9>;
 
 /// A set of weighted points that a fit may visit several times, in the same order each time.
 ///
-/// Weights are relative (inverse variances up to a common factor); a point with a non-finite
+/// Weights are inverse variances up to a common factor (a pose mean of `k` samples has weight
+/// `k`): the fits standardise each residual `r` to `r·√(w/w̄)` before rejection and the Huber
+/// loss, so a noisier point is not rejected for being noisier. A point with a non-finite
 /// coordinate or a non-finite or non-positive weight is skipped and counted in
 /// [`EllipsoidFit::skipped`].
 pub trait Points<T> {
@@ -389,7 +391,7 @@ pub struct FitOptions<T> {
     pub rejection_passes: u8,
     /// Points with `|r| > reject·σ` are dropped (default 4).
     pub reject: T,
-    /// Huber threshold in σ: weight `huber·σ/|r|` above it (default 1.5).
+    /// Huber threshold in σ: the loss is linear beyond `huber·σ` (default 1.5).
     pub huber: T,
     /// Bound on the geometric refinement's passes (default 25).
     pub max_iterations: u8,
@@ -444,8 +446,8 @@ pub struct Conditioning<T> {
     /// 0.4 for a full ellipsoid on the whole sphere, towards 0 when parameters can trade off
     /// against each other (a partial sphere).
     pub ratio: T,
-    /// Standard deviation of the centre, in input units: `σ² · w̄ · (JᵀΩJ)⁻¹` with σ the robust
-    /// residual scale and w̄ the mean weight.
+    /// Standard deviation of the centre, in input units, from the covariance `σ²·H⁻¹` (σ the
+    /// robust residual scale, H the final normal matrix of the standardised residuals).
     pub centre_std: Vector3<T>,
     /// Largest standard deviation of an entry of W, relative to `det(W)^(1/3)`.
     pub matrix_std: T,
@@ -461,7 +463,9 @@ pub struct EllipsoidFit<T> {
     /// Weighted RMS of the residual `|W(x − c)| − 1` over the points used (relative: 0.01 is 1%
     /// of the radius).
     pub rms: T,
-    /// Robust residual scale `1.4826 · median |r|` over all valid points (relative).
+    /// Robust residual scale `1.4826 · median |z|` over all valid points, `z = r·√(w/w̄)` the
+    /// residual standardised by its weight (w̄ the mean weight; `z = r` for equal weights):
+    /// relative to the radius, for a point of mean weight.
     pub sigma: T,
     /// Points used in the final pass.
     pub used: usize,
@@ -508,7 +512,8 @@ pub enum FitError {
 }
 
 /// Smallest spread of the points (rms distance from their mean) in units of the residual σ
-/// (in input units) for a fit to count as tracing a surface; below it, [`FitError::Identical`].
+/// (as a distance from the surface, in input units) for a fit to count as tracing a surface;
+/// below it, [`FitError::Identical`].
 pub const MIN_SPAN: f64 = 6.0;
 
 impl fmt::Display for FitError {
@@ -742,18 +747,31 @@ fn hist_edges(bin: usize) -> (f64, f64) {
 // Preparation: rough pass and the algebraic normal equations
 // ---------------------------------------------------------------------------------------------
 
-/// `y = (x − centre) / scale`.
+/// `y = (x − centre) / scale`, and the mean weight that standardises residuals.
 #[derive(Debug, Clone, Copy)]
 struct Frame<T> {
     centre: Vector3<T>,
     scale: T,
     inv_scale: T,
+    mean_weight: T,
+    inv_mean_weight: T,
 }
 
 impl<T: Real> Frame<T> {
     #[inline]
     fn map(&self, x: &Vector3<T>) -> Vector3<T> {
         (x - self.centre) * self.inv_scale
+    }
+
+    /// `√(w / w̄)`: a residual times this has the same variance for every point when weights
+    /// are inverse variances (exactly 1, without a square root, for the mean weight).
+    #[inline]
+    fn standardise(&self, weight: T) -> T {
+        if weight == self.mean_weight {
+            T::one()
+        } else {
+            (weight * self.inv_mean_weight).sqrt()
+        }
     }
 }
 
@@ -857,10 +875,13 @@ fn prepare<T: Real, P: Points<T> + ?Sized>(
     if relative.y < degenerate {
         return Err(FitError::Collinear);
     }
+    let mean_weight = sw / c::<T>(valid as f64);
     let frame = Frame {
         centre: mean,
         scale: spread,
         inv_scale: spread.recip(),
+        mean_weight,
+        inv_mean_weight: mean_weight.recip(),
     };
 
     // Pass 2: the algebraic normal equations and the coverage of the raw directions (on the
@@ -1209,9 +1230,9 @@ fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
             return;
         }
         let y = frame.map(&x);
-        let r = current.residual(&y);
-        hist.add(r, w);
-        if r.abs() <= threshold {
+        let z = current.residual(&y) * frame.standardise(w);
+        hist.add(z, T::one());
+        if z.abs() <= threshold {
             normal.add(&quadric_row(&y), w, T::one());
             weight += w;
         }
@@ -1230,6 +1251,9 @@ struct GeometricPass<T> {
     cost: T,
     sum_r2: T,
     sum_w: T,
+    /// Σ|∂r/∂c|² over the points used: `1/|∂r/∂c|` is the local radius, which turns the
+    /// relative residual into a distance from the surface.
+    sum_grad2: T,
     used: usize,
     rejected: usize,
     hist: Histogram<T>,
@@ -1250,6 +1274,7 @@ fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
         cost: T::zero(),
         sum_r2: T::zero(),
         sum_w: T::zero(),
+        sum_grad2: T::zero(),
         used: 0,
         rejected: 0,
         hist: Histogram::new(),
@@ -1271,20 +1296,24 @@ fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
             return;
         }
         let r = n - T::one();
-        let ra = r.abs();
-        out.hist.add(ra, weight);
-        if ra > reject {
+        // The standardised residual z = r·√(w/w̄) carries the loss.
+        let root = frame.standardise(weight);
+        let z = r * root;
+        let za = z.abs();
+        out.hist.add(za, T::one());
+        if za > reject {
             out.rejected += 1;
-            out.cost += weight * capped;
+            out.cost += capped;
             return;
         }
-        // Newton weights of the Huber loss: ψ'(r) (1 or 0) in H, ψ(r) = clamp(r, ±huber) in g.
-        let (curvature, influence) = if ra <= huber {
-            out.cost += weight * half * r * r;
-            (weight, weight * r)
+        // Newton weights of the Huber loss in z: ψ'(z)·(w/w̄) (or 0) in H, ψ(z)·√(w/w̄) in g,
+        // ψ(z) = clamp(z, ±huber).
+        let (curvature, influence) = if za <= huber {
+            out.cost += half * z * z;
+            (root * root, root * z)
         } else {
-            out.cost += weight * huber * (ra - half * huber);
-            (T::zero(), weight * huber * r.signum())
+            out.cost += huber * (za - half * huber);
+            (T::zero(), root * huber * z.signum())
         };
         out.used += 1;
         out.sum_r2 += weight * r * r;
@@ -1294,6 +1323,7 @@ fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
         let un = u * inv;
         let _ = out.coverage.add_unit(&un, weight);
         let jc = -(w_mat * un);
+        out.sum_grad2 += jc.norm_squared();
         let j = [
             jc.x,
             jc.y,
@@ -1408,7 +1438,7 @@ struct Refined<T> {
     sigma: T,
 }
 
-/// `δᵀHδ / (σ²·w̄)`: the squared length of the damped step in standard errors.
+/// `δᵀHδ / σ²`: the squared length of the damped step in standard errors.
 fn significance<T: Real>(
     pass: &GeometricPass<T>,
     projected: &Projected<T>,
@@ -1417,8 +1447,7 @@ fn significance<T: Real>(
     floor: T,
 ) -> T {
     let scale = pass.hist.sigma(floor).unwrap_or(sigma);
-    let mean_weight = pass.sum_w / c::<T>(pass.used.max(1) as f64);
-    projected.predicted(damping) / (scale * scale * mean_weight)
+    projected.predicted(damping) / (scale * scale)
 }
 
 /// Levenberg-Marquardt from `start` at a fixed σ, one pass per iteration; σ re-estimated at
@@ -1625,13 +1654,13 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
     }
     let rms = (pass.sum_r2 / pass.sum_w).sqrt();
     let final_sigma = pass.hist.sigma(floor).unwrap_or(sigma);
-    // In the rough frame the points' rms distance from their mean is 1.
-    let radius = params.w.determinant().abs().cbrt().recip();
-    if final_sigma * radius * c(MIN_SPAN) > T::one() {
+    // The residual scale as a distance from the surface (σ times the rms local radius); in
+    // the rough frame the points' rms distance from their mean is 1.
+    let mean_grad2 = pass.sum_grad2 / c::<T>(pass.used as f64);
+    if final_sigma * c(MIN_SPAN) > mean_grad2.sqrt() {
         return Err(FitError::Identical);
     }
-    let mean_weight = pass.sum_w / c::<T>(pass.used as f64);
-    let cov = state.projected.covariance() * (final_sigma * final_sigma * mean_weight);
+    let cov = state.projected.covariance() * (final_sigma * final_sigma);
     let diag = cov.diagonal().map(|v| v.max(T::zero()).sqrt());
     let centre_std: Vector3<T> = diag.fixed_rows::<3>(0).into_owned() * frame.scale;
     let w_scale = params.w.determinant().abs().cbrt();
@@ -1835,13 +1864,14 @@ pub struct AutoFit<T> {
 /// Fits the richest trustworthy model and says why ([`AutoFit::reason`]):
 ///
 /// 1. planar raw directions ([`Coverage::is_planar`] about the mean) or planar points: the
-///    circle;
+///    circle (if the points are a ring; a small cap also looks planar from its centroid, and
+///    goes on to step 2);
 /// 2. otherwise the full ellipsoid, then [`choose_model`] on the coverage of its inliers'
 ///    calibrated directions and its conditioning;
 /// 3. a diagonal choice falls to the sphere when the diagonal fit fails or its ratio is below
 ///    [`DIAGONAL_MIN_RATIO`]; a sphere whose ratio is below [`SPHERE_MIN_RATIO`] falls to the
-///    circle when the raw spread is below [`SPHERE_MAX_SPREAD`] (nearly planar), and is refused
-///    ([`FitError::Singular`]) otherwise.
+///    circle when the raw spread is below [`SPHERE_MAX_SPREAD`] (nearly planar) and the points
+///    are a ring, and is refused ([`FitError::Singular`]) otherwise.
 ///
 /// Costs one full fit plus one fit per fallback (the rough and algebraic passes are shared).
 ///
@@ -1861,11 +1891,18 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
             input_coverage,
         })
     };
+    // Planar directions about the mean: a ring (a turn in place), or a small cap seen from its
+    // own centroid. The circle fits the first; on the second it fails (the points are a disc,
+    // not a ring), and the 3-D models are tried.
     let planar_points = prepared.relative_eigenvalues.x < c(PLANAR_RATIO);
     if planar_points || input_coverage.is_planar() {
-        let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)?;
+        let circle = fit_prepared(points, &prepared, EllipsoidModel::Circle, options);
         let spread = input_coverage.spread();
-        return done(fit, ModelReason::Planar { spread });
+        match circle {
+            Ok(fit) => return done(fit, ModelReason::Planar { spread }),
+            Err(e) if planar_points => return Err(e),
+            Err(_) => {}
+        }
     }
     let full = fit_prepared(points, &prepared, EllipsoidModel::Full, options);
     if let Err(e @ (FitError::Identical | FitError::TooFewPoints { .. })) = full {
@@ -1903,9 +1940,11 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
         match sphere {
             Ok(s) if s.conditioning.ratio >= c(SPHERE_MIN_RATIO) => return done(s, reason),
             Ok(_) if input_coverage.spread() < c(SPHERE_MAX_SPREAD) => {
-                // A sphere through nearly planar data slides along the normal: a circle.
+                // A sphere through nearly planar data slides along the normal: a circle, if
+                // the points are a ring.
                 let spread = input_coverage.spread();
-                let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)?;
+                let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)
+                    .map_err(|_| FitError::Singular)?;
                 return done(fit, ModelReason::Planar { spread });
             }
             Ok(_) => return Err(FitError::Singular),
