@@ -13,6 +13,7 @@ pub mod error;
 pub mod export;
 pub mod guide;
 pub mod heading;
+pub mod location;
 pub mod samples;
 pub mod simulate;
 
