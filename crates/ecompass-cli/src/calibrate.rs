@@ -184,7 +184,9 @@ pub fn capture<S: Source + Actor + ?Sized>(
             say(out, "  Press Enter to finish early.");
         }
         recorder.source.act(crate::simulate::Step::Rotate);
-        rotation_step(&mut recorder, procedure, out)
+        let coverage = rotation_step(&mut recorder, procedure, out);
+        recorder.source.act(crate::simulate::Step::Stop);
+        coverage
     })();
     let rows = std::mem::take(&mut recorder.rows);
     match result {
@@ -369,4 +371,139 @@ fn spawn_enter_listener() -> std::sync::mpsc::Receiver<()> {
         }
     });
     rx
+}
+
+/// Options of `calibrate`.
+#[derive(Debug, clap::Args)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    source: crate::live::SourceArgs,
+    /// Output calibration file.
+    #[arg(short, long, value_name = "FILE", default_value = "calibration.json")]
+    output: std::path::PathBuf,
+    /// Where to save the raw samples of the run (default: next to the output, NAME-samples.csv).
+    #[arg(long, value_name = "FILE")]
+    samples: Option<std::path::PathBuf>,
+    /// Samples captured in each position.
+    #[arg(long, default_value_t = 100)]
+    samples_per_position: usize,
+    /// Expected field strength in µT, compared with the fit.
+    #[arg(long, value_name = "UT")]
+    field_ut: Option<f64>,
+    /// Print the quality report as JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The samples file next to the calibration: `calibration.json` → `calibration-samples.csv`.
+fn samples_path(output: &std::path::Path) -> std::path::PathBuf {
+    let stem = output
+        .file_stem()
+        .map_or("calibration".into(), |s| s.to_string_lossy().into_owned());
+    output.with_file_name(format!("{stem}-samples.csv"))
+}
+
+/// Runs `calibrate`.
+pub fn run(args: &CalibrateArgs) -> CliResult<()> {
+    use crate::samples::{Recording, Scales};
+    let axes = args.source.axes()?;
+    let mut source = args.source.open()?;
+    let interactive = !args.source.simulate && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let procedure = Procedure {
+        samples_per_position: args.samples_per_position.max(10),
+        target_coverage: 0.85,
+        max_rotation: Duration::from_secs(180),
+        max_wait: Duration::from_secs(60),
+        axes,
+        interactive,
+    };
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    say(
+        &mut out,
+        &format!(
+            "Calibrating {} (axes: accelerometer {}, magnetometer {}).",
+            source.describe(),
+            axes.0,
+            axes.1
+        ),
+    );
+    let captured = capture(&mut source, &procedure, &mut out);
+    let samples_file = args
+        .samples
+        .clone()
+        .unwrap_or_else(|| samples_path(&args.output));
+    let (capture, failure) = match captured {
+        Ok(c) => (c, None),
+        Err((e, c)) => (c, Some(e)),
+    };
+    let mut bytes = Vec::new();
+    crate::samples::write_samples(&mut bytes, &capture.rows)?;
+    crate::calfile::write_atomic(&samples_file, &bytes, false)?;
+    say(
+        &mut out,
+        &format!(
+            "\nSaved {} raw samples to {}.",
+            capture.rows.len(),
+            samples_file.display()
+        ),
+    );
+    if let Some(e) = failure {
+        return Err(e.hint("the samples captured so far were saved; no calibration was written"));
+    }
+    say(&mut out, "\nStep 3 of 3: fit.");
+    // Fit in physical units (g, µT), then fold the sensor scales back so the calibration takes
+    // raw counts, as firmware reads them.
+    let (accel_scale, mag_scale) = source.scales();
+    let scaled: Vec<crate::samples::Row> = capture
+        .rows
+        .iter()
+        .map(|row| {
+            let mut row = row.clone();
+            row.accel = [0, 1, 2].map(|i| row.accel[i] * accel_scale[i]);
+            row.mag = row.mag.map(|m| [0, 1, 2].map(|i| m[i] * mag_scale[i]));
+            row
+        })
+        .collect();
+    let recording = Recording {
+        rows: scaled,
+        scales: Scales {
+            accel_to_g: Some(1.0),
+            mag_to_ut: Some(1.0),
+        },
+        skipped: Vec::new(),
+    };
+    let settings = crate::fitting::FitSettings {
+        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
+        accel_given: None,
+        field_ut: args.field_ut,
+        sensor: Some(source.describe()),
+    };
+    let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
+    let mut file = outcome.file.clone();
+    // The body-axis counts were mapped by `axes`; record them for firmware.
+    file.axes = Some(crate::calfile::AxesRecord {
+        accel: axes.0.to_string(),
+        mag: axes.1.to_string(),
+    });
+    crate::fitting::fold_scales(&mut file, accel_scale, mag_scale);
+    if args.json {
+        let _ = writeln!(
+            out,
+            "{}",
+            serde_json::to_string_pretty(&file.quality).unwrap_or_default()
+        );
+    } else {
+        let _ = write!(out, "{}", outcome.text);
+    }
+    if let Some(sim) = source.sim_mut() {
+        let _ = write!(out, "{}", crate::simulate::evaluate(sim, &file));
+    }
+    if !outcome.accepted {
+        return Err(cli_err!("the calibration is not trustworthy; nothing was written to {}", args.output.display())
+            .hint("see the reasons above; redo the rotation covering more orientations, away from steel and magnets"));
+    }
+    crate::calfile::write(&args.output, &file)?;
+    say(&mut out, &format!("Wrote {}.", args.output.display()));
+    Ok(())
 }

@@ -20,6 +20,25 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Guided live calibration: six positions, a rotation, then the fit (simulated or on a bus).
+    #[command(
+        after_help = "Examples:\n  ecompass-cli calibrate --simulate\n  ecompass-cli calibrate --bus /dev/i2c-1 -o calibration.json\n\n\
+Writes the calibration JSON (atomically; an existing file is kept as NAME.bak) and the raw\n\
+samples of the run as CSV (NAME-samples.csv) so `fit` can redo the fit offline."
+    )]
+    Calibrate(crate::calibrate::CalibrateArgs),
+    /// Fit a calibration from recorded sample files.
+    #[command(
+        after_help = "Examples:\n  ecompass-cli fit --accel positions.csv --mag rotation.csv -o calibration.json\n  \
+ecompass-cli fit --mag rotation.csv --accel-from old.json -o calibration.json\n\n\
+Exits non-zero, writing nothing, when the data cannot give a trustworthy calibration."
+    )]
+    Fit(FitArgs),
+    /// Record raw samples to CSV from a bus or the simulator.
+    #[command(
+        after_help = "Examples:\n  ecompass-cli record --simulate --duration 90 -o session.csv\n  ecompass-cli record --bus /dev/i2c-1 --duration 60 -o rotation.csv"
+    )]
+    Record(crate::record::RecordArgs),
     /// Roll, pitch and heading for every row of a sample file (CSV to stdout).
     #[command(
         after_help = "Example:\n  ecompass-cli heading -c calibration.json --input samples.csv > headings.csv\n\n\
@@ -37,7 +56,7 @@ ecompass-cli export -c calibration.json --format c --float f32 > calibration.h"
 
 /// Options for reading sample files.
 #[derive(Debug, Args, Clone)]
-struct InputArgs {
+pub(crate) struct InputArgs {
     /// Chip-to-body axis map applied to both sensors' columns, e.g. `+y+x-z`.
     #[arg(long, value_name = "MAP")]
     axes: Option<String>,
@@ -59,7 +78,7 @@ struct InputArgs {
 }
 
 impl InputArgs {
-    fn read_options(&self, require_mag: bool) -> ReadOptions {
+    pub(crate) fn read_options(&self, require_mag: bool) -> ReadOptions {
         ReadOptions {
             accel_scale: self.accel_scale,
             mag_scale: self.mag_scale,
@@ -69,7 +88,7 @@ impl InputArgs {
     }
 
     /// The (accelerometer, magnetometer) axis maps.
-    fn axes(&self) -> CliResult<(AxisMap, AxisMap)> {
+    pub(crate) fn axes(&self) -> CliResult<(AxisMap, AxisMap)> {
         let parse = |text: &str, mirrored: bool, what: &str| {
             let parsed = if mirrored {
                 AxisMap::parse_mirrored(text)
@@ -109,6 +128,31 @@ struct HeadingArgs {
     /// Declination in degrees (east positive): report true heading.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     declination: Option<f64>,
+    #[command(flatten)]
+    input_args: InputArgs,
+}
+
+#[derive(Debug, Args)]
+struct FitArgs {
+    /// Accelerometer file: six positions (`position` column) or a continuous recording.
+    #[arg(long, value_name = "FILE")]
+    accel: Option<PathBuf>,
+    /// Magnetometer file: a rotation through many orientations (its accelerometer columns serve
+    /// the misalignment step).
+    #[arg(long, value_name = "FILE")]
+    mag: PathBuf,
+    /// Take the accelerometer calibration from this file instead of fitting it.
+    #[arg(long, value_name = "FILE", conflicts_with = "accel")]
+    accel_from: Option<PathBuf>,
+    /// Output calibration file.
+    #[arg(short, long, value_name = "FILE")]
+    output: PathBuf,
+    /// Expected field strength in µT (e.g. from a magnetic map), compared with the fit.
+    #[arg(long, value_name = "UT")]
+    field_ut: Option<f64>,
+    /// Print the quality report as JSON instead of text.
+    #[arg(long)]
+    json: bool,
     #[command(flatten)]
     input_args: InputArgs,
 }
@@ -156,9 +200,55 @@ where
 
 fn dispatch(cli: Cli) -> CliResult<()> {
     match cli.command {
+        Command::Calibrate(args) => crate::calibrate::run(&args),
+        Command::Fit(args) => run_fit(&args),
+        Command::Record(args) => crate::record::run(&args),
         Command::Heading(args) => run_heading(&args),
         Command::Export(args) => run_export(&args),
     }
+}
+
+fn run_fit(args: &FitArgs) -> CliResult<()> {
+    let axes = args.input_args.axes()?;
+    let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
+    let accel = match &args.accel {
+        Some(path) => Some(read_samples(path, &args.input_args.read_options(false))?),
+        None => None,
+    };
+    let accel_given = match &args.accel_from {
+        Some(path) => Some(calfile::read(path)?.accel),
+        None if args.accel.is_none() => {
+            eprintln!(
+                "note: no --accel file: the accelerometer is taken as calibrated (readings in g)"
+            );
+            None
+        }
+        None => None,
+    };
+    let settings = crate::fitting::FitSettings {
+        axes,
+        accel_given,
+        field_ut: args.field_ut,
+        sensor: None,
+    };
+    let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&outcome.file.quality).map_err(|e| cli_err!("{e}"))?
+        );
+    } else {
+        print!("{}", outcome.text);
+    }
+    if !outcome.accepted {
+        return Err(cli_err!(
+            "the data do not give a trustworthy calibration; nothing was written"
+        )
+        .hint("see the reasons above; repeat the recording covering more orientations, away from steel and magnets"));
+    }
+    calfile::write(&args.output, &outcome.file)?;
+    eprintln!("wrote {}", args.output.display());
+    Ok(())
 }
 
 fn run_heading(args: &HeadingArgs) -> CliResult<()> {
@@ -168,7 +258,11 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
     let compass = heading::compass_for(&file, args.declination);
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    heading::write_headings(&mut out, &compass, &recording, axes)
+    match heading::write_headings(&mut out, &compass, &recording, axes) {
+        // A closed pipe (`| head`) ends the output; it is not an error.
+        Err(e) if e.message.contains("Broken pipe") => Ok(()),
+        other => other,
+    }
 }
 
 fn run_export(args: &ExportArgs) -> CliResult<()> {

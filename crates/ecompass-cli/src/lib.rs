@@ -6,14 +6,18 @@
 //! in-process.
 #![deny(missing_docs)]
 
+pub mod bus;
 pub mod calfile;
 pub mod calibrate;
 pub mod capture;
 pub mod error;
 pub mod export;
+pub mod fitting;
 pub mod guide;
 pub mod heading;
+pub mod live;
 pub mod location;
+pub mod record;
 pub mod samples;
 pub mod simulate;
 

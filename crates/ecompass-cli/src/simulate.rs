@@ -5,8 +5,8 @@ use crate::capture::{DriverSource, RawSample, Source};
 use crate::error::CliResult;
 use ecompass_core::fit::Position;
 use ecompass_sim::{
-    AxisMap as SimAxisMap, ChipCounts, DanceOptions, Mounting, PositionOptions, Sample, Scenario,
-    Simulator, TestPose, TestPoseOptions, TruePose,
+    AxisMap as SimAxisMap, ChipCounts, Mounting, PositionOptions, Sample, Scenario, Simulator,
+    TestPose, TestPoseOptions, TruePose,
 };
 use lsm303_driver::sim::{NoDelay, SimulatedLsm303, VectorSource};
 use lsm303_driver::Chip;
@@ -21,6 +21,8 @@ pub enum Step {
     Position(Position),
     /// Rotate the device through every orientation.
     Rotate,
+    /// Stop and hold the device still where it is.
+    Stop,
 }
 
 /// The simulated chip's mounting: package top face up, X forward (chip = x, −y, −z of the
@@ -106,7 +108,6 @@ pub struct SimSource {
     driver: DriverSource<SimulatedLsm303<SharedFeed>, NoDelay>,
     scenario: Scenario,
     positions: Vec<Sample>,
-    dance_done: bool,
 }
 
 impl std::fmt::Debug for SimSource {
@@ -144,7 +145,6 @@ impl SimSource {
             driver,
             scenario,
             positions,
-            dance_done: false,
         })
     }
 
@@ -178,13 +178,14 @@ impl SimSource {
                 self.feed.borrow_mut().push(&block);
             }
             Step::Rotate => {
-                let options = DanceOptions {
-                    ..self.scenario.dance.clone()
-                };
                 let mut feed = self.feed.borrow_mut();
-                let dance = feed.sim.rotation_dance(&options);
+                let dance = feed.sim.rotation_dance(&self.scenario.dance);
                 feed.push(&dance);
-                self.dance_done = false;
+            }
+            Step::Stop => {
+                let mut feed = self.feed.borrow_mut();
+                feed.accel.clear();
+                feed.mag.clear();
             }
         }
     }
@@ -217,6 +218,129 @@ impl Source for SimSource {
     }
 }
 
+impl crate::calibrate::Actor for SimSource {
+    fn act(&mut self, step: Step) {
+        SimSource::act(self, step);
+    }
+    fn idle(&self) -> bool {
+        self.user_idle()
+    }
+}
+
+/// Per-pose mean heading error (degrees) over test poses: RMS and max.
+fn score(errors: &[f64]) -> (f64, f64) {
+    (
+        ecompass_sim::rms(errors),
+        errors.iter().fold(0.0f64, |m, e| m.max(e.abs())),
+    )
+}
+
+/// The error of the per-pose mean heading over `poses`, with `headings(pose)` giving the
+/// headings computed from its samples (degrees). A pose with no valid heading counts as 180°.
+fn pose_errors(poses: &[TestPose], mut headings: impl FnMut(&TestPose) -> Vec<f64>) -> Vec<f64> {
+    poses
+        .iter()
+        .map(|pose| {
+            let h = headings(pose);
+            if h.is_empty() {
+                180.0
+            } else {
+                ecompass_sim::angle_diff_deg(
+                    ecompass_sim::circular_mean_deg(&h),
+                    pose.truth.heading_deg,
+                )
+            }
+        })
+        .collect()
+}
+
+/// Heading error on the simulator's true test poses before calibration (datasheet scales
+/// only), after it (the samples read through the chip model and the real driver), and with
+/// the simulator's true parameters (the noise floor), as report lines.
+pub fn evaluate(sim: &mut SimSource, file: &crate::calfile::CalibrationFile) -> String {
+    use ecompass_core::{AccelCalibration, Calibration, Compass, MagCalibration, Vector3};
+    sim.act(Step::Stop);
+    let poses = sim.test_poses();
+    let mag_map: ecompass_core::AxisMap = MOUNTING_AXES.parse().unwrap_or_default();
+    let accel_map = mag_map.gravity_positive();
+    let (accel_scale, mag_scale) = sim.scales();
+    // Read every pose through the chip model and the driver, in body axes (raw counts).
+    let mut read: Vec<Vec<(Vector3<f64>, Vector3<f64>)>> = Vec::new();
+    for pose in &poses {
+        sim.feed.borrow_mut().push(&pose.samples);
+        let mut samples = Vec::new();
+        for _ in 0..pose.samples.len() {
+            if let Ok(raw) = sim.next_sample() {
+                samples.push((
+                    Vector3::from(accel_map.apply_array(&raw.accel).map(f64::from)),
+                    Vector3::from(mag_map.apply_array(&raw.mag).map(f64::from)),
+                ));
+            }
+        }
+        read.push(samples);
+    }
+    let headings_with = |compass: &Compass<f64>| {
+        let mut k = 0;
+        pose_errors(&poses, |_| {
+            let h = read
+                .get(k)
+                .map(|samples| {
+                    samples
+                        .iter()
+                        .filter_map(|(a, m)| compass.update(a, m).ok().map(|att| att.heading_deg()))
+                        .collect()
+                })
+                .unwrap_or_default();
+            k += 1;
+            h
+        })
+    };
+    let datasheet = Calibration::new(
+        AccelCalibration::from_parts(
+            &ecompass_core::Matrix3::from_diagonal(&Vector3::from(accel_scale)),
+            &Vector3::zeros(),
+        ),
+        MagCalibration::from_parts(
+            &ecompass_core::Matrix3::from_diagonal(&Vector3::from(mag_scale)),
+            &Vector3::zeros(),
+        ),
+    );
+    let before = score(&headings_with(&Compass::new(datasheet)));
+    let after = score(&headings_with(&Compass::new(file.calibration())));
+    let truth = sim.feed.borrow().sim.truth();
+    let true_cal = Calibration::new(
+        AccelCalibration::new(truth.accel_matrix, truth.accel_offset),
+        MagCalibration::new(truth.mag_matrix, truth.mag_offset),
+    );
+    let true_compass = Compass::new(true_cal);
+    let floor = score(&pose_errors(&poses, |pose| {
+        pose.samples
+            .iter()
+            .filter_map(|s| {
+                let a = Vector3::from(s.accel.map(f64::from));
+                let m = Vector3::from(s.mag.map(f64::from));
+                true_compass
+                    .update(&a, &m)
+                    .ok()
+                    .map(|att| att.heading_deg())
+            })
+            .collect()
+    }));
+    format!(
+        "\nHeading error on {} simulated test poses (|roll|, |pitch| ≤ 35°; error of the per-pose mean):\n\
+         \x20 before calibration (datasheet scales only): RMS {:7.2}°, max {:7.2}°\n\
+         \x20 after calibration:                          RMS {:7.2}°, max {:7.2}°\n\
+         \x20 simulator's true parameters (noise floor):  RMS {:7.2}°, max {:7.2}°\n",
+        poses.len(),
+        before.0,
+        before.1,
+        after.0,
+        after.1,
+        floor.0,
+        floor.1
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -242,14 +366,5 @@ mod tests {
         }
         let (g, ut) = source.scales();
         assert!(g[0] > 0.0 && ut[0] > 0.0);
-    }
-}
-
-impl crate::calibrate::Actor for SimSource {
-    fn act(&mut self, step: Step) {
-        SimSource::act(self, step);
-    }
-    fn idle(&self) -> bool {
-        self.user_idle()
     }
 }

@@ -1,0 +1,206 @@
+//! Drives ecompass-core's calibration fits from sample files or a live capture, and turns the
+//! result into a calibration file and a quality report.
+
+use crate::calfile::{AxesRecord, CalibrationFile};
+use crate::cli_err;
+use crate::error::CliResult;
+use crate::samples::{Recording, Row};
+use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
+use ecompass_core::fit::{Position, Sample};
+use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
+use serde_json::json;
+
+/// What a fit needs besides the data.
+#[derive(Debug, Clone)]
+pub struct FitSettings {
+    /// Chip-to-body axis maps (accelerometer, magnetometer) applied to the rows.
+    pub axes: (AxisMap, AxisMap),
+    /// Take the accelerometer as calibrated by this model instead of fitting it.
+    pub accel_given: Option<AccelCalibration<f64>>,
+    /// The expected field strength in µT (e.g. from a map), to compare with the fit.
+    pub field_ut: Option<f64>,
+    /// Sensor name to record.
+    pub sensor: Option<String>,
+}
+
+/// A finished fit: the file to write, the core's report, and its text.
+#[derive(Debug, Clone)]
+pub struct FitOutcome {
+    /// The calibration file (not yet written).
+    pub file: CalibrationFile,
+    /// The core's full report.
+    pub report: Report<f64>,
+    /// The quality report as text.
+    pub text: String,
+    /// `true` when the verdict accepts the calibration.
+    pub accepted: bool,
+}
+
+/// Rows as core samples in body axes, with their Table 1 labels.
+pub fn to_samples(rows: &[Row], axes: (AxisMap, AxisMap)) -> Vec<(Sample<f64>, Option<Position>)> {
+    rows.iter()
+        .map(|row| {
+            let accel = axes.0.apply(&Vector3::from(row.accel));
+            let mag = axes.1.apply(&Vector3::from(row.mag.unwrap_or([0.0; 3])));
+            (
+                Sample { accel, mag },
+                row.position.and_then(Position::from_number),
+            )
+        })
+        .collect()
+}
+
+/// The sample rate of a recording from its `t` column (median step), else 50 Hz.
+pub fn rate_of(recording: &Recording) -> f64 {
+    let mut steps: Vec<f64> = recording
+        .rows
+        .windows(2)
+        .filter_map(|w| Some(w[1].t? - w[0].t?))
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if steps.is_empty() {
+        return 50.0;
+    }
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    (1.0 / median).clamp(1.0, 10_000.0)
+}
+
+/// Fits the calibration: the accelerometer from `accel` (or `settings.accel_given`), the
+/// magnetometer (and the misalignment, from its accelerometer columns) from `mag`.
+pub fn fit(
+    accel: Option<&Recording>,
+    mag: &Recording,
+    settings: &FitSettings,
+) -> CliResult<FitOutcome> {
+    if mag.rows.iter().any(|r| r.mag.is_none()) {
+        return Err(cli_err!("the magnetometer file has no mx,my,mz columns"));
+    }
+    let mag_samples = to_samples(&mag.rows, settings.axes);
+    let options = Options::for_rate(rate_of(mag));
+    let accel_samples;
+    let input = match (&settings.accel_given, accel) {
+        (Some(given), _) => AccelInput::Given(*given),
+        (None, Some(recording)) => {
+            accel_samples = to_samples(&recording.rows, settings.axes);
+            AccelInput::Fit(accel_samples.as_slice())
+        }
+        (None, None) => AccelInput::Given(AccelCalibration::identity()),
+    };
+    let report = calibrate(input, mag_samples.as_slice(), &options)
+        .map_err(|e| cli_err!("no calibration could be computed: {e}"))?;
+    Ok(outcome(report, mag, settings))
+}
+
+fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitOutcome {
+    let q = report.quality;
+    let mut file = CalibrationFile::new(report.calibration.accel, report.calibration.mag);
+    let in_ut = mag.scales.mag_to_ut;
+    file.field = Some(q.field);
+    file.field_unit = Some(if in_ut.is_some() {
+        "uT".into()
+    } else {
+        "raw".into()
+    });
+    file.dip_deg = Some(q.dip.to_degrees());
+    file.axes = Some(AxesRecord {
+        accel: settings.axes.0.to_string(),
+        mag: settings.axes.1.to_string(),
+    });
+    file.sensor = settings.sensor.clone();
+    let field_ut = in_ut.map(|s| q.field * s);
+    let expected = settings.field_ut.map(|expected| {
+        let difference = field_ut.map(|f| (f / expected - 1.0) * 100.0);
+        json!({ "expected_ut": expected, "difference_percent": difference })
+    });
+    let refusals: Vec<String> = report.verdict.refusals().map(|p| p.to_string()).collect();
+    let limitations: Vec<String> = report
+        .verdict
+        .limitations()
+        .map(|p| p.to_string())
+        .collect();
+    let accel = report.accel.as_ref().map(|fit| {
+        json!({
+            "method": fit.method.to_string(),
+            "magnitude_rms_mg": fit.magnitude_rms * 1e3,
+            "positions": fit.positions().map(|p| json!({
+                "position": p.label.map(|l| l.number()),
+                "samples": p.count,
+                "residual_mg": p.residual_mg,
+                "noise_mg": p.noise_mg,
+            })).collect::<Vec<_>>(),
+        })
+    });
+    file.quality = Some(json!({
+        "accepted": report.verdict.accepted(),
+        "refusals": refusals,
+        "limitations": limitations,
+        "field": q.field,
+        "field_ut": field_ut,
+        "field_rms_percent": q.field_rms * 100.0,
+        "dip_deg": q.dip.to_degrees(),
+        "dip_spread_deg": q.dip_spread.to_degrees(),
+        "coverage_percent": q.coverage * 100.0,
+        "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
+        "mag_model": report.mag.fit.model.to_string(),
+        "mag_model_reason": report.mag.reason.to_string(),
+        "mag_samples_used": q.mag_used,
+        "mag_samples_rejected": q.mag_rejected,
+        "misalignment_deg": report.misalignment.as_ref().ok().map(|m| m.angle_deg()),
+        "accel": accel,
+        "expected_field": expected,
+    }));
+    let mut text = report.to_string();
+    if let Some(f) = field_ut {
+        text.push_str(&format!("field strength {f:.2} µT"));
+        if let Some(expected) = settings.field_ut {
+            text.push_str(&format!(
+                " ({:+.1} % from the expected {expected:.2} µT)",
+                (f / expected - 1.0) * 100.0
+            ));
+        }
+        text.push('\n');
+    }
+    FitOutcome {
+        accepted: report.verdict.accepted(),
+        file,
+        report,
+        text,
+    }
+}
+
+/// Folds per-axis sensor scales into a calibration fitted on scaled readings, so that it takes
+/// raw counts: `A = P·diag(s)·R + P0`, `M = P·diag(s)·(R − P0/s)`.
+pub fn fold_scales(file: &mut CalibrationFile, accel_scale: [f64; 3], mag_scale: [f64; 3]) {
+    let sa = Matrix3::from_diagonal(&Vector3::from(accel_scale));
+    let sm = Matrix3::from_diagonal(&Vector3::from(mag_scale));
+    file.accel = AccelCalibration::from_parts(&(file.accel.matrix() * sa), &file.accel.offset());
+    let offset = file.mag.offset().component_div(&Vector3::from(mag_scale));
+    file.mag = MagCalibration::from_parts(&(file.mag.matrix() * sm), &offset);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folded_scales_give_the_same_vectors_from_counts() {
+        let mut file = CalibrationFile::new(
+            AccelCalibration::new(
+                [[1.01, 0.01, 0.0], [0.0, 0.99, 0.02], [0.0, 0.0, 1.0]],
+                [0.01, 0.02, -0.03],
+            ),
+            MagCalibration::new(
+                [[1.1, 0.05, 0.0], [0.05, 0.9, 0.0], [0.0, 0.0, 1.0]],
+                [20.0, -5.0, 3.0],
+            ),
+        );
+        let original = file.clone();
+        let (sa, sm) = ([0.001, 0.001, 0.001], [0.0909, 0.0909, 0.102]);
+        fold_scales(&mut file, sa, sm);
+        let counts = Vector3::new(123.0, -456.0, 789.0);
+        let scaled = |s: [f64; 3]| counts.component_mul(&Vector3::from(s));
+        assert!((file.accel.apply(&counts) - original.accel.apply(&scaled(sa))).norm() < 1e-12);
+        assert!((file.mag.apply(&counts) - original.mag.apply(&scaled(sm))).norm() < 1e-9);
+    }
+}
