@@ -18,6 +18,7 @@ pub mod heading;
 pub mod live;
 pub mod location;
 pub mod record;
+pub mod report;
 pub mod samples;
 pub mod simulate;
 
