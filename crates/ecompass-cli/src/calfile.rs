@@ -59,6 +59,9 @@ pub struct CalibrationFile {
     /// The quality report of the fit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quality: Option<serde_json::Value>,
+    /// Where and when the calibration was made, with the World Magnetic Model's field there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub location: Option<crate::location::FieldModel>,
 }
 
 impl CalibrationFile {
@@ -75,6 +78,7 @@ impl CalibrationFile {
             sensor: None,
             created: Some(today_utc()),
             quality: None,
+            location: None,
         }
     }
 

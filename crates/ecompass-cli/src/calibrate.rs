@@ -393,6 +393,8 @@ pub struct CalibrateArgs {
     /// Print the quality report as JSON instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    location: crate::cli::LocationArgs,
 }
 
 /// The samples file next to the calibration: `calibration.json` → `calibration-samples.csv`.
@@ -407,6 +409,8 @@ fn samples_path(output: &std::path::Path) -> std::path::PathBuf {
 pub fn run(args: &CalibrateArgs) -> CliResult<()> {
     use crate::samples::{Recording, Scales};
     let axes = args.source.axes()?;
+    // Checked before the procedure, so a bad --location or --date does not waste a capture.
+    let model = args.location.model()?;
     let mut source = args.source.open()?;
     let interactive = !args.source.simulate && std::io::IsTerminal::is_terminal(&std::io::stdout());
     let procedure = Procedure {
@@ -478,6 +482,8 @@ pub fn run(args: &CalibrateArgs) -> CliResult<()> {
         accel_given: None,
         field_ut: args.field_ut,
         sensor: Some(source.describe()),
+        model,
+        accept_mismatch: args.location.accept_field_mismatch,
     };
     let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
     let mut file = outcome.file.clone();

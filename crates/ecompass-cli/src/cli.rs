@@ -46,6 +46,11 @@ Output columns: roll_deg,pitch_deg,heading_deg,status (status is `ok` or a reaso
 `acceleration`, `near_vertical`, `field_strength`, `dip`, `no_horizontal_field`)."
     )]
     Heading(HeadingArgs),
+    /// Plots of a calibration against its data: projections, |M|, coverage, residuals (SVG).
+    #[command(
+        after_help = "Example:\n  ecompass-cli report -c calibration.json --mag rotation.csv --accel positions.csv -o report.svg"
+    )]
+    Report(ReportArgs),
     /// Write a calibration as Rust source, a C header or JSON.
     #[command(
         after_help = "Examples:\n  ecompass-cli export -c calibration.json --format rust > src/calibration.rs\n  \
@@ -122,14 +127,60 @@ struct HeadingArgs {
     /// Calibration file.
     #[arg(short, long, value_name = "FILE")]
     calibration: PathBuf,
-    /// Sample file (CSV with ax,ay,az,mx,my,mz).
-    #[arg(long, value_name = "FILE")]
-    input: PathBuf,
-    /// Declination in degrees (east positive): report true heading.
+    /// Sample file (CSV with ax,ay,az,mx,my,mz); without it, read live.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["simulate", "bus"])]
+    input: Option<PathBuf>,
+    /// Live from the simulated chip (the virtual user turns the device about).
+    #[arg(long)]
+    simulate: bool,
+    /// Live from this Linux I2C bus (default /dev/i2c-1 when neither --input nor --simulate).
+    #[arg(long, value_name = "DEV")]
+    bus: Option<PathBuf>,
+    /// Live output rate, Hz (the sensor runs at 50 Hz).
+    #[arg(long, default_value_t = 5.0)]
+    rate: f64,
+    /// Live: stop after this many output rows (default: run until interrupted; 50 simulated).
+    #[arg(long)]
+    count: Option<u64>,
+    /// Declination in degrees (east positive): report true heading. Wins over --location.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     declination: Option<f64>,
     #[command(flatten)]
     input_args: InputArgs,
+    #[command(flatten)]
+    location: LocationArgs,
+}
+
+/// Where and when: the World Magnetic Model gives declination, field strength and dip.
+#[derive(Debug, Args, Clone)]
+pub(crate) struct LocationArgs {
+    /// Where the data are taken: `LAT,LON[,ALT_M]` (degrees, negative south/west; metres).
+    #[arg(long, value_name = "LAT,LON[,ALT_M]", allow_hyphen_values = true)]
+    pub location: Option<crate::location::Location>,
+    /// The date, `YYYY-MM-DD` (default: today, UTC).
+    #[arg(long, value_name = "DATE")]
+    pub date: Option<String>,
+    /// Keep a calibration whose field strength or dip disagrees with the model's.
+    #[arg(long)]
+    pub accept_field_mismatch: bool,
+}
+
+impl LocationArgs {
+    /// The model's field at the location and date, when a location was given.
+    pub(crate) fn model(&self) -> CliResult<Option<crate::location::FieldModel>> {
+        let Some(location) = self.location else {
+            if self.date.is_some() {
+                return Err(cli_err!("--date needs --location"));
+            }
+            return Ok(None);
+        };
+        let date = crate::location::Date::parse_or_today(self.date.as_deref())?;
+        let model = crate::location::model_at(&location, date)?;
+        if let Some(warning) = model.warning() {
+            eprintln!("warning: {warning}");
+        }
+        Ok(Some(model))
+    }
 }
 
 #[derive(Debug, Args)]
@@ -153,6 +204,26 @@ struct FitArgs {
     /// Print the quality report as JSON instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    input_args: InputArgs,
+    #[command(flatten)]
+    location: LocationArgs,
+}
+
+#[derive(Debug, Args)]
+struct ReportArgs {
+    /// Calibration file.
+    #[arg(short, long, value_name = "FILE")]
+    calibration: PathBuf,
+    /// Magnetometer file (the rotation).
+    #[arg(long, value_name = "FILE")]
+    mag: PathBuf,
+    /// Accelerometer file with `position` labels (residual per position).
+    #[arg(long, value_name = "FILE")]
+    accel: Option<PathBuf>,
+    /// Output SVG (or a folder: `report.svg` inside it).
+    #[arg(short, long, value_name = "FILE", default_value = "report.svg")]
+    output: PathBuf,
     #[command(flatten)]
     input_args: InputArgs,
 }
@@ -205,6 +276,7 @@ fn dispatch(cli: Cli) -> CliResult<()> {
         Command::Record(args) => crate::record::run(&args),
         Command::Heading(args) => run_heading(&args),
         Command::Export(args) => run_export(&args),
+        Command::Report(args) => run_report(&args),
     }
 }
 
@@ -230,6 +302,8 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
         accel_given,
         field_ut: args.field_ut,
         sensor: None,
+        model: args.location.model()?,
+        accept_mismatch: args.location.accept_field_mismatch,
     };
     let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
     if args.json {
@@ -253,16 +327,58 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
 
 fn run_heading(args: &HeadingArgs) -> CliResult<()> {
     let file = calfile::read(&args.calibration)?;
-    let axes = args.input_args.axes()?;
-    let recording = read_samples(&args.input, &args.input_args.read_options(true))?;
-    let compass = heading::compass_for(&file, args.declination);
+    let declination = match (args.declination, args.location.model()?) {
+        (Some(d), _) => Some(d),
+        (None, Some(model)) => {
+            eprintln!(
+                "{} declination at {} on {}: {:+.2}° (true heading = magnetic + declination)",
+                model.model, model.location, model.date, model.declination_deg
+            );
+            Some(model.declination_deg)
+        }
+        (None, None) => None,
+    };
+    let compass = heading::compass_for(&file, declination);
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    match heading::write_headings(&mut out, &compass, &recording, axes) {
+    let result = match &args.input {
+        Some(input) => {
+            let axes = args.input_args.axes()?;
+            let recording = read_samples(input, &args.input_args.read_options(true))?;
+            heading::write_headings(&mut out, &compass, &recording, axes)
+        }
+        None => {
+            let source = crate::live::SourceArgs {
+                simulate: args.simulate,
+                bus: args.bus.clone(),
+                chip: None,
+                board: None,
+                axes: file.axes.as_ref().map(|a| a.mag.clone()),
+                scenario: crate::live::SimScenario::Clean,
+                seed: 1,
+            };
+            let count = args.count.or(args.simulate.then_some(50));
+            heading::live(&mut out, &compass, &source, args.rate, count)
+        }
+    };
+    match result {
         // A closed pipe (`| head`) ends the output; it is not an error.
         Err(e) if e.message.contains("Broken pipe") => Ok(()),
         other => other,
     }
+}
+
+fn run_report(args: &ReportArgs) -> CliResult<()> {
+    let file = calfile::read(&args.calibration)?;
+    let axes = args.input_args.axes()?;
+    let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
+    let accel = match &args.accel {
+        Some(path) => Some(read_samples(path, &args.input_args.read_options(false))?),
+        None => None,
+    };
+    let summary = crate::report::render_report(&file, &mag, accel.as_ref(), axes, &args.output)?;
+    eprintln!("{summary}");
+    Ok(())
 }
 
 fn run_export(args: &ExportArgs) -> CliResult<()> {

@@ -21,6 +21,10 @@ pub struct FitSettings {
     pub field_ut: Option<f64>,
     /// Sensor name to record.
     pub sensor: Option<String>,
+    /// The World Magnetic Model's field where and when the data were taken, to compare with.
+    pub model: Option<crate::location::FieldModel>,
+    /// Keep a calibration that disagrees with the model beyond the refusal thresholds.
+    pub accept_mismatch: bool,
 }
 
 /// A finished fit: the file to write, the core's report, and its text.
@@ -34,6 +38,8 @@ pub struct FitOutcome {
     pub text: String,
     /// `true` when the verdict accepts the calibration.
     pub accepted: bool,
+    /// The comparison with the World Magnetic Model, when a location was given.
+    pub comparison: Option<crate::location::Comparison>,
 }
 
 /// Rows as core samples in body axes, with their Table 1 labels.
@@ -150,6 +156,21 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         "accel": accel,
         "expected_field": expected,
     }));
+    let comparison = settings.model.as_ref().map(|model| {
+        crate::location::compare_fitted(
+            model,
+            &crate::location::Fitted {
+                dip_deg: q.dip.to_degrees(),
+                dip_spread_deg: Some(q.dip_spread.to_degrees()),
+                field_ut,
+            },
+            &crate::location::Thresholds::default(),
+        )
+    });
+    file.location = settings.model.clone();
+    if let (Some(c), Some(quality)) = (&comparison, file.quality.as_mut()) {
+        quality["model_comparison"] = serde_json::to_value(c).unwrap_or_default();
+    }
     let mut text = report.to_string();
     if let Some(f) = field_ut {
         text.push_str(&format!("field strength {f:.2} µT"));
@@ -161,11 +182,20 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         }
         text.push('\n');
     }
+    let mut accepted = report.verdict.accepted();
+    if let Some(c) = &comparison {
+        text.push_str(&format!("{c}\n"));
+        if let Err(e) = c.check(settings.accept_mismatch) {
+            text.push_str(&format!("verdict: REFUSED by the model comparison: {e}\n"));
+            accepted = false;
+        }
+    }
     FitOutcome {
-        accepted: report.verdict.accepted(),
+        accepted,
         file,
         report,
         text,
+        comparison,
     }
 }
 

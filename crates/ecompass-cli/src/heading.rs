@@ -56,3 +56,42 @@ pub fn write_headings<W: Write>(
     }
     out.flush().map_err(io)
 }
+
+/// Live headings: `t,roll_deg,pitch_deg,heading_deg,status` rows at `rate` Hz from a live
+/// source (the calibration's axis maps apply), for `count` rows or until the source fails.
+pub fn live<W: Write>(
+    out: &mut W,
+    compass: &Compass<f64>,
+    source: &crate::live::SourceArgs,
+    rate: f64,
+    count: Option<u64>,
+) -> CliResult<()> {
+    use crate::capture::Source;
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(cli_err!("--rate must be a positive number of Hz"));
+    }
+    let axes = source.axes()?;
+    let mut live = source.open()?;
+    if let Some(sim) = live.sim_mut() {
+        sim.act(crate::simulate::Step::Rotate);
+    }
+    let every = (live.rate_hz() / rate).round().max(1.0) as u64;
+    let io = |e: std::io::Error| cli_err!("cannot write the output: {e}");
+    writeln!(out, "t,roll_deg,pitch_deg,heading_deg,status").map_err(io)?;
+    let mut n = 0u64;
+    let mut rows = 0u64;
+    while count.is_none_or(|c| rows < c) {
+        let raw = live.next_sample()?;
+        n += 1;
+        if !n.is_multiple_of(every) {
+            continue;
+        }
+        let a = Vector3::from(axes.0.apply_array(&raw.accel).map(f64::from));
+        let m = Vector3::from(axes.1.apply_array(&raw.mag).map(f64::from));
+        let t = n as f64 / live.rate_hz();
+        writeln!(out, "{t:.2},{}", format_row(&compass.update(&a, &m))).map_err(io)?;
+        out.flush().map_err(io)?;
+        rows += 1;
+    }
+    Ok(())
+}

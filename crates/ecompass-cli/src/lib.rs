@@ -22,6 +22,6 @@ pub mod report;
 pub mod samples;
 pub mod simulate;
 
-mod cli;
+pub(crate) mod cli;
 
 pub use cli::run;
