@@ -91,7 +91,14 @@ pub fn fit(
             accel_samples = to_samples(&recording.rows, settings.axes);
             AccelInput::Fit(accel_samples.as_slice())
         }
-        (None, None) => AccelInput::Given(AccelCalibration::identity()),
+        // No accelerometer fit: its readings are taken as calibrated, in the file's unit.
+        (None, None) => {
+            let to_g = mag.scales.accel_to_g.unwrap_or(1.0);
+            AccelInput::Given(AccelCalibration::from_parts(
+                &(Matrix3::identity() * to_g),
+                &Vector3::zeros(),
+            ))
+        }
     };
     let report = calibrate(input, mag_samples.as_slice(), &options)
         .map_err(|e| cli_err!("no calibration could be computed: {e}"))?;

@@ -510,10 +510,13 @@ where
     let unit_mag = ellipsoid.mag_calibration();
     let field = ellipsoid.field_scale();
 
-    // 3. Misalignment from the dip.
+    // 3. Misalignment from the dip. The still samples are found by |A| ≈ 1 g; a given
+    // accelerometer calibration may carry an overall scale error (readings in m/s² of an
+    // uncalibrated chip), which changes no direction, so it is normalised out for the weights.
+    let weighting_accel = unit_scale(&accel_cal, &Unlabelled(mag_data), &options.still);
     let pairs = StillPairs {
         samples: &samples,
-        accel: accel_cal,
+        accel: weighting_accel,
         mag: unit_mag,
         still: options.still,
     };
@@ -525,7 +528,7 @@ where
     // Quality over the final calibration.
     let (dip, dip_spread) = match misalignment {
         Ok(m) => (m.dip, m.dip_spread),
-        Err(_) => dip_statistics(&samples, &accel_cal, &mag_cal),
+        Err(_) => dip_statistics(&samples, &weighting_accel, &mag_cal),
     };
     let mut calibration = Calibration::new(accel_cal, mag_cal);
     if field.is_finite() && field > T::zero() && dip.is_finite() {
@@ -566,6 +569,34 @@ where
         quality,
         verdict,
     })
+}
+
+/// `calibration` scaled so the mean |A| over the still segments of `samples` is 1 g (unchanged
+/// when there are none, or when the mean is within 1 % of 1 g already).
+fn unit_scale<T: Real, S: Samples<T> + ?Sized>(
+    calibration: &AccelCalibration<T>,
+    samples: &S,
+    still: &StillConfig<T>,
+) -> AccelCalibration<T> {
+    let (mut sum, mut n) = (T::zero(), 0usize);
+    crate::fit::still::detect(samples, still, |event| {
+        if let crate::fit::still::Event::Segment(segment) = event {
+            let g = calibration.apply(&segment.accel).norm();
+            if g.is_finite() {
+                sum += g;
+                n += 1;
+            }
+        }
+    });
+    if n == 0 {
+        return *calibration;
+    }
+    let mean = sum / c::<T>(n as f64);
+    if !(mean > T::zero() && mean.is_finite()) || (mean - T::one()).abs() < c(0.01) {
+        return *calibration;
+    }
+    let k = mean.recip();
+    AccelCalibration::from_parts(&(calibration.matrix() * k), &(calibration.offset() * k))
 }
 
 /// RMS of `|A| − 1` (g) over the still segments of `samples` under `calibration`, and the
@@ -715,7 +746,10 @@ fn judge<T: Real>(
             },
         );
     }
-    if !(quality.dip_spread <= acceptance.max_dip_spread) {
+    // A circle fit leaves the field's component along the plane normal undetermined, so its
+    // dip means nothing; the planar limitation says so instead.
+    let planar = auto.fit.model == EllipsoidModel::Circle;
+    if !planar && !(quality.dip_spread <= acceptance.max_dip_spread) {
         refuse(
             &mut verdict,
             Problem::DipSpread {
