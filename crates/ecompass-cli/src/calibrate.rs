@@ -17,7 +17,35 @@ use ecompass_core::fit::still::{StillConfig, StillDetector};
 use ecompass_core::fit::Position;
 use ecompass_core::{AxisMap, Vector3};
 use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
+
+/// Exit code after Ctrl-C (128 + SIGINT), as shells report a process ended by it.
+pub const INTERRUPTED_EXIT_CODE: i32 = 130;
+
+/// The error of a capture stopped by Ctrl-C.
+pub fn interrupted() -> CliError {
+    cli_err!("interrupted (Ctrl-C)").with_exit_code(INTERRUPTED_EXIT_CODE)
+}
+
+/// The stop flag Ctrl-C sets, with its handler installed on first use. A second Ctrl-C ends
+/// the process at once (exit 130), for when the first one is not seen (a hung bus).
+pub fn ctrl_c_flag() -> Arc<AtomicBool> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let seen = flag.clone();
+        // Without a handler (another one is installed) Ctrl-C keeps its default action.
+        let _ = ctrlc::set_handler(move || {
+            if seen.swap(true, Ordering::SeqCst) {
+                std::process::exit(INTERRUPTED_EXIT_CODE);
+            }
+        });
+        flag
+    })
+    .clone()
+}
 
 /// How the procedure runs.
 #[derive(Debug, Clone)]
@@ -34,6 +62,10 @@ pub struct Procedure {
     pub axes: (AxisMap, AxisMap),
     /// Whether a person is watching a terminal (progress bars, Enter ends the rotation).
     pub interactive: bool,
+    /// Set (by Ctrl-C) to stop the capture: it ends with [`interrupted`] and the samples so far.
+    pub stop: Arc<AtomicBool>,
+    /// Wait this long per sample (a simulated chip played at its real rate).
+    pub pace: Option<Duration>,
 }
 
 /// Something that can be told to perform a step (the simulated virtual user); for a real
@@ -60,14 +92,22 @@ pub struct Capture {
 
 struct Recorder<'a, S: Source + ?Sized> {
     source: &'a mut S,
+    pace: Option<Duration>,
     axes: (AxisMap, AxisMap),
     rows: Vec<Row>,
     index: u64,
     rate: f64,
+    stop: Arc<AtomicBool>,
 }
 
 impl<S: Source + ?Sized> Recorder<'_, S> {
     fn next(&mut self) -> CliResult<(Vector3<f64>, Vector3<f64>)> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(interrupted());
+        }
+        if let Some(pace) = self.pace {
+            std::thread::sleep(pace);
+        }
         let raw = self.source.next_sample()?;
         let a = self.axes.0.apply_array(&raw.accel).map(f64::from);
         let m = self.axes.1.apply_array(&raw.mag).map(f64::from);
@@ -98,10 +138,12 @@ pub fn capture<S: Source + Actor + ?Sized>(
     let rate = source.rate_hz();
     let mut recorder = Recorder {
         source,
+        pace: procedure.pace,
         axes: procedure.axes,
         rows: Vec::new(),
         index: 0,
         rate,
+        stop: procedure.stop.clone(),
     };
     let mut captured: Vec<Position> = Vec::new();
     let result = (|| -> CliResult<f64> {
@@ -300,6 +342,7 @@ fn rotation_step<S: Source + Actor + ?Sized>(
     let mut coverage = Coverage::<f64>::new();
     let mut n = 0usize;
     let mut last_draw = Instant::now();
+    let mut drawn = false;
     let mut last_report = 0usize;
     loop {
         let (_, m) = recorder.next()?;
@@ -321,7 +364,11 @@ fn rotation_step<S: Source + Actor + ?Sized>(
         let pressed = enter.as_ref().is_some_and(|rx| rx.try_recv().is_ok());
         let idle = recorder.source.idle();
         if procedure.interactive && last_draw.elapsed() > Duration::from_millis(500) {
-            let _ = write!(out, "\x1b[8A\x1b[J");
+            if drawn {
+                // Back over the previous status line and map (1 + 7 lines), then redraw.
+                let _ = write!(out, "\x1b[8A\x1b[J");
+            }
+            drawn = true;
             say(
                 out,
                 &format!("  {} samples, coverage {:.0} %", n, fraction * 100.0),
@@ -354,7 +401,8 @@ fn rotation_step<S: Source + Actor + ?Sized>(
                     guide::missing_regions(&coverage)
                 ),
             );
-            if !procedure.interactive {
+            // The final map stays on screen (the live one, if any, was drawn above the status).
+            if !(procedure.interactive && drawn) {
                 let _ = write!(out, "{}", guide::coverage_map(&coverage));
             }
             return Ok(fraction);
@@ -393,6 +441,12 @@ pub struct CalibrateArgs {
     /// Print the quality report as JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// No progress bars or live map, even on a terminal (plain lines, for logs and scripts).
+    #[arg(long)]
+    plain: bool,
+    /// With --simulate: play the scripted user at the sensor's real rate (to watch the guide).
+    #[arg(long, requires = "simulate")]
+    realtime: bool,
     #[command(flatten)]
     location: crate::cli::LocationArgs,
 }
@@ -405,14 +459,32 @@ fn samples_path(output: &std::path::Path) -> std::path::PathBuf {
     output.with_file_name(format!("{stem}-samples.csv"))
 }
 
-/// Runs `calibrate`.
+/// Runs `calibrate`. Ctrl-C stops the capture: the samples so far are saved, no calibration is
+/// written, and the error asks for exit code 130.
 pub fn run(args: &CalibrateArgs) -> CliResult<()> {
+    let stop = ctrl_c_flag();
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    run_with(args, None, &mut out, stop)
+}
+
+/// Runs `calibrate` on `source` (default: the one the arguments name), writing the dialogue to
+/// `out`; `stop` ends the capture as Ctrl-C does.
+pub fn run_with(
+    args: &CalibrateArgs,
+    source: Option<crate::live::LiveSource>,
+    out: &mut dyn Write,
+    stop: Arc<AtomicBool>,
+) -> CliResult<()> {
     use crate::samples::{Recording, Scales};
     let axes = args.source.axes()?;
     // Checked before the procedure, so a bad --location or --date does not waste a capture.
     let model = args.location.model()?;
-    let mut source = args.source.open()?;
-    let interactive = !args.source.simulate && std::io::IsTerminal::is_terminal(&std::io::stdout());
+    let mut source = match source {
+        Some(source) => source,
+        None => args.source.open()?,
+    };
+    let interactive = !args.plain && std::io::IsTerminal::is_terminal(&std::io::stdout());
     let procedure = Procedure {
         samples_per_position: args.samples_per_position.max(10),
         target_coverage: 0.85,
@@ -420,9 +492,12 @@ pub fn run(args: &CalibrateArgs) -> CliResult<()> {
         max_wait: Duration::from_secs(60),
         axes,
         interactive,
+        stop: stop.clone(),
+        pace: args
+            .realtime
+            .then(|| Duration::from_secs_f64(1.0 / source.rate_hz())),
     };
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
+    let mut out = out;
     say(
         &mut out,
         &format!(
@@ -438,22 +513,37 @@ pub fn run(args: &CalibrateArgs) -> CliResult<()> {
         .clone()
         .unwrap_or_else(|| samples_path(&args.output));
     let (capture, failure) = match captured {
+        // Ctrl-C after the last sample still means: no calibration.
+        Ok(c) if stop.load(Ordering::SeqCst) => (c, Some(interrupted())),
         Ok(c) => (c, None),
         Err((e, c)) => (c, Some(e)),
     };
+    let dropped = source.dropped();
     let mut bytes = Vec::new();
     crate::samples::write_samples(&mut bytes, &capture.rows)?;
-    crate::calfile::write_atomic(&samples_file, &bytes, false)?;
+    if let Err(e) = crate::calfile::write_atomic(&samples_file, &bytes, false) {
+        return Err(match failure {
+            Some(f) => e.add_hint(&format!(
+                "the capture had stopped: {}; no calibration was written",
+                f.message
+            )),
+            None => e.add_hint("no calibration was written"),
+        });
+    }
     say(
         &mut out,
         &format!(
-            "\nSaved {} raw samples to {}.",
+            "\nSaved {} raw samples to {} ({dropped} reads failed on the bus and were retried).",
             capture.rows.len(),
             samples_file.display()
         ),
     );
     if let Some(e) = failure {
-        return Err(e.hint("the samples captured so far were saved; no calibration was written"));
+        return Err(e.add_hint(&format!(
+            "the {} samples captured were saved to {}; no calibration was written",
+            capture.rows.len(),
+            samples_file.display()
+        )));
     }
     say(&mut out, "\nStep 3 of 3: fit.");
     // Fit in physical units (g, µT), then fold the sensor scales back so the calibration takes
@@ -493,6 +583,9 @@ pub fn run(args: &CalibrateArgs) -> CliResult<()> {
         mag: axes.1.to_string(),
     });
     crate::fitting::fold_scales(&mut file, accel_scale, mag_scale);
+    if let Some(serde_json::Value::Object(quality)) = file.quality.as_mut() {
+        quality.insert("failed_reads".into(), dropped.into());
+    }
     if args.json {
         let _ = writeln!(
             out,
@@ -508,6 +601,12 @@ pub fn run(args: &CalibrateArgs) -> CliResult<()> {
     if !outcome.accepted {
         return Err(cli_err!("the calibration is not trustworthy; nothing was written to {}", args.output.display())
             .hint("see the reasons above; redo the rotation covering more orientations, away from steel and magnets"));
+    }
+    if stop.load(Ordering::SeqCst) {
+        return Err(interrupted().hint(format!(
+            "the samples were saved to {}; no calibration was written",
+            samples_file.display()
+        )));
     }
     crate::calfile::write(&args.output, &file)?;
     say(&mut out, &format!("Wrote {}.", args.output.display()));

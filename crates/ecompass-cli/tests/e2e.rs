@@ -179,3 +179,31 @@ fn export_of_a_simulated_calibration() {
     assert!(rust.contains("pub const CALIBRATION: Calibration<f32>"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The guided flow on a pseudo-terminal (util-linux `script` provides one): progress bars and
+/// the live coverage map are drawn, and the run still ends with a written calibration.
+#[test]
+fn guided_flow_on_a_pseudo_terminal() {
+    let dir = temp_dir("pty");
+    let cal = dir.join("calibration.json");
+    let command = format!(
+        "{} calibrate --simulate -o {}",
+        env!("CARGO_BIN_EXE_ecompass-cli"),
+        cal.display()
+    );
+    let out = Command::new("script")
+        .args(["-qec", &command, "/dev/null"])
+        .output()
+        .expect("`script` (util-linux, Debian package bsdutils) runs the CLI on a pseudo-terminal");
+    let screen = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{screen}");
+    assert!(screen.contains("Position 6 of 6"), "{screen}");
+    assert!(
+        screen.contains("capturing ["),
+        "no progress bar on the terminal:\n{screen}"
+    );
+    assert!(screen.contains("+z  "), "no coverage map");
+    assert!(screen.contains("Press Enter to finish early"));
+    assert!(ecompass_cli::calfile::read(&cal).is_ok());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

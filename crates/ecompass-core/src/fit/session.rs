@@ -645,7 +645,10 @@ fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
     let (sphere_rms, n) = pose_rms(poses, &fit.calibration, still);
     let (eq6_rms, _) = pose_rms(poses, &eq6.calibration, still);
     if n >= 3 && eq6_rms <= (sphere_rms * c(EQ6_POSE_RMS_RATIO)).max(c(EQ6_POSE_RMS_FLOOR)) {
-        eq6
+        // Keep the sphere fit's figures for the report: it was computed, eq. 6 won.
+        let mut chosen = eq6;
+        chosen.sphere = fit.sphere;
+        chosen
     } else {
         fit
     }
