@@ -12,8 +12,11 @@
 //! - [`coverage`]: how much of the sphere of directions the samples cover.
 //! - [`procrustes`]: the rotation that best maps one set of directions onto another.
 //! - [`session`]: a whole calibration (all of the above), its quality and its verdict.
+//! - [`alignment`]: the body axes from rotation runs (rolls about body x, level turns), and a
+//!   whole calibration from a few dozen static shots (survey instruments).
 
 pub mod accel;
+pub mod alignment;
 pub mod coverage;
 pub mod ellipsoid;
 pub mod misalignment;
