@@ -133,6 +133,10 @@ pub mod calibration;
 #[path = "generated/heading_cases.rs"]
 pub mod heading_cases;
 
+/// On-device calibration: the stored session, the fits, the stack they use.
+#[cfg(feature = "fit")]
+pub mod fit;
+
 /// One raw reading (chip axes, counts) and what the host computed for it.
 pub struct HeadingCase {
     /// Accelerometer counts, chip axes.

@@ -17,11 +17,17 @@ use qemu_m4f::{
 #[entry]
 fn main() -> ! {
     let mut out = Out::new();
-    let passed = check_headings(&mut out);
+    let headings_pass = check_headings(&mut out);
     // The peripherals are taken once, here, so `take` cannot fail.
-    if let Some(cp) = cortex_m::Peripherals::take() {
-        costs(&mut out, Ticks::start(cp.SYST));
-    }
+    let fit_pass = match cortex_m::Peripherals::take() {
+        Some(cp) => {
+            let ticks = Ticks::start(cp.SYST);
+            costs(&mut out, &ticks);
+            fit(&mut out, &ticks)
+        }
+        None => false,
+    };
+    let passed = headings_pass && fit_pass;
     out.str(if passed {
         "qemu-m4f: PASS\n"
     } else {
@@ -31,7 +37,7 @@ fn main() -> ! {
 }
 
 /// Difference of two angles wrapped to (−π, π], in f64.
-fn angle_diff(a: f64, b: f64) -> f64 {
+pub(crate) fn angle_diff(a: f64, b: f64) -> f64 {
     let tau = core::f64::consts::TAU;
     let mut d = a - b;
     while d > core::f64::consts::PI {
@@ -157,7 +163,7 @@ fn report(out: &mut Out, name: &str, (net, overhead): (u32, u32)) {
         .str(" subtracted)\n");
 }
 
-fn costs(out: &mut Out, ticks: Ticks) {
+fn costs(out: &mut Out, ticks: &Ticks) {
     let compass = compass();
     let (accel_axes, mag_axes) = (ACCEL_AXES, MAG_AXES);
     let calibration = qemu_m4f::calibration::CALIBRATION;
@@ -181,30 +187,30 @@ fn costs(out: &mut Out, ticks: Ticks) {
     report(
         out,
         "Compass::update_raw (raw i16 -> roll, pitch, heading, all checks)",
-        per_call(&ticks, &raw, |(a, m)| compass.update_raw(a, m)),
+        per_call(ticks, &raw, |(a, m)| compass.update_raw(a, m)),
     );
     report(
         out,
         "Compass::evaluate (calibrated A, M -> attitude, all checks)",
-        per_call(&ticks, &cal, |(a, m)| compass.evaluate(&a, &m)),
+        per_call(ticks, &cal, |(a, m)| compass.evaluate(&a, &m)),
     );
     report(
         out,
         "heading_vector (calibrated A, M -> heading)",
-        per_call(&ticks, &cal, |(a, m)| heading_vector(&a, &m)),
+        per_call(ticks, &cal, |(a, m)| heading_vector(&a, &m)),
     );
     report(
         out,
         "heading_trig (calibrated A, M -> roll, pitch, heading)",
-        per_call(&ticks, &cal, |(a, m)| heading_trig(&a, &m)),
+        per_call(ticks, &cal, |(a, m)| heading_trig(&a, &m)),
     );
     let xs: [f32; 16] = core::array::from_fn(|i| 0.3 + i as f32 * 0.77);
-    report(out, "sqrt (libm sqrtf)", per_call(&ticks, &xs, core_sqrt));
+    report(out, "sqrt (libm sqrtf)", per_call(ticks, &xs, core_sqrt));
     let pairs: [(f32, f32); 16] = core::array::from_fn(|i| (i as f32 - 7.3, 3.1 - i as f32 * 0.4));
     report(
         out,
         "atan2 (libm atan2f)",
-        per_call(&ticks, &pairs, |(y, x)| core_atan2(y, x)),
+        per_call(ticks, &pairs, |(y, x)| core_atan2(y, x)),
     );
 }
 
@@ -220,4 +226,220 @@ fn panic(_: &core::panic::PanicInfo<'_>) -> ! {
 unsafe fn HardFault(_frame: &ExceptionFrame) -> ! {
     Out::new().str("qemu-m4f: FAIL (hard fault)\n");
     exit(false)
+}
+
+/// The on-device calibration check, or `true` without the `fit` feature.
+#[cfg(feature = "fit")]
+fn fit(out: &mut Out, ticks: &Ticks) -> bool {
+    on_device::check_fit(out, ticks)
+}
+
+#[cfg(not(feature = "fit"))]
+fn fit(_: &mut Out, _: &Ticks) -> bool {
+    true
+}
+
+/// The on-device calibration check (feature `fit`).
+#[cfg(feature = "fit")]
+mod on_device {
+    use super::angle_diff;
+    use core::hint::black_box;
+    use ecompass_core::fit::accel::AccelCalibrator;
+    use ecompass_core::fit::coverage::Coverage;
+    use ecompass_core::fit::ellipsoid::{self, FitOptions, MagOf};
+    use ecompass_core::fit::session::Report;
+    use ecompass_core::fit::still::StillConfig;
+    use ecompass_core::fit::still::StillDetector;
+    use ecompass_core::fit::Samples;
+    use ecompass_core::{Calibration, Compass};
+    use qemu_m4f::fit::expected::{HEADING_BOUND_RAD, HOST_F32, HOST_F64, PARAM_BOUND};
+    use qemu_m4f::fit::stream::{FIT_RATE_HZ, FIT_STREAM};
+    use qemu_m4f::fit::{run, stack_used, FitResult, Stored};
+    use qemu_m4f::heading_cases::HEADING_CASES;
+    use qemu_m4f::{Out, Ticks, ACCEL_AXES, INSTRUCTIONS_PER_TICK, MAG_AXES};
+
+    /// Relative differences in the sense of the generator's `PARAM_BOUND`.
+    fn param_diff(a: &FitResult<f64>, b: &FitResult<f64>) -> f64 {
+        fn rel(x: &[f64], y: &[f64]) -> f64 {
+            let scale = x.iter().fold(0f64, |m, v| m.max(v.abs()));
+            x.iter()
+                .zip(y)
+                .fold(0f64, |m, (p, q)| m.max(abs(p - q) / scale))
+        }
+        let flat = |m: &[[f64; 3]; 3]| {
+            let mut out = [0f64; 9];
+            for (o, x) in out.iter_mut().zip(m.iter().flatten()) {
+                *o = *x;
+            }
+            out
+        };
+        [
+            rel(&flat(&a.accel_matrix), &flat(&b.accel_matrix)),
+            rel(&a.accel_offset, &b.accel_offset),
+            rel(&flat(&a.mag_matrix), &flat(&b.mag_matrix)),
+            rel(&a.mag_offset, &b.mag_offset),
+            abs((a.field - b.field) / a.field),
+            abs((a.dip - b.dip) / a.dip),
+        ]
+        .into_iter()
+        .fold(0f64, f64::max)
+    }
+
+    fn abs(x: f64) -> f64 {
+        if x < 0.0 {
+            -x
+        } else {
+            x
+        }
+    }
+
+    fn widen(r: &FitResult<f32>) -> FitResult<f64> {
+        let m = |m: [[f32; 3]; 3]| m.map(|row| row.map(f64::from));
+        let v = |v: [f32; 3]| v.map(f64::from);
+        FitResult {
+            accel_matrix: m(r.accel_matrix),
+            accel_offset: v(r.accel_offset),
+            mag_matrix: m(r.mag_matrix),
+            mag_offset: v(r.mag_offset),
+            field: r.field.into(),
+            dip: r.dip.into(),
+            field_rms: r.field_rms.into(),
+            dip_spread: r.dip_spread.into(),
+            coverage: r.coverage.into(),
+            heading_uncertainty: r.heading_uncertainty.into(),
+            mag_used: r.mag_used,
+            mag_rejected: r.mag_rejected,
+            accepted: r.accepted,
+        }
+    }
+
+    /// Largest heading difference of two compasses over the heading cases both accept.
+    fn heading_diff(a: Calibration<f32>, b: Calibration<f64>) -> (f64, u32) {
+        let ca = Compass::new(a).with_axes(ACCEL_AXES, MAG_AXES);
+        let cb = Compass::new(b).with_axes(ACCEL_AXES, MAG_AXES);
+        let (mut worst, mut n) = (0f64, 0u32);
+        for case in HEADING_CASES.iter() {
+            if let (Ok(p), Ok(q)) = (
+                ca.update_raw(case.accel, case.mag),
+                cb.update_raw(case.accel, case.mag),
+            ) {
+                worst = worst.max(abs(angle_diff(f64::from(p.heading), q.heading)));
+                n += 1;
+            }
+        }
+        (worst, n)
+    }
+
+    /// Index of the first sample after the last labelled one (the start of the rotation).
+    fn first_unlabelled() -> usize {
+        FIT_STREAM
+            .iter()
+            .rposition(|s| s.position != 0)
+            .map_or(0, |i| i + 1)
+    }
+
+    pub fn check_fit(out: &mut Out, ticks: &Ticks) -> bool {
+        let samples = FIT_STREAM.len() as u32;
+        let mut report = None;
+        let (elapsed, stack) = stack_used(|| {
+            ticks.measure(|| {
+                report = Some(run(&FIT_STREAM, FIT_RATE_HZ));
+            })
+        });
+        let Some(Ok(report)) = report else {
+            out.str("FAIL: the on-device calibration produced nothing\n");
+            return false;
+        };
+        let Some(fitted) = FitResult::of(&report) else {
+            out.str("FAIL: the on-device calibration has no reference field\n");
+            return false;
+        };
+        let instructions = u64::from(elapsed) * u64::from(INSTRUCTIONS_PER_TICK);
+        out.str("on-device calibration: ")
+            .u32(samples)
+            .str(" samples (six positions + rotation), verdict ")
+            .str(if fitted.accepted {
+                "accepted"
+            } else {
+                "refused"
+            })
+            .str("\n");
+        let bits_equal = fitted
+            .numbers()
+            .iter()
+            .zip(HOST_F32.numbers().iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        let mismatches = fitted
+            .numbers()
+            .iter()
+            .zip(HOST_F32.numbers().iter())
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count() as u32;
+        out.str("fit bit-exact with host f32: ")
+            .str(if bits_equal { "yes" } else { "NO" })
+            .str(" (")
+            .u32(33 - mismatches)
+            .str("/33 numbers)\n");
+        let params = param_diff(&HOST_F64, &widen(&fitted));
+        let (heading, compared) = heading_diff(fitted.calibration(), HOST_F64.calibration());
+        out.str("fit vs host f64: parameters within ")
+            .u32((params * 1e9) as u32)
+            .str("e-9 relative (bound ")
+            .u32((PARAM_BOUND * 1e9) as u32)
+            .str("e-9), headings within ")
+            .u32((heading * 1e9) as u32)
+            .str(" nrad over ")
+            .u32(compared)
+            .str(" readings (bound ")
+            .u32((HEADING_BOUND_RAD * 1e9) as u32)
+            .str(" nrad)\n");
+        out.str("cost fit::session::calibrate: ")
+            .u32((instructions / 1000) as u32)
+            .str(" thousand instructions for ")
+            .u32(samples)
+            .str(" samples = ")
+            .u32((instructions / u64::from(samples)) as u32)
+            .str(" instructions/sample\n");
+        // Parts, per sample: the magnetometer ellipsoid alone (all its passes), and one step
+        // of the streaming still detector (every fit's first stage).
+        let stored = Stored(&FIT_STREAM);
+        let per_sample =
+            |ticks: u32| u64::from(ticks) * u64::from(INSTRUCTIONS_PER_TICK) / u64::from(samples);
+        let ellipsoid = ticks.measure(|| {
+            black_box(ellipsoid::fit_auto(&MagOf(&stored), &FitOptions::default())).ok();
+        });
+        let still = ticks.measure(|| {
+            let mut detector: StillDetector<f32> =
+                StillDetector::new(StillConfig::for_rate(FIT_RATE_HZ));
+            stored.for_each(|s| {
+                black_box(detector.push(&s.accel, &s.mag));
+            });
+        });
+        out.str("cost ellipsoid::fit_auto (magnetometer only): ")
+            .u32(per_sample(ellipsoid) as u32)
+            .str(" instructions/sample; StillDetector::push: ")
+            .u32(per_sample(still) as u32)
+            .str(" instructions/sample\n");
+        // The same calibration on a shorter session (the positions and the first half of the
+        // rotation): the stack does not grow with the sample count.
+        let short = FIT_STREAM.len() - (FIT_STREAM.len() - first_unlabelled()) / 2;
+        let (_, stack_short) =
+            stack_used(|| black_box(run(&FIT_STREAM[..short], FIT_RATE_HZ)).is_ok());
+        out.str("ram fit::session::calibrate: stack high water ")
+            .u32(stack as u32)
+            .str(" bytes (")
+            .u32(stack_short as u32)
+            .str(" with ")
+            .u32(short as u32)
+            .str(" samples); size_of Report<f32> ")
+            .u32(core::mem::size_of::<Report<f32>>() as u32)
+            .str(", AccelCalibrator<f32> ")
+            .u32(core::mem::size_of::<AccelCalibrator<f32>>() as u32)
+            .str(", StillDetector<f32> ")
+            .u32(core::mem::size_of::<StillDetector<f32>>() as u32)
+            .str(", Coverage<f32> ")
+            .u32(core::mem::size_of::<Coverage<f32>>() as u32)
+            .str(" bytes\n");
+        bits_equal && params <= PARAM_BOUND && heading <= HEADING_BOUND_RAD && compared > 100
+    }
 }
