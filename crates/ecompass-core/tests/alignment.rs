@@ -840,3 +840,29 @@ fn roll_runs_alone_fix_the_misalignment_across_body_x() {
         assert!(deg(report.after.heading) < 1e-6);
     }
 }
+
+#[test]
+fn more_runs_than_the_capacity_is_an_error() {
+    let runs: Vec<_> = (0..17u8)
+        .map(|id| {
+            (
+                Some(Run {
+                    id,
+                    kind: RunKind::Roll,
+                }),
+                roll_about(Vector3::x(), &whole_turn(4), 10.0, 20.0 * f64::from(id)),
+            )
+        })
+        .collect();
+    let data = samples::<f64>(&runs, &Matrix3::identity(), &Matrix3::identity());
+    assert_eq!(
+        fit_runs(data.as_slice(), &AlignOptions::default()).unwrap_err(),
+        AlignError::TooManyRuns
+    );
+    // Sixteen are fine, and they agree.
+    let fit = fit_runs(&data[..64], &AlignOptions::default()).unwrap();
+    assert_eq!(fit.runs.len(), 16);
+    assert_eq!(fit.runs.used(), 16);
+    assert!(fit.angle_deg() < 1e-6);
+    assert!(deg(fit.runs.median_heading_spread().unwrap()) < 1e-6);
+}

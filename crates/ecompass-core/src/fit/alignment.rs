@@ -25,6 +25,19 @@
 //! of a survey instrument (no six positions): accelerometer from the sphere constraint,
 //! magnetometer ellipsoid and dip misalignment from the shot means, then the run alignment.
 //!
+//! ## When to use runs
+//! - The device's axes are not faces you can lay flat and square (a pointer, a survey instrument,
+//!   a board in a curved enclosure, a robot): runs replace the six positions for the rotation.
+//! - Only static shots are possible, a few dozen of them: [`calibrate_shots`].
+//! - After any calibration ([`session::calibrate`](crate::fit::session::calibrate) included),
+//!   when the heading of a pointing axis matters: apply both calibrations to the run samples,
+//!   call [`fit_runs`], and [`RunAlignment::apply`] the result to the calibration.
+//!
+//! Not needed when exact six positions on flat, square faces define the body axes, and of no use
+//! for roll alone: a roll run fixes body x (heading and pitch), not the roll zero; a level turn
+//! fixes the roll and pitch zero, not the heading reference. In the samples CSV, rows with the same
+//! non-empty `run` id form one run (the CLI maps the ids to [`Run`]s and marks level turns).
+//!
 //! ## The math
 //! For a calibrated shot let `d = a/|a|` (down, the accelerometer being gravity-positive) and
 //! `m` the magnetometer vector, both in the *sensor* frame. The local north-east-down triad in
@@ -106,7 +119,11 @@
 //!   solved by Cholesky (checked). Spreads are accumulated about each run's first shot.
 //! - Memory: fixed, [`MAX_RUNS`] runs of about 40 numbers each; no heap. Passes over the samples:
 //!   one for the sums, one per Gauss-Newton iteration (typically 2-4, at most
-//!   [`AlignOptions::max_iterations`], repeated per refused disagreeing run), one for the report.
+//!   [`AlignOptions::max_iterations`], repeated per refused disagreeing run), one for the report
+//!   (run samples only). Per sample and pass: three square roots, one division, about 150
+//!   multiply-adds for a run sample and 30 for a free one (which is skipped once the
+//!   misalignment is known not to be estimated). 300,000 samples take about 20 ms in f32 on a
+//!   host core (release).
 //!
 //! ## Example
 //! A sensor frame rotated 2° off the device about the y axis; one roll run of eight shots
@@ -1111,6 +1128,7 @@ fn gn_pass<T: Real, S: RunSamples<T> + ?Sized>(
     centres: &[Vector3<T>; MAX_RUNS],
     options: &AlignOptions<T>,
     min_sin: T,
+    with_dip: bool,
 ) -> Pass<T> {
     let zero_acc = RunAcc {
         w: T::zero(),
@@ -1121,6 +1139,8 @@ fn gn_pass<T: Real, S: RunSamples<T> + ?Sized>(
     let mut acc = [zero_acc; MAX_RUNS];
     let mut h = Mat7::<T>::zeros();
     let mut g = Vec7::<T>::zeros();
+    let mut h_dip = SMatrix::<T, 4, 4>::zeros();
+    let mut g_dip = SVector::<T, 4>::zeros();
     let cos_dip = (T::one() - state.s * state.s).max(c(0.0025)).sqrt();
     let inv_cos = T::one() / cos_dip;
     let rt = state.r.transpose();
@@ -1137,28 +1157,23 @@ fn gn_pass<T: Real, S: RunSamples<T> + ?Sized>(
                 }
                 true
             }
-            None => false,
+            // Free samples carry only the dip.
+            None if with_dip => false,
+            None => return,
         };
         let m = state.q * sample.mag;
         let Some(tr) = triad(&sample.accel, &m, min_sin) else {
             return;
         };
-        // Dip residual (radians of dip).
+        // Dip residual (radians of dip); its Jacobian has only the sin δ and φ entries.
         let w_dip = sample.weight * options.dip_weight;
-        if w_dip > T::zero() {
+        if with_dip && w_dip > T::zero() {
             let rho = (tr.d.dot(&tr.m) - state.s) * inv_cos;
             let jm = tr.m.cross(&tr.d) * inv_cos;
-            let j = Vec7::from_column_slice(&[
-                T::zero(),
-                T::zero(),
-                T::zero(),
-                -inv_cos,
-                jm.x,
-                jm.y,
-                jm.z,
-            ]);
-            h += j * j.transpose() * w_dip;
-            g += j * (rho * w_dip);
+            let j = SVector::<T, 4>::new(-inv_cos, jm.x, jm.y, jm.z);
+            let wj = j * w_dip;
+            h_dip += wj * j.transpose();
+            g_dip += wj * rho;
         }
         if !in_run {
             return;
@@ -1188,6 +1203,11 @@ fn gn_pass<T: Real, S: RunSamples<T> + ?Sized>(
             a.sum_rr += r.norm_squared() * w;
         }
     });
+    // The dip block sits at (sin δ, φ) = rows and columns 3..7.
+    let block = h.fixed_view::<4, 4>(3, 3) + h_dip;
+    h.fixed_view_mut::<4, 4>(3, 3).copy_from(&block);
+    let block = g.fixed_rows::<4>(3) + g_dip;
+    g.fixed_rows_mut::<4>(3).copy_from(&block);
     let mut cost = [T::zero(); MAX_RUNS];
     let mut weight = [T::zero(); MAX_RUNS];
     let mut mean = [Vector3::zeros(); MAX_RUNS];
@@ -1364,7 +1384,13 @@ fn solve<T: Real, S: RunSamples<T> + ?Sized>(
     let mut misalignment = ResidualMisalignment::Disabled;
     let mut last_step = T::zero();
     for it in 0..options.max_iterations.max(1) {
-        let pass = gn_pass(samples, first, used, &state, &centres, options, min_sin);
+        // The dip matters only while the misalignment may be estimated.
+        let with_dip = options.misalignment
+            && options.dip_weight > T::zero()
+            && (it == 0 || matches!(misalignment, ResidualMisalignment::Estimated { .. }));
+        let pass = gn_pass(
+            samples, first, used, &state, &centres, options, min_sin, with_dip,
+        );
         let iterations = it + 1;
         if it == 0 && options.misalignment {
             // sin δ is free only when the dip residuals are there to determine it.
@@ -1840,7 +1866,15 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for ShotCalibration<T>
 ///
 /// The accelerometer needs at least [`AccelOptions::min_distinct`] (9) distinct directions;
 /// 24 shots (two roll runs of eight at different pointing directions and eight free ones) are
-/// plenty. Each step visits the shots once or a few times; nothing is stored per shot.
+/// plenty. Each step visits the shots once or a few times; only the accelerometer calibrator
+/// holds the shot means (up to its capacity of 128; further shots are left out of the sphere
+/// fit only and counted in [`AccelFit::poses_dropped`]).
+///
+/// On simulated LSM303AGR-like shots (2 s each, hand tremor; accelerometer 2° off the device
+/// axes; two roll runs of eight and eight free shots; four seeds) the within-run heading spread of
+/// body x goes from 1.5-1.9° to 0.08-0.17° (the true parameters give 0.09-0.19°: the tremor),
+/// and the heading RMS over 36 independent test poses from 1.5-1.7° to 0.12-0.18° (true
+/// parameters 0.09-0.11°).
 ///
 /// # Errors
 /// When the accelerometer or the magnetometer cannot be fitted at all. A failed run alignment
@@ -1855,8 +1889,13 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
     let mut count = 0usize;
     shots.for_each_shot(|shot| {
         count += 1;
-        if let Err(e) = calibrator.add_pose(&shot.accel, shot.count.max(1), &shot.accel_std) {
-            first_error.get_or_insert(e);
+        match calibrator.add_pose(&shot.accel, shot.count.max(1), &shot.accel_std) {
+            // Beyond the calibrator's capacity a shot only misses the sphere fit (counted in
+            // `AccelFit::poses_dropped`); the other steps still use it.
+            Ok(()) | Err(AccelError::TooManyPoses) => {}
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
         }
     });
     if let Some(e) = first_error {
