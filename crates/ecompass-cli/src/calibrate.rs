@@ -574,6 +574,7 @@ pub fn run_with(
         sensor: Some(source.describe()),
         model,
         accept_mismatch: args.location.accept_field_mismatch,
+        shots: false,
     };
     let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
     let mut file = outcome.file.clone();

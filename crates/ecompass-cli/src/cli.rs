@@ -204,6 +204,10 @@ struct FitArgs {
     /// Print the quality report as JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// Every row of --mag is one static shot (survey style; automatic for files under 200 rows
+    /// with a `run` column).
+    #[arg(long)]
+    shots: bool,
     #[command(flatten)]
     input_args: InputArgs,
     #[command(flatten)]
@@ -304,6 +308,7 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
         sensor: None,
         model: args.location.model()?,
         accept_mismatch: args.location.accept_field_mismatch,
+        shots: args.shots,
     };
     let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
     if args.json {

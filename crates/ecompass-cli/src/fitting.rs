@@ -5,6 +5,10 @@ use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::samples::{Recording, Row};
+use ecompass_core::fit::alignment::{
+    calibrate_shots, fit_runs, AlignOptions, Run, RunKind, RunSample, Shot, ShotCalibrationOptions,
+    MAX_RUNS,
+};
 use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
@@ -25,6 +29,45 @@ pub struct FitSettings {
     pub model: Option<crate::location::FieldModel>,
     /// Keep a calibration that disagrees with the model beyond the refusal thresholds.
     pub accept_mismatch: bool,
+    /// Treat every row of the magnetometer file as one static shot (survey style), not as a
+    /// continuous recording.
+    pub shots: bool,
+}
+
+/// Rows with fewer than this many samples and a `run` column are taken as static shots.
+pub const SHOTS_AUTO_MAX_ROWS: usize = 200;
+
+/// The runs of a recording: rows with the same non-empty `run` value form one run; a value
+/// starting with `level` (any case) is a turn about body z on a level surface, any other a
+/// roll about body x while pointing at one target.
+pub fn runs_of(rows: &[Row]) -> CliResult<Vec<Option<Run>>> {
+    let mut names: Vec<&str> = Vec::new();
+    rows.iter()
+        .map(|row| {
+            let Some(name) = row.run.as_deref() else {
+                return Ok(None);
+            };
+            let id = match names.iter().position(|n| *n == name) {
+                Some(i) => i,
+                None => {
+                    if names.len() >= MAX_RUNS {
+                        return Err(cli_err!(
+                            "line {}: more than {MAX_RUNS} runs (run {name:?})",
+                            row.line
+                        ));
+                    }
+                    names.push(name);
+                    names.len() - 1
+                }
+            };
+            let kind = if name.to_ascii_lowercase().starts_with("level") {
+                RunKind::Level
+            } else {
+                RunKind::Roll
+            };
+            Ok(Some(Run { id: id as u8, kind }))
+        })
+        .collect()
 }
 
 /// A finished fit: the file to write, the core's report, and its text.
@@ -32,8 +75,8 @@ pub struct FitSettings {
 pub struct FitOutcome {
     /// The calibration file (not yet written).
     pub file: CalibrationFile,
-    /// The core's full report.
-    pub report: Report<f64>,
+    /// The core's full report (`None` for a fit of static shots).
+    pub report: Option<Report<f64>>,
     /// The quality report as text.
     pub text: String,
     /// `true` when the verdict accepts the calibration.
@@ -82,6 +125,11 @@ pub fn fit(
     if mag.rows.iter().any(|r| r.mag.is_none()) {
         return Err(cli_err!("the magnetometer file has no mx,my,mz columns"));
     }
+    let runs = runs_of(&mag.rows)?;
+    let has_runs = runs.iter().any(Option::is_some);
+    if settings.shots || (has_runs && mag.rows.len() < SHOTS_AUTO_MAX_ROWS) {
+        return fit_shots(mag, &runs, settings);
+    }
     let mag_samples = to_samples(&mag.rows, settings.axes);
     let options = Options::for_rate(rate_of(mag));
     let accel_samples;
@@ -102,7 +150,115 @@ pub fn fit(
     };
     let report = calibrate(input, mag_samples.as_slice(), &options)
         .map_err(|e| cli_err!("no calibration could be computed: {e}"))?;
-    Ok(outcome(report, mag, settings))
+    let mut result = outcome(report, mag, settings);
+    if has_runs {
+        align_runs(&mut result, &mag_samples, &runs);
+    }
+    Ok(result)
+}
+
+/// Aligns the body axes to the roll runs and level turns of the recording (after the
+/// per-sensor calibrations); a failure is reported, and the calibration stays as it was.
+fn align_runs(
+    result: &mut FitOutcome,
+    samples: &[(Sample<f64>, Option<Position>)],
+    runs: &[Option<Run>],
+) {
+    let calibration = result.file.calibration();
+    let run_samples: Vec<RunSample<f64>> = samples
+        .iter()
+        .zip(runs)
+        .map(|((s, _), run)| {
+            RunSample::new(
+                calibration.accel.apply(&s.accel),
+                calibration.mag.apply(&s.mag),
+                *run,
+            )
+        })
+        .collect();
+    match fit_runs(run_samples.as_slice(), &AlignOptions::default()) {
+        Ok(alignment) => {
+            let aligned = alignment.apply(&calibration);
+            result.file.accel = aligned.accel;
+            result.file.mag = aligned.mag;
+            result
+                .text
+                .push_str(&format!("run alignment:\n{alignment}\n"));
+            if let Some(q) = result.file.quality.as_mut() {
+                q["run_alignment_deg"] = json!(alignment.angle_deg());
+                q["run_alignment"] = json!(alignment.to_string());
+            }
+        }
+        Err(e) => {
+            result
+                .text
+                .push_str(&format!("run alignment not applied: {e}\n"));
+            if let Some(q) = result.file.quality.as_mut() {
+                q["run_alignment_error"] = json!(e.to_string());
+            }
+        }
+    }
+}
+
+/// A survey-style file: every row one static shot; some consecutive shots form runs.
+fn fit_shots(
+    mag: &Recording,
+    runs: &[Option<Run>],
+    settings: &FitSettings,
+) -> CliResult<FitOutcome> {
+    let shots: Vec<Shot<f64>> = to_samples(&mag.rows, settings.axes)
+        .iter()
+        .zip(runs)
+        .map(|((s, _), run)| Shot {
+            accel: s.accel,
+            accel_std: Vector3::zeros(),
+            mag: s.mag,
+            count: 1,
+            run: *run,
+        })
+        .collect();
+    let result =
+        calibrate_shots(shots.as_slice(), &ShotCalibrationOptions::default()).map_err(|e| {
+            cli_err!(
+                "no calibration could be computed from {} shots: {e}",
+                shots.len()
+            )
+        })?;
+    let mut file = CalibrationFile::new(result.calibration.accel, result.calibration.mag);
+    if let Some(reference) = result.calibration.reference {
+        file.field = Some(reference.field);
+        file.dip_deg = Some(reference.dip.to_degrees());
+    }
+    file.field_unit = Some(if mag.scales.mag_to_ut.is_some() {
+        "uT".into()
+    } else {
+        "raw".into()
+    });
+    file.axes = Some(AxesRecord {
+        accel: settings.axes.0.to_string(),
+        mag: settings.axes.1.to_string(),
+    });
+    let accepted = result.alignment.is_ok();
+    let text = format!(
+        "{result}verdict: {}\n",
+        if accepted {
+            "ACCEPTED"
+        } else {
+            "REFUSED: no usable run to align the body axes"
+        }
+    );
+    file.quality = Some(json!({
+        "accepted": accepted,
+        "shots": result.shots,
+        "report": text,
+    }));
+    Ok(FitOutcome {
+        file,
+        report: None,
+        text,
+        accepted,
+        comparison: None,
+    })
 }
 
 fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitOutcome {
@@ -200,7 +356,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
     FitOutcome {
         accepted,
         file,
-        report,
+        report: Some(report),
         text,
         comparison,
     }

@@ -26,6 +26,7 @@ fn settings() -> FitSettings {
         sensor: None,
         model: None,
         accept_mismatch: false,
+        shots: false,
     }
 }
 
