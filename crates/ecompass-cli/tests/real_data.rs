@@ -120,13 +120,13 @@ fn ubot_floor_robot_is_reported_planar() {
             },
         )
         .unwrap();
-        // The accelerometer columns are m/s²: the loader knows, the fit takes them as g.
+        // The accelerometer columns are m/s²: the loader converts them to g.
         let outcome = fit(None, &recording, &settings());
         match outcome {
             Ok(outcome) => {
                 eprintln!("{name}:\n{}", outcome.text);
-                let planar = outcome
-                    .report
+                let report = outcome.report.as_ref().expect("a session fit has a report");
+                let planar = report
                     .verdict
                     .limitations()
                     .any(|p| matches!(p, ecompass_core::fit::session::Problem::Planar));
