@@ -152,9 +152,90 @@ pub fn parse(text: &str) -> Result<CalibrationFile, String> {
         }
         None => return Err(format!("no \"format\" field (expected {FORMAT:?})")),
     }
+    check_shapes(&value)?;
     let file: CalibrationFile = serde_json::from_value(value).map_err(|e| e.to_string())?;
     file.validate()?;
     Ok(file)
+}
+
+/// What a JSON value is, for messages.
+fn kind_of(value: &serde_json::Value) -> String {
+    use serde_json::Value;
+    match value {
+        Value::Null => "null".into(),
+        Value::Bool(_) => "a boolean".into(),
+        Value::Number(_) => "a number".into(),
+        Value::String(_) => "a string".into(),
+        Value::Array(a) => format!("an array of {}", a.len()),
+        Value::Object(_) => "an object".into(),
+    }
+}
+
+/// Checks that `accel` and `mag` hold a 3×3 `matrix` and a 3-vector `offset` of numbers,
+/// naming the field that does not (serde's own message names no field).
+fn check_shapes(value: &serde_json::Value) -> Result<(), String> {
+    let three = |v: &serde_json::Value, what: &str| -> Result<(), String> {
+        match v.as_array() {
+            Some(items) if items.len() == 3 => match items.iter().position(|x| !x.is_number()) {
+                Some(k) => Err(format!(
+                    "{what}: entry {} is {}, not a number",
+                    k + 1,
+                    items.get(k).map_or_else(String::new, kind_of)
+                )),
+                None => Ok(()),
+            },
+            _ => Err(format!("{what}: expected 3 numbers, found {}", kind_of(v))),
+        }
+    };
+    for name in ["accel", "mag"] {
+        let part = value
+            .get(name)
+            .ok_or_else(|| format!("no \"{name}\" field"))?;
+        let matrix = part
+            .get("matrix")
+            .ok_or_else(|| format!("{name}: no \"matrix\" field"))?;
+        match matrix.as_array() {
+            Some(rows) if rows.len() == 3 => {
+                for (i, row) in rows.iter().enumerate() {
+                    three(row, &format!("{name}.matrix row {}", i + 1))?;
+                }
+            }
+            _ => {
+                return Err(format!(
+                    "{name}.matrix: expected 3 rows of 3 numbers, found {}",
+                    kind_of(matrix)
+                ))
+            }
+        }
+        let offset = part
+            .get("offset")
+            .ok_or_else(|| format!("{name}: no \"offset\" field"))?;
+        three(offset, &format!("{name}.offset"))?;
+    }
+    Ok(())
+}
+
+/// The chip a sensor description names (`LSM303AGR` or `LSM303DLHC`), if any.
+pub fn chip_named(sensor: &str) -> Option<&'static str> {
+    let upper = sensor.to_ascii_uppercase();
+    ["LSM303DLHC", "LSM303AGR"]
+        .into_iter()
+        .find(|chip| upper.contains(chip))
+}
+
+impl CalibrationFile {
+    /// Checks that the calibration was made for the chip `live` describes (e.g. `LSM303AGR on
+    /// /dev/i2c-1`): the chips' counts have different scales and axes, so another chip's
+    /// calibration gives wrong vectors. Passes when either side names no known chip.
+    pub fn check_sensor(&self, live: &str) -> Result<(), String> {
+        let made = self.sensor.as_deref().and_then(chip_named);
+        match (made, chip_named(live)) {
+            (Some(made), Some(now)) if made != now => Err(format!(
+                "the calibration was made for an {made}, but this is an {now}: its counts have another scale"
+            )),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Writes `file` to `path` atomically; an existing file is kept as `path.bak`.

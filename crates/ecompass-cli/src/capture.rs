@@ -174,9 +174,12 @@ where
                     failures += 1;
                     self.dropped += 1;
                     if failures >= MAX_CONSECUTIVE_ERRORS {
-                        return Err(driver_error(&e, &self.where_).hint(format!(
-                            "{failures} reads in a row failed; the samples so far are kept"
-                        )));
+                        let mut error = driver_error(&e, &self.where_);
+                        error.message = format!(
+                            "{}: {failures} reads in a row failed ({} failed reads in all), capture aborted",
+                            error.message, self.dropped
+                        );
+                        return Err(error);
                     }
                 }
             }

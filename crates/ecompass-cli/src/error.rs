@@ -9,6 +9,8 @@ pub struct CliError {
     pub message: String,
     /// What to try.
     pub hint: Option<String>,
+    /// The process exit code this error asks for, when not the usual 1 (130 after Ctrl-C).
+    pub exit_code: Option<i32>,
 }
 
 impl CliError {
@@ -17,7 +19,23 @@ impl CliError {
         CliError {
             message: message.into(),
             hint: None,
+            exit_code: None,
         }
+    }
+
+    /// The same error asking for another exit code (e.g. 130 for an interruption).
+    pub fn with_exit_code(mut self, code: i32) -> Self {
+        self.exit_code = Some(code);
+        self
+    }
+
+    /// The same error with `text` added to its hint (or as its hint when it has none).
+    pub fn add_hint(mut self, text: &str) -> Self {
+        self.hint = Some(match self.hint.take() {
+            Some(hint) => format!("{hint}; {text}"),
+            None => text.to_string(),
+        });
+        self
     }
 
     /// The same error with a hint.

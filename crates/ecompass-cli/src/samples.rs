@@ -14,6 +14,14 @@ use std::path::Path;
 /// Largest sample file read (bytes): bigger files are refused with a message, not half-read.
 pub const MAX_FILE_BYTES: u64 = 2 << 30;
 
+/// Most data rows read (about 11 hours at 50 Hz): a longer stream (a pipe has no size to check)
+/// is refused at that row, so memory stays bounded (about 250 MB of rows).
+pub const MAX_ROWS: usize = 2_000_000;
+
+/// Longest line accepted (bytes): a longer one is refused, so a line that never ends cannot
+/// fill memory.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+
 /// Standard gravity, m/s² per g.
 const STANDARD_GRAVITY: f64 = 9.80665;
 
@@ -147,12 +155,77 @@ pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> 
     read_samples_from(BufReader::new(file), &path.display().to_string(), options)
 }
 
-/// Reads sample CSV from any reader; `name` is used in messages.
+/// A reader that fails on a line longer than [`MAX_LINE_BYTES`], naming it.
+struct LineLimit<R> {
+    inner: R,
+    /// Bytes since the last line end.
+    run: usize,
+    /// Line number of the current line (1-based).
+    line: u64,
+}
+
+/// The error [`LineLimit`] returns inside `std::io::Error`.
+#[derive(Debug)]
+struct LineTooLong {
+    line: u64,
+}
+
+impl std::fmt::Display for LineTooLong {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "line {} is longer than {} KiB",
+            self.line,
+            MAX_LINE_BYTES >> 10
+        )
+    }
+}
+
+impl std::error::Error for LineTooLong {}
+
+impl<R: Read> Read for LineLimit<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        for &byte in buf.get(..n).unwrap_or(&[]) {
+            if byte == b'\n' {
+                self.run = 0;
+                self.line += 1;
+            } else {
+                self.run += 1;
+                if self.run > MAX_LINE_BYTES {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        LineTooLong { line: self.line },
+                    ));
+                }
+            }
+        }
+        Ok(n)
+    }
+}
+
+/// Reads sample CSV from any reader; `name` is used in messages. At most [`MAX_ROWS`] data
+/// rows of at most [`MAX_LINE_BYTES`] each are read: more is refused with a message.
 pub fn read_samples_from<R: Read>(
     reader: R,
     name: &str,
     options: &ReadOptions,
 ) -> CliResult<Recording> {
+    read_samples_limited(reader, name, options, MAX_ROWS)
+}
+
+/// [`read_samples_from`] with another row limit.
+pub fn read_samples_limited<R: Read>(
+    reader: R,
+    name: &str,
+    options: &ReadOptions,
+    max_rows: usize,
+) -> CliResult<Recording> {
+    let reader = LineLimit {
+        inner: reader,
+        run: 0,
+        line: 1,
+    };
     let mut csv = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
@@ -266,6 +339,12 @@ pub fn read_samples_from<R: Read>(
             Err(e) => return Err(csv_error(name, &e)),
         }
         let line = record.position().map_or(0, |p| p.line());
+        if rows.len() + skipped.len() >= max_rows {
+            return Err(cli_err!(
+                "{name} has more than {max_rows} data rows (line {line}); longer files are refused"
+            )
+            .hint("a calibration needs minutes of data: split or decimate the file"));
+        }
         let cell = |col: usize| record.get(col).unwrap_or("");
         let number = |col: usize, label: &str| -> CliResult<f64> {
             let text = cell(col);
@@ -282,12 +361,33 @@ pub fn read_samples_from<R: Read>(
         let parsed = (|| -> CliResult<Row> {
             let mut values = [0.0; 6];
             for ((value, column), axis) in values.iter_mut().zip(&columns).zip(AXES) {
-                if let Some((col, _)) = column {
+                if let Some((col, unit)) = column {
                     *value = number(*col, axis)?;
+                    // Raw counts (no physical unit) can carry a sensor's marker values.
+                    if unit.is_none() {
+                        if let Some(reason) = marker_value(*value, axis.starts_with('m')) {
+                            return Err(cli_err!(
+                                "{name} line {line}, column {axis}: {} is {reason}",
+                                cell(*col)
+                            ));
+                        }
+                    }
                 }
             }
             let [ax, ay, az, mx, my, mz] = values;
-            let scale3 = |v: [f64; 3], f: f64| v.map(|x| x * f);
+            let scale3 = |v: [f64; 3], f: f64, first: usize| -> CliResult<[f64; 3]> {
+                let scaled = v.map(|x| x * f);
+                match scaled.iter().position(|x| !x.is_finite()) {
+                    // A finite reading times a huge --accel-scale/--mag-scale overflows.
+                    Some(k) => Err(cli_err!(
+                        "{name} line {line}, column {}: {} times the scale {} is not finite",
+                        AXES.get(first + k).unwrap_or(&"?"),
+                        short(v.get(k).copied().unwrap_or(f64::NAN)),
+                        short(f)
+                    )),
+                    None => Ok(scaled),
+                }
+            };
             let position = match position_col.map(cell) {
                 None | Some("") => None,
                 Some(text) => match text.parse::<u8>() {
@@ -305,8 +405,11 @@ pub fn read_samples_from<R: Read>(
                     Some(col) => Some(number(col, "t")?),
                     None => None,
                 },
-                accel: scale3([ax, ay, az], accel_factor),
-                mag: (mag_present == 3).then(|| scale3([mx, my, mz], mag_factor)),
+                accel: scale3([ax, ay, az], accel_factor, 0)?,
+                mag: match mag_present {
+                    3 => Some(scale3([mx, my, mz], mag_factor, 3)?),
+                    _ => None,
+                },
                 position,
                 run: run_col
                     .map(cell)
@@ -334,6 +437,28 @@ pub fn read_samples_from<R: Read>(
     })
 }
 
+/// A number for a message: exponent form when plain digits would be long.
+fn short(x: f64) -> String {
+    if x != 0.0 && !(1e-4..1e15).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// Why a raw count is no reading: the i16 full scale (a saturated 16-bit output) or, on a
+/// magnetometer axis, −4096 (the LSM303DLHC's overflow marker; the HMC5883L's too). Neither
+/// occurs in the Earth's field: both mean a magnet, steel or a shake beyond the range.
+fn marker_value(value: f64, mag: bool) -> Option<&'static str> {
+    if value == 32767.0 || value == -32768.0 {
+        Some("the full scale of a 16-bit sensor: the reading is saturated (a magnet or a shock?)")
+    } else if mag && value == -4096.0 {
+        Some("the LSM303DLHC's overflow marker: the field exceeded the sensor's range (a magnet nearby?)")
+    } else {
+        None
+    }
+}
+
 fn csv_error(name: &str, e: &csv::Error) -> CliError {
     match e.kind() {
         csv::ErrorKind::UnequalLengths {
@@ -348,6 +473,13 @@ fn csv_error(name: &str, e: &csv::Error) -> CliError {
             "{name} line {}: not valid UTF-8 text",
             pos.as_ref().map_or(0, |p| p.line())
         ),
+        csv::ErrorKind::Io(io) => {
+            match io.get_ref().and_then(|e| e.downcast_ref::<LineTooLong>()) {
+                Some(long) => cli_err!("{name}: {long}; refused")
+                    .hint("a sample row is a few dozen characters: is this a sample file?"),
+                None => cli_err!("{name}: cannot read: {io}"),
+            }
+        }
         _ => cli_err!("{name}: {e}"),
     }
 }

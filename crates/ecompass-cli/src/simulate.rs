@@ -8,6 +8,7 @@ use ecompass_sim::{
     AxisMap as SimAxisMap, ChipCounts, Mounting, PositionOptions, Sample, Scenario, Simulator,
     TestPose, TestPoseOptions, TruePose,
 };
+use embedded_hal::i2c::{ErrorKind, ErrorType, I2c, Operation};
 use lsm303_driver::sim::{NoDelay, SimulatedLsm303, VectorSource};
 use lsm303_driver::Chip;
 use std::cell::RefCell;
@@ -23,7 +24,16 @@ pub enum Step {
     Rotate,
     /// Stop and hold the device still where it is.
     Stop,
+    /// Point the nose at a fixed target and roll about it, pausing at several stops (run
+    /// `index`, 0-based: each run points elsewhere).
+    RollRun {
+        /// Which run.
+        index: u8,
+    },
 }
+
+/// Stops of a simulated roll run.
+pub const ROLL_STOPS: usize = 8;
 
 /// The simulated chip's mounting: package top face up, X forward (chip = x, −y, −z of the
 /// body). The matching `--axes` is `+x-y-z` (accelerometer `-x+y+z`).
@@ -102,10 +112,68 @@ impl VectorSource for SharedFeed {
     }
 }
 
+/// A fault of the simulated bus or chip, injected with [`SimSource::inject_fault`] through the
+/// register model's own fault injection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The next `count` I2C transactions fail with `kind` (`NoAcknowledge`, `ArbitrationLoss`,
+    /// `Other` for a bus timeout, ...).
+    Bus {
+        /// Transactions that fail.
+        count: u32,
+        /// How they fail.
+        kind: ErrorKind,
+    },
+    /// The chip stops converting: its status registers never report data ready again, so
+    /// every read times out.
+    Dead,
+}
+
+/// Faults waiting for their sample, shared by the source and the bus.
+#[derive(Debug, Default)]
+struct FaultPlan {
+    /// Samples asked for so far.
+    sample: u64,
+    /// `(sample, fault)`: applied when that sample is asked for.
+    pending: Vec<(u64, Fault)>,
+}
+
+/// The chip model behind a bus that applies the planned faults first.
+struct FaultyBus {
+    model: SimulatedLsm303<SharedFeed>,
+    plan: Rc<RefCell<FaultPlan>>,
+}
+
+impl ErrorType for FaultyBus {
+    type Error = ErrorKind;
+}
+
+impl I2c for FaultyBus {
+    fn transaction(
+        &mut self,
+        address: u8,
+        operations: &mut [Operation<'_>],
+    ) -> Result<(), Self::Error> {
+        let mut plan = self.plan.borrow_mut();
+        let now = plan.sample;
+        let (due, later): (Vec<_>, Vec<_>) = plan.pending.drain(..).partition(|(at, _)| *at <= now);
+        plan.pending = later;
+        drop(plan);
+        for (_, fault) in due {
+            match fault {
+                Fault::Bus { count, kind } => self.model.fail_next(count, kind),
+                Fault::Dead => self.model.set_ready_after_polls(u32::MAX),
+            }
+        }
+        self.model.transaction(address, operations)
+    }
+}
+
 /// The simulated session: a scenario's device, the chip model and the driver reading it.
 pub struct SimSource {
     feed: Rc<RefCell<Feed>>,
-    driver: DriverSource<SimulatedLsm303<SharedFeed>, NoDelay>,
+    driver: DriverSource<FaultyBus, NoDelay>,
+    faults: Rc<RefCell<FaultPlan>>,
     scenario: Scenario,
     positions: Vec<Sample>,
 }
@@ -138,14 +206,24 @@ impl SimSource {
             mg_per_count,
             nt_per_count,
         }));
-        let chip = SimulatedLsm303::new(Chip::Agr, SharedFeed(feed.clone()));
-        let driver = DriverSource::open(chip, NoDelay, None, "the simulated bus", 0)?;
+        let faults = Rc::new(RefCell::new(FaultPlan::default()));
+        let bus = FaultyBus {
+            model: SimulatedLsm303::new(Chip::Agr, SharedFeed(feed.clone())),
+            plan: faults.clone(),
+        };
+        let driver = DriverSource::open(bus, NoDelay, None, "the simulated bus", 0)?;
         Ok(SimSource {
             feed,
             driver,
+            faults,
             scenario,
             positions,
         })
+    }
+
+    /// Injects `fault` when sample number `at` (counting from 1) is read.
+    pub fn inject_fault(&mut self, at: u64, fault: Fault) {
+        self.faults.borrow_mut().pending.push((at, fault));
     }
 
     /// Static test poses with their true attitude (body-axis counts), for scoring.
@@ -187,6 +265,23 @@ impl SimSource {
                 feed.accel.clear();
                 feed.mag.clear();
             }
+            Step::RollRun { index } => {
+                let (pitch, heading) = match index {
+                    0 => (25.0, 40.0),
+                    1 => (-35.0, 230.0),
+                    i => (10.0 * f64::from(i % 5), 75.0 * f64::from(i)),
+                };
+                let shot = ecompass_sim::ShotOptions {
+                    samples: 100,
+                    rate_hz: self.scenario.dance.rate_hz,
+                    tremor: Some(ecompass_sim::Tremor::hand()),
+                };
+                let mut feed = self.feed.borrow_mut();
+                let stops = feed.sim.roll_run(ROLL_STOPS, pitch, heading, &shot);
+                for stop in &stops {
+                    feed.push(&stop.samples);
+                }
+            }
         }
     }
 
@@ -198,6 +293,7 @@ impl SimSource {
 
 impl Source for SimSource {
     fn next_sample(&mut self) -> CliResult<RawSample> {
+        self.faults.borrow_mut().sample += 1;
         self.driver.next_sample()
     }
     fn rate_hz(&self) -> f64 {

@@ -236,6 +236,17 @@ pub fn wrap_two_pi<T: Real>(angle: T) -> T {
     if wrapped < T::zero() {
         wrapped += tau;
     }
+    // Above about 2^24·2π (f32) or 2^53·2π (f64) `tau·floor(angle/tau)` is off by more than 2π;
+    // the remainder is exact.
+    if !(wrapped >= T::zero() && wrapped < tau) && angle.is_finite() {
+        wrapped = angle % tau;
+        if wrapped < T::zero() {
+            wrapped += tau;
+        }
+        if !(wrapped < tau) {
+            wrapped = T::zero();
+        }
+    }
     wrapped
 }
 

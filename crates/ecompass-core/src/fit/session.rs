@@ -161,6 +161,12 @@ pub struct Acceptance<T> {
     pub max_position_residual: T,
     /// Largest fraction of magnetometer samples rejected as outliers (default 0.1).
     pub max_rejected_fraction: T,
+    /// Largest misalignment between magnetometer and accelerometer, radians (default 20°).
+    /// Sensors in one package or on one board are within a few degrees; more means the data
+    /// break the file convention (both sensors in body axes, the accelerometer gravity-positive):
+    /// a wrong axis map, or mislabelled positions (a swapped pair mirrors the accelerometer,
+    /// which the dip fit meets with a rotation of about 180° and a dip of the wrong sign).
+    pub max_misalignment: T,
 }
 
 impl<T: Real> Default for Acceptance<T> {
@@ -171,6 +177,7 @@ impl<T: Real> Default for Acceptance<T> {
             max_heading_uncertainty: radians(c(2.0)),
             max_position_residual: c(0.06),
             max_rejected_fraction: c(0.1),
+            max_misalignment: radians(c(20.0)),
         }
     }
 }
@@ -281,6 +288,12 @@ pub enum Problem<T> {
     MisalignmentUnknown,
     /// The accelerometer's rotation to the body is not calibrated (no labelled positions).
     AccelRotationUnknown,
+    /// The magnetometer's axes are far from the accelerometer's: wrong axis maps or mislabelled
+    /// positions, not a mounting error (radians).
+    AxesDisagree {
+        /// The misalignment angle found, radians.
+        angle: T,
+    },
 }
 
 impl<T: Real + fmt::Display> fmt::Display for Problem<T> {
@@ -329,6 +342,12 @@ impl<T: Real + fmt::Display> fmt::Display for Problem<T> {
             ),
             Problem::AccelRotationUnknown => f.write_str(
                 "no labelled positions: the accelerometer's rotation to the body is not calibrated",
+            ),
+            Problem::AxesDisagree { angle } => write!(
+                f,
+                "the magnetometer's axes are {:.0}° from the accelerometer's: mislabelled positions \
+                 or a wrong axis map (--axes, --accel-axes, --mag-axes), not a mounting error",
+                degrees(angle)
             ),
         }
     }
@@ -796,8 +815,12 @@ fn judge<T: Real>(
         EllipsoidModel::Circle => limit(&mut verdict, Problem::Planar),
         model => limit(&mut verdict, Problem::ReducedModel(model)),
     }
-    if misalignment.is_err() {
-        limit(&mut verdict, Problem::MisalignmentUnknown);
+    match misalignment {
+        Err(_) => limit(&mut verdict, Problem::MisalignmentUnknown),
+        Ok(m) if !(m.angle <= acceptance.max_misalignment) => {
+            refuse(&mut verdict, Problem::AxesDisagree { angle: m.angle })
+        }
+        Ok(_) => {}
     }
     let _ = Vector3::<T>::zeros;
     verdict
