@@ -66,6 +66,10 @@ pub struct Procedure {
     pub stop: Arc<AtomicBool>,
     /// Wait this long per sample (a simulated chip played at its real rate).
     pub pace: Option<Duration>,
+    /// Roll runs to take after the rotation (0: none), each of `roll_stops` stops.
+    pub roll_runs: usize,
+    /// Stops per roll run.
+    pub roll_stops: usize,
 }
 
 /// Something that can be told to perform a step (the simulated virtual user); for a real
@@ -228,7 +232,11 @@ pub fn capture<S: Source + Actor + ?Sized>(
         recorder.source.act(crate::simulate::Step::Rotate);
         let coverage = rotation_step(&mut recorder, procedure, out);
         recorder.source.act(crate::simulate::Step::Stop);
-        coverage
+        let coverage = coverage?;
+        for run in 0..procedure.roll_runs {
+            roll_run(&mut recorder, procedure, run, out)?;
+        }
+        Ok(coverage)
     })();
     let rows = std::mem::take(&mut recorder.rows);
     match result {
@@ -246,6 +254,51 @@ pub fn capture<S: Source + Actor + ?Sized>(
             },
         )),
     }
+}
+
+/// An optional roll run: the nose points at one fixed target while the device is rolled about
+/// it and held still at each stop; the stops' samples get the run label `rollN`, which the fit
+/// uses to align the body x axis (see `ecompass_core::fit::alignment`).
+fn roll_run<S: Source + Actor + ?Sized>(
+    recorder: &mut Recorder<'_, S>,
+    procedure: &Procedure,
+    run: usize,
+    out: &mut dyn Write,
+) -> CliResult<()> {
+    say(
+        out,
+        &format!(
+            "\nRoll run {} of {}: point the nose at a fixed mark (a corner, a spot on the wall){}, \
+             then roll the device about its nose in steps, holding still at each of {} stops \
+             over a whole turn. Keep the nose on the mark.",
+            run + 1,
+            procedure.roll_runs,
+            if run > 0 { ", a different one than before" } else { "" },
+            procedure.roll_stops
+        ),
+    );
+    recorder
+        .source
+        .act(crate::simulate::Step::RollRun { index: run as u8 });
+    let label = format!("roll{}", run + 1);
+    let per_stop = (procedure.samples_per_position / 2).max(10);
+    let block = Procedure {
+        samples_per_position: per_stop,
+        ..procedure.clone()
+    };
+    for stop in 0..procedure.roll_stops {
+        let (_, n) = capture_still_block(recorder, &block, out)?;
+        let start = recorder.rows.len() - n;
+        for row in &mut recorder.rows[start..] {
+            row.run = Some(label.clone());
+        }
+        say(
+            out,
+            &format!("  stop {} of {} captured", stop + 1, procedure.roll_stops),
+        );
+    }
+    recorder.source.act(crate::simulate::Step::Stop);
+    Ok(())
 }
 
 /// Waits for stillness, then captures `samples_per_position` still samples; restarts if the
@@ -444,6 +497,10 @@ pub struct CalibrateArgs {
     /// No progress bars or live map, even on a terminal (plain lines, for logs and scripts).
     #[arg(long)]
     plain: bool,
+    /// Roll runs after the rotation (0-4): nose on a fixed mark, rolled through a whole turn;
+    /// they align the body x axis when the faces are not square to the board.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=4))]
+    roll_runs: u8,
     /// With --simulate: play the scripted user at the sensor's real rate (to watch the guide).
     #[arg(long, requires = "simulate")]
     realtime: bool,
@@ -496,6 +553,8 @@ pub fn run_with(
         pace: args
             .realtime
             .then(|| Duration::from_secs_f64(1.0 / source.rate_hz())),
+        roll_runs: usize::from(args.roll_runs),
+        roll_stops: crate::simulate::ROLL_STOPS,
     };
     let mut out = out;
     say(

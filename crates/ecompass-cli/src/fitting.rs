@@ -165,9 +165,13 @@ fn align_runs(
     runs: &[Option<Run>],
 ) {
     let calibration = result.file.calibration();
+    // Only the runs' own samples: the misalignment between the sensors was already fitted from
+    // the still samples of the session; refitting it here from every sample, moving ones
+    // included, would let hand motion in.
     let run_samples: Vec<RunSample<f64>> = samples
         .iter()
         .zip(runs)
+        .filter(|(_, run)| run.is_some())
         .map(|((s, _), run)| {
             RunSample::new(
                 calibration.accel.apply(&s.accel),
@@ -176,7 +180,11 @@ fn align_runs(
             )
         })
         .collect();
-    match fit_runs(run_samples.as_slice(), &AlignOptions::default()) {
+    let options = AlignOptions {
+        misalignment: false,
+        ..AlignOptions::default()
+    };
+    match fit_runs(run_samples.as_slice(), &options) {
         Ok(alignment) => {
             let aligned = alignment.apply(&calibration);
             result.file.accel = aligned.accel;

@@ -484,11 +484,11 @@ fn csv_error(name: &str, e: &csv::Error) -> CliError {
     }
 }
 
-/// Writes rows as a sample file (`t,ax,ay,az,mx,my,mz,position`), the format `fit` reads.
+/// Writes rows as a sample file (`t,ax,ay,az,mx,my,mz,position,run`), the format `fit` reads.
 pub fn write_samples<W: Write>(out: W, rows: &[Row]) -> CliResult<()> {
     let mut csv = csv::Writer::from_writer(out);
     let io = |e: csv::Error| cli_err!("cannot write samples: {e}");
-    csv.write_record(["t", "ax", "ay", "az", "mx", "my", "mz", "position"])
+    csv.write_record(["t", "ax", "ay", "az", "mx", "my", "mz", "position", "run"])
         .map_err(io)?;
     for row in rows {
         let mag = row.mag.unwrap_or([f64::NAN; 3]);
@@ -501,6 +501,7 @@ pub fn write_samples<W: Write>(out: W, rows: &[Row]) -> CliResult<()> {
             mag[1].to_string(),
             mag[2].to_string(),
             row.position.map_or(String::new(), |p| p.to_string()),
+            row.run.clone().unwrap_or_default(),
         ];
         csv.write_record(&fields).map_err(io)?;
     }

@@ -207,3 +207,44 @@ fn guided_flow_on_a_pseudo_terminal() {
     assert!(ecompass_cli::calfile::read(&cal).is_ok());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The optional roll runs of `calibrate`: with the six positions placed 2.5° off, the runs pin
+/// body x and the heading error falls to the noise floor.
+#[test]
+fn calibrate_with_roll_runs_fixes_placement_errors() {
+    let dir = temp_dir("rollruns");
+    let run = |runs: &str| {
+        let cal = dir.join(format!("cal-{runs}.json"));
+        let stdout = run_ok(
+            bin()
+                .args([
+                    "calibrate",
+                    "--simulate",
+                    "--scenario",
+                    "placement",
+                    "--roll-runs",
+                    runs,
+                    "-o",
+                ])
+                .arg(&cal),
+        );
+        (after_rms(&stdout), stdout)
+    };
+    let (without, _) = run("0");
+    let (with, stdout) = run("2");
+    assert!(stdout.contains("Roll run 2 of 2"), "{stdout}");
+    assert!(
+        stdout.contains("run alignment: body x from roll runs"),
+        "{stdout}"
+    );
+    assert!(
+        with <= 0.3 && with < without,
+        "with runs {with}°, without {without}°"
+    );
+    let samples = std::fs::read_to_string(dir.join("cal-2-samples.csv")).unwrap();
+    assert!(
+        samples.lines().next().unwrap().contains("run"),
+        "the samples CSV keeps the run labels"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
