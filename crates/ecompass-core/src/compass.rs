@@ -37,7 +37,7 @@ impl<T: Real> Default for Limits<T> {
 /// Why a reading gives no trustworthy heading. Angles in radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Invalid<T> {
-    /// A reading or the calibration output is NaN or infinite.
+    /// A reading, the calibration output or the declination is NaN or infinite.
     NonFinite,
     /// |A| is outside the accepted window (free fall, low g or high g).
     Acceleration {
@@ -391,6 +391,10 @@ impl<T: Real> Compass<T> {
         }
         if self.declination != T::zero() {
             attitude.heading = wrap_two_pi(attitude.heading + self.declination);
+            // A NaN or infinite declination must not pass as a heading.
+            if !attitude.heading.is_finite() {
+                return Err(Invalid::NonFinite);
+            }
         }
         Ok(attitude)
     }

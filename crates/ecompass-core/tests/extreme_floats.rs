@@ -483,6 +483,24 @@ fn map(index: usize) -> AxisMap {
         .unwrap_or(AxisMap::IDENTITY)
 }
 
+/// Found by the `heading` fuzz target: a NaN declination gave `Ok` with a NaN heading.
+#[test]
+fn a_non_finite_declination_is_no_heading() {
+    let a = Vector3::new(0.0f32, 0.0, 1.0);
+    let m = Vector3::new(0.3f32, 0.0, 0.5);
+    for d in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let compass = Compass::new(Calibration::identity()).with_declination(d);
+        assert_eq!(
+            compass.evaluate(&a, &m),
+            Err(ecompass_core::Invalid::NonFinite)
+        );
+    }
+    let compass = Compass::new(Calibration::<f64>::identity()).with_declination(f64::NAN);
+    assert!(compass
+        .update(&Vector3::z(), &Vector3::new(0.3, 0.0, 0.5))
+        .is_err());
+}
+
 #[test]
 fn wrap_two_pi_of_huge_finite_angles_is_in_range() {
     for x in [1e300, -1e300, f64::MAX, f64::MIN, 1e17, -7e22] {
