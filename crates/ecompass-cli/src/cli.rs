@@ -250,8 +250,8 @@ struct ExportArgs {
 
 /// Runs the command line `args` (program name first); returns the process exit code.
 ///
-/// Errors are printed to stderr with their hint; the exit code is 2 for usage errors and 1
-/// for everything else.
+/// Errors are printed to stderr with their hint; the exit code is 2 for usage errors, 130 after
+/// Ctrl-C, and 1 for everything else.
 pub fn run<I, T>(args: I) -> i32
 where
     I: IntoIterator<Item = T>,
@@ -268,7 +268,8 @@ where
         Ok(()) => 0,
         Err(e) => {
             eprintln!("error: {e}");
-            1
+            // 130 after Ctrl-C, as shells report an interrupted command.
+            e.exit_code.unwrap_or(1)
         }
     }
 }
@@ -363,7 +364,7 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
                 seed: 1,
             };
             let count = args.count.or(args.simulate.then_some(50));
-            heading::live(&mut out, &compass, &source, args.rate, count)
+            heading::live(&mut out, &compass, Some(&file), &source, args.rate, count)
         }
     };
     match result {

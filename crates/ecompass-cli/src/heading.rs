@@ -58,10 +58,12 @@ pub fn write_headings<W: Write>(
 }
 
 /// Live headings: `t,roll_deg,pitch_deg,heading_deg,status` rows at `rate` Hz from a live
-/// source (the calibration's axis maps apply), for `count` rows or until the source fails.
+/// source (the calibration's axis maps apply), for `count` rows or until the source fails. A
+/// calibration made for another chip (`file`'s sensor) is refused.
 pub fn live<W: Write>(
     out: &mut W,
     compass: &Compass<f64>,
+    file: Option<&CalibrationFile>,
     source: &crate::live::SourceArgs,
     rate: f64,
     count: Option<u64>,
@@ -72,6 +74,12 @@ pub fn live<W: Write>(
     }
     let axes = source.axes()?;
     let mut live = source.open()?;
+    if let Some(file) = file {
+        file.check_sensor(&live.describe()).map_err(|m| {
+            cli_err!("{m}")
+                .hint("calibrate this sensor, or read the one the calibration was made for")
+        })?;
+    }
     if let Some(sim) = live.sim_mut() {
         sim.act(crate::simulate::Step::Rotate);
     }

@@ -1349,9 +1349,10 @@ fn ctrl_c_during_calibrate() {
         .unwrap();
     let status = child.wait().unwrap();
     assert!(!status.success(), "{seen}{rest}\n{stderr}");
-    assert!(
-        status.code().is_some(),
-        "killed by the signal instead of stopping: {status:?}"
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "an interrupted calibrate exits 130 (not killed by the signal): {status:?}"
     );
     assert!(stderr.contains("error: interrupted (Ctrl-C)"), "{stderr}");
     assert!(stderr.contains("no calibration was written"), "{stderr}");
