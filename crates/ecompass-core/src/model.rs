@@ -88,91 +88,68 @@ fn all_finite<T: Real>(m: &[[T; 3]; 3], v: &[T; 3]) -> bool {
     m.iter().flatten().chain(v.iter()).all(|x| x.is_finite())
 }
 
+/// The parts both 12-parameter models share: construction, conversion, validity, default.
+macro_rules! twelve_parameter_model {
+    ($Model:ident, $identity_doc:literal) => {
+        impl<T: Real> $Model<T> {
+            /// A calibration from `P` (row-major) and `P0`; usable in `const` items.
+            pub const fn new(matrix: [[T; 3]; 3], offset: [T; 3]) -> Self {
+                Self { matrix, offset }
+            }
+
+            #[doc = $identity_doc]
+            pub fn identity() -> Self {
+                Self::from_parts(&Matrix3::identity(), &Vector3::zeros())
+            }
+
+            /// A calibration from nalgebra types.
+            pub fn from_parts(matrix: &Matrix3<T>, offset: &Vector3<T>) -> Self {
+                Self::new(from_matrix(matrix), [offset.x, offset.y, offset.z])
+            }
+
+            /// `P` as a nalgebra matrix.
+            pub fn matrix(&self) -> Matrix3<T> {
+                to_matrix(&self.matrix)
+            }
+
+            /// `P0` as a nalgebra vector.
+            pub fn offset(&self) -> Vector3<T> {
+                Vector3::from(self.offset)
+            }
+
+            /// `true` when every parameter is finite and `P` is invertible.
+            pub fn is_valid(&self) -> bool {
+                all_finite(&self.matrix, &self.offset) && self.matrix().determinant() != T::zero()
+            }
+        }
+
+        impl<T: Real> Default for $Model<T> {
+            fn default() -> Self {
+                Self::identity()
+            }
+        }
+    };
+}
+
+twelve_parameter_model!(
+    AccelCalibration,
+    "The identity calibration: `A = R` (raw readings already in g)."
+);
+twelve_parameter_model!(MagCalibration, "The identity calibration: `M = R`.");
+
 impl<T: Real> AccelCalibration<T> {
-    /// A calibration from `P` (row-major) and `P0`; usable in `const` items.
-    pub const fn new(matrix: [[T; 3]; 3], offset: [T; 3]) -> Self {
-        Self { matrix, offset }
-    }
-
-    /// The identity calibration: `A = R` (raw readings already in g).
-    pub fn identity() -> Self {
-        Self::from_parts(&Matrix3::identity(), &Vector3::zeros())
-    }
-
-    /// A calibration from nalgebra types.
-    pub fn from_parts(matrix: &Matrix3<T>, offset: &Vector3<T>) -> Self {
-        Self::new(from_matrix(matrix), [offset.x, offset.y, offset.z])
-    }
-
-    /// `P` as a nalgebra matrix.
-    pub fn matrix(&self) -> Matrix3<T> {
-        to_matrix(&self.matrix)
-    }
-
-    /// `P0` as a nalgebra vector.
-    pub fn offset(&self) -> Vector3<T> {
-        Vector3::from(self.offset)
-    }
-
     /// Applies the model: `A = P·R + P0`.
     #[inline]
     pub fn apply(&self, raw: &Vector3<T>) -> Vector3<T> {
         mul(&self.matrix, raw) + Vector3::from(self.offset)
     }
-
-    /// `true` when every parameter is finite and `P` is invertible.
-    pub fn is_valid(&self) -> bool {
-        all_finite(&self.matrix, &self.offset) && self.matrix().determinant() != T::zero()
-    }
 }
 
 impl<T: Real> MagCalibration<T> {
-    /// A calibration from `P` (row-major) and `P0`; usable in `const` items.
-    pub const fn new(matrix: [[T; 3]; 3], offset: [T; 3]) -> Self {
-        Self { matrix, offset }
-    }
-
-    /// The identity calibration: `M = R`.
-    pub fn identity() -> Self {
-        Self::from_parts(&Matrix3::identity(), &Vector3::zeros())
-    }
-
-    /// A calibration from nalgebra types.
-    pub fn from_parts(matrix: &Matrix3<T>, offset: &Vector3<T>) -> Self {
-        Self::new(from_matrix(matrix), [offset.x, offset.y, offset.z])
-    }
-
-    /// `P` as a nalgebra matrix.
-    pub fn matrix(&self) -> Matrix3<T> {
-        to_matrix(&self.matrix)
-    }
-
-    /// `P0` as a nalgebra vector.
-    pub fn offset(&self) -> Vector3<T> {
-        Vector3::from(self.offset)
-    }
-
     /// Applies the model: `M = P·(R − P0)`.
     #[inline]
     pub fn apply(&self, raw: &Vector3<T>) -> Vector3<T> {
         mul(&self.matrix, &(raw - Vector3::from(self.offset)))
-    }
-
-    /// `true` when every parameter is finite and `P` is invertible.
-    pub fn is_valid(&self) -> bool {
-        all_finite(&self.matrix, &self.offset) && self.matrix().determinant() != T::zero()
-    }
-}
-
-impl<T: Real> Default for AccelCalibration<T> {
-    fn default() -> Self {
-        Self::identity()
-    }
-}
-
-impl<T: Real> Default for MagCalibration<T> {
-    fn default() -> Self {
-        Self::identity()
     }
 }
 
