@@ -2,12 +2,21 @@
 //! seeded simulated sessions with (a) the simulator's true parameters, (b) the seed paper's
 //! method as printed (eq. 6 + a plain ellipsoid, no misalignment), (c) this crate's session.
 //!
-//! `cargo bench -p ecompass-core --bench accuracy` (add `-- SEEDS` to change the seed count).
+//! `cargo bench -p ecompass-core --bench accuracy` (add `-- SEEDS` to change the seed count, and
+//! scenario names to run only those, e.g. `-- 10 continuous`).
+//!
+//! Besides the three presets, the continuous rows replace the pauses of the rotation with a
+//! never-still hand-held turn (white jitter on every sample plus smooth hand accelerations);
+//! their "six-face floor" is the error left by the exact intrinsics when the body axes are
+//! known only through the six placed faces (true calibration, then the rotation-only
+//! Procrustes alignment of the position means to the faces), the best any method can do with
+//! positions placed off.
 //!
 //! Score: RMS over the 36 test poses (|roll|, |pitch| ≤ 35°) of the error of the per-pose mean
 //! heading; every method is scored by the same plain compass (no disturbance check), so spikes
 //! in the harsh test poses count against all three alike.
 
+use ecompass_core::fit::procrustes::Procrustes;
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
 use ecompass_core::fit::session::{calibrate, AccelInput, Options};
 use ecompass_core::fit::{Position, Sample};
@@ -61,6 +70,7 @@ fn score(data: &ScenarioData, calibration: Calibration<f64>) -> (f64, f64) {
 
 struct Row {
     truth: Vec<(f64, f64)>,
+    floor: Vec<(f64, f64)>,
     seed_method: Vec<Option<(f64, f64)>>,
     ours: Vec<Option<(f64, f64)>>,
     refused: usize,
@@ -83,29 +93,74 @@ fn summary(values: &[Option<(f64, f64)>]) -> String {
     )
 }
 
+/// The true calibration rotated onto the body axes that the six placed faces define: the
+/// exact intrinsics with only a rotation fitted to the (possibly misplaced) positions.
+fn six_face_floor(data: &ScenarioData) -> Calibration<f64> {
+    let t = &data.truth;
+    let accel = AccelCalibration::new(t.accel_matrix, t.accel_offset);
+    let mag = MagCalibration::new(t.mag_matrix, t.mag_offset);
+    let mut procrustes = Procrustes::new();
+    for s in &data.positions {
+        if let Some(p) = s.position.and_then(Position::from_number) {
+            let (x, _) = to_sample(s);
+            procrustes.add(&accel.apply(&x.accel), &p.gravity());
+        }
+    }
+    let r = procrustes.solve().expect("six faces").rotation;
+    Calibration::new(
+        AccelCalibration::from_parts(&(r * accel.matrix()), &(r * accel.offset())),
+        MagCalibration::from_parts(&(r * mag.matrix()), &mag.offset()),
+    )
+}
+
+fn scenario(name: &str, seed: u64) -> Scenario {
+    match name {
+        "clean" => Scenario::clean(seed),
+        "placement" => Scenario::placement(seed),
+        "harsh" => Scenario::harsh(seed),
+        "continuous" => Scenario::continuous(seed, 0.03),
+        "continuous-jitter" => Scenario::continuous(seed, 0.01 + 0.04 * ((seed % 5) as f64) / 4.0),
+        "continuous-placement" => Scenario::continuous_placement(seed, 0.03),
+        other => panic!("unknown scenario {other}"),
+    }
+}
+
+const SCENARIOS: [&str; 6] = [
+    "clean",
+    "placement",
+    "harsh",
+    "continuous",
+    "continuous-jitter",
+    "continuous-placement",
+];
+
 fn main() {
-    let seeds: u64 = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(10);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let seeds: u64 = args.iter().find_map(|a| a.parse().ok()).unwrap_or(10);
+    let chosen: Vec<&str> = SCENARIOS
+        .iter()
+        .copied()
+        .filter(|n| args.iter().any(|a| a == n))
+        .collect();
+    let names = if chosen.is_empty() {
+        SCENARIOS.to_vec()
+    } else {
+        chosen
+    };
     println!("Heading error over {seeds} seeds per scenario (RMS of per-pose mean error, range over seeds):\n");
-    println!("| scenario | true parameters | seed method as printed | ecompass (accepted runs) | refused |");
-    println!("|---|---|---|---|---|");
+    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused |");
+    println!("|---|---|---|---|---|---|---|");
     let started = Instant::now();
-    for name in ["clean", "placement", "harsh"] {
+    for name in names {
         let mut row = Row {
             truth: Vec::new(),
+            floor: Vec::new(),
             seed_method: Vec::new(),
             ours: Vec::new(),
             refused: 0,
         };
         for seed in 1..=seeds {
-            let scenario = match name {
-                "clean" => Scenario::clean(seed),
-                "placement" => Scenario::placement(seed),
-                _ => Scenario::harsh(seed),
-            };
-            let data = scenario.generate();
+            let data = scenario(name, seed).generate();
             let t = &data.truth;
             row.truth.push(score(
                 &data,
@@ -114,6 +169,7 @@ fn main() {
                     MagCalibration::new(t.mag_matrix, t.mag_offset),
                 ),
             ));
+            row.floor.push(score(&data, six_face_floor(&data)));
             let samples: Vec<(Sample<f64>, Option<Position>)> = data
                 .positions
                 .iter()
@@ -129,11 +185,46 @@ fn main() {
                 _ => None,
             });
             // (c) Ours.
-            match calibrate(
+            let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
+            let result = calibrate(
                 AccelInput::Fit(samples.as_slice()),
                 samples.as_slice(),
                 &Options::default(),
-            ) {
+            );
+            if std::env::var_os("ACCURACY_VERBOSE").is_some() {
+                if let Ok(report) = &result {
+                    let truth_accel = AccelCalibration::new(t.accel_matrix, t.accel_offset);
+                    let truth_mag = MagCalibration::new(t.mag_matrix, t.mag_offset);
+                    let ours_accel =
+                        score(&data, Calibration::new(report.calibration.accel, truth_mag)).0;
+                    let ours_mag =
+                        score(&data, Calibration::new(truth_accel, report.calibration.mag)).0;
+                    println!("  seed {seed}: our accel + true mag {ours_accel:.3}°, true accel + our mag {ours_mag:.3}°");
+                    let unit = report.mag.fit.ellipsoid.mag_calibration();
+                    let scale = report.mag.fit.ellipsoid.field_scale();
+                    for (what, accel) in [("our", report.calibration.accel), ("true", truth_accel)]
+                    {
+                        let pairs = ecompass_core::fit::misalignment::Corrected::new(
+                            plain.as_slice(),
+                            accel,
+                            unit,
+                        );
+                        if let Ok(m) = ecompass_core::fit::misalignment::fit_misalignment(
+                            &pairs,
+                            &Default::default(),
+                        ) {
+                            let mag = m.mag_calibration(&unit, scale);
+                            println!(
+                                "    plain dip fit with {what} accel: {:.3}° (angle {:.2}°)",
+                                score(&data, Calibration::new(accel, mag)).0,
+                                m.angle_deg()
+                            );
+                        }
+                    }
+                    println!("{report}");
+                }
+            }
+            match result {
                 Ok(report) if report.verdict.accepted() => {
                     row.ours.push(Some(score(&data, report.calibration)))
                 }
@@ -142,11 +233,29 @@ fn main() {
                     row.ours.push(None);
                 }
             }
+            if std::env::var_os("ACCURACY_VERBOSE").is_some() {
+                println!(
+                    "  {name} seed {seed}: truth {:.3}°, floor {:.3}°, ours {}",
+                    row.truth.last().map_or(f64::NAN, |v| v.0),
+                    row.floor.last().map_or(f64::NAN, |v| v.0),
+                    row.ours
+                        .last()
+                        .and_then(|v| *v)
+                        .map_or("refused".to_string(), |v| format!("{:.3}°", v.0))
+                );
+            }
         }
-        let truth: Vec<Option<(f64, f64)>> = row.truth.iter().map(|v| Some(*v)).collect();
+        let some = |v: &[(f64, f64)]| v.iter().map(|x| Some(*x)).collect::<Vec<_>>();
+        let worst_ratio = row
+            .ours
+            .iter()
+            .zip(&row.floor)
+            .filter_map(|(o, f)| o.map(|o| o.0 / f.0))
+            .fold(0.0f64, f64::max);
         println!(
-            "| {name} | {} | {} | {} | {} of {seeds} |",
-            summary(&truth),
+            "| {name} | {} | {} | {} | {} | {worst_ratio:.2} | {} of {seeds} |",
+            summary(&some(&row.truth)),
+            summary(&some(&row.floor)),
             summary(&row.seed_method),
             summary(&row.ours),
             row.refused

@@ -55,7 +55,7 @@
 //! assert!(attitude.roll_deg().abs() < 0.1 && attitude.pitch_deg().abs() < 0.1);
 //! assert!((attitude.heading_deg() - 45.0).abs() < 1.0);
 //! ```
-#![no_std]
+#![cfg_attr(not(test), no_std)]
 #![deny(missing_docs)]
 #![deny(
     clippy::unwrap_used,

@@ -287,3 +287,59 @@ fn diagnose_accel() {
         );
     }
 }
+
+/// A rotation that never pauses (white jitter on every sample, positions included, plus smooth
+/// hand accelerations): no still segment exists, so the accelerometer's sphere fit takes the
+/// quasi-static blocks of the rotation, and the six misplaced positions fix only its rotation.
+/// Measured over seeds 1-10 (`cargo bench -p ecompass-core --bench accuracy`): 0.68-2.39° RMS,
+/// median 1.04°, one of ten refused, where eq. 6 alone (the previous behaviour) gave 1.46-3.95°,
+/// median 2.27°. Seeds 1-6 here: limit = worst measured (2.39°) + 25 %.
+#[test]
+fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
+    let mut accepted = 0;
+    let mut errors = Vec::new();
+    for seed in 1..=6 {
+        let scenario = Scenario::continuous_placement(seed, 0.03);
+        let (data, report) = run(&scenario);
+        let accel = report.accel.expect("fitted accelerometer");
+        assert_eq!(
+            accel.method,
+            ecompass_core::fit::accel::AccelMethod::SphereProcrustes,
+            "seed {seed}: the sphere fit must find the rotation's quasi-static poses\n{report}"
+        );
+        assert_eq!(
+            report.still.map(|s| s.segments),
+            Some(0),
+            "seed {seed}: the scenario must have no still segment"
+        );
+        if report.verdict.accepted() {
+            accepted += 1;
+            let (e, _) = heading_error(&data, &Compass::new(report.calibration));
+            println!("continuous placement seed {seed}: {e:.3}° RMS");
+            errors.push(e);
+            assert!(e <= 3.0, "seed {seed}: {e:.3}° RMS\n{report}");
+        } else {
+            println!("continuous placement seed {seed}: refused\n{report}");
+        }
+    }
+    // Measured: seed 5 refused (misalignment), the other five accepted.
+    assert_eq!(accepted, 5, "accepted {accepted} of 6");
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    assert!(median <= 1.5, "median {median:.3}° (measured 1.05°)");
+    // The previous behaviour (eq. 6 alone) gave a median of 2.27° over seeds 1-10.
+}
+
+/// Hand jitter of 0.05 g on every sample spreads the per-sample dip by about 3°; the verdict
+/// discounts the white part of that spread, so jitter alone is no reason to refuse. Before,
+/// 4 of 10 such sessions were refused for "the dip angle varies".
+#[test]
+fn hand_jitter_alone_does_not_refuse_a_session() {
+    for seed in 1..=3 {
+        let (_, report) = run(&Scenario::continuous(seed, 0.05));
+        assert!(report.verdict.accepted(), "seed {seed}:\n{report}");
+        let spread = report.quality.dip_spread.to_degrees();
+        println!("jitter 0.05 g seed {seed}: dip spread beyond the white noise {spread:.2}°");
+        assert!(spread < 1.5, "seed {seed}: {spread:.2}°");
+    }
+}

@@ -80,6 +80,31 @@ impl Scenario {
         s
     }
 
+    /// The device of [`clean`](Self::clean) (same for the same seed), held in the hand
+    /// throughout: six positions, then a *continuous* rotation that never pauses, with white
+    /// hand jitter of `jitter_g` per earth axis on every sample (positions included) and, during
+    /// the rotation, smooth hand accelerations of 0.07 g RMS per axis (peaks about 0.2 g) with
+    /// 0.3 s correlation. No window of the recording is still by the default detector's 10 mg
+    /// test once `jitter_g` exceeds about 0.01 g.
+    pub fn continuous(seed: u64, jitter_g: f64) -> Self {
+        let mut s = Self::clean(seed);
+        s.name = "continuous";
+        s.dance.pause_fraction = 0.0;
+        s.dance.jitter_g = jitter_g;
+        s.dance.lin_acc_g = 0.03;
+        s.positions.jitter_g = jitter_g;
+        s
+    }
+
+    /// As [`continuous`](Self::continuous), with each of the six positions placed 2.5° off, as
+    /// in [`placement`](Self::placement).
+    pub fn continuous_placement(seed: u64, jitter_g: f64) -> Self {
+        let mut s = Self::continuous(seed, jitter_g);
+        s.name = "continuous placement";
+        s.positions.placement_error_deg = 2.5;
+        s
+    }
+
     /// The three presets for one seed: clean, placement, harsh.
     pub fn presets(seed: u64) -> [Scenario; 3] {
         [Self::clean(seed), Self::placement(seed), Self::harsh(seed)]

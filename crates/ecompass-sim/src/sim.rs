@@ -125,6 +125,10 @@ pub struct PositionOptions {
     pub transition_s: f64,
     /// RMS linear acceleration per earth axis during transitions, g.
     pub transition_lin_acc_g: f64,
+    /// White linear acceleration on every sample (held and transition), g RMS per earth axis:
+    /// a hand-held device (0 = none). Drawn from a stream of its own, as
+    /// [`DanceOptions::jitter_g`].
+    pub jitter_g: f64,
 }
 
 impl Default for PositionOptions {
@@ -139,6 +143,7 @@ impl Default for PositionOptions {
             tremor: None,
             transition_s: 0.0,
             transition_lin_acc_g: 0.03,
+            jitter_g: 0.0,
         }
     }
 }
@@ -209,6 +214,10 @@ pub struct DanceOptions {
     pub coverage: Coverage,
     /// Optional magnet disturbance.
     pub magnet: Option<MagnetEvent>,
+    /// White linear acceleration on every sample, g RMS per earth axis (hand jitter that no
+    /// window averages away completely; 0 = none). Drawn from a stream of its own, so turning it
+    /// on changes nothing else of the recording.
+    pub jitter_g: f64,
 }
 
 impl Default for DanceOptions {
@@ -229,6 +238,7 @@ impl Default for DanceOptions {
             pause_tremor: Some(Tremor::hand()),
             coverage: Coverage::Full,
             magnet: None,
+            jitter_g: 0.0,
         }
     }
 }
@@ -439,6 +449,7 @@ pub struct Simulator {
     pub params: SensorParams,
     motion: Rng,
     sensor: Rng,
+    jitter: Rng,
 }
 
 /// Round to nearest and saturate at ±full scale (and the i16 range).
@@ -454,10 +465,12 @@ impl Simulator {
         let mut root = Rng::new(seed);
         let motion = root.fork();
         let sensor = root.fork();
+        let jitter = root.fork();
         Simulator {
             params,
             motion,
             sensor,
+            jitter,
         }
     }
 
@@ -575,7 +588,10 @@ impl Simulator {
                     let s = (j + 1) as f64 / (m + 1) as f64;
                     let smooth = s * s * (3.0 - 2.0 * s);
                     let cj = math::exp_so3(&(v * smooth)) * c0;
-                    let lin = hand.step(&mut self.motion) * libm::sin(PI * s);
+                    let mut lin = hand.step(&mut self.motion) * libm::sin(PI * s);
+                    if opts.jitter_g > 0.0 {
+                        lin += v3(self.jitter.normal3()) * opts.jitter_g;
+                    }
                     let t = k_sample as f64 * dt;
                     out.push(self.sample(t, &cj, &lin, &V3::zeros(), None, false, false));
                     k_sample += 1;
@@ -583,7 +599,10 @@ impl Simulator {
             }
             let mut tremor = TremorState::new(&mut self.motion, opts.tremor, dt);
             for _ in 0..opts.samples_per_position {
-                let (cj, lin) = tremor.apply(&mut self.motion, &c);
+                let (cj, mut lin) = tremor.apply(&mut self.motion, &c);
+                if opts.jitter_g > 0.0 {
+                    lin += v3(self.jitter.normal3()) * opts.jitter_g;
+                }
                 let t = k_sample as f64 * dt;
                 let pos = Some(idx as u8 + 1);
                 out.push(self.sample(t, &cj, &lin, &V3::zeros(), pos, true, false));
@@ -632,7 +651,10 @@ impl Simulator {
                 }
             }
             let (ct, tl) = tremor.apply(&mut self.motion, &c);
-            let lin = lin_acc.step(&mut self.motion) * env + tl;
+            let mut lin = lin_acc.step(&mut self.motion) * env + tl;
+            if opts.jitter_g > 0.0 {
+                lin += v3(self.jitter.normal3()) * opts.jitter_g;
+            }
             out.push(self.sample(t, &ct, &lin, &extra, None, still[k], in_magnet));
             // Propagate.
             let mut w = omega.step(&mut self.motion) * env;

@@ -82,6 +82,9 @@ pub struct AccelOptions<T> {
     pub pose_floor: T,
     /// Huber threshold of the robust sphere fit, in robust standard deviations (default 2.5).
     pub huber: T,
+    /// Quasi-static blocks ([`Blocks`]) whose relative RMS deviation exceeds this are not used
+    /// (default 0.2: a fast sweep or a shake, not a pose).
+    pub max_block_rel_std: T,
 }
 
 impl<T: Real> Default for AccelOptions<T> {
@@ -93,6 +96,7 @@ impl<T: Real> Default for AccelOptions<T> {
             max_pose_rel_std: c(0.02),
             pose_floor: c(1e-3),
             huber: c(2.5),
+            max_block_rel_std: c(0.2),
         }
     }
 }
@@ -411,45 +415,111 @@ where
     }
 }
 
-/// Greedy count of directions more than `angle` apart (at most 64 counted), and the smallest
-/// eigenvalue of the covariance of the unit directions.
-fn direction_spread<T: Real, I>(points: I, angle: T) -> (usize, T)
-where
-    I: Iterator<Item = Vector3<T>>,
-{
-    let cos_limit = angle.cos();
-    let mut reps = [Vector3::<T>::zeros(); 64];
-    let mut distinct = 0usize;
-    let mut sum = Vector3::<T>::zeros();
-    let mut outer = Matrix3::<T>::zeros();
-    let mut n = 0usize;
-    for p in points {
+/// Distinct directions (none within `angle` of another, up to 64) and the smallest eigenvalue
+/// of the covariance of the unit directions, accumulated one point at a time.
+struct DirectionSpread<T> {
+    cos_limit: T,
+    reps: [Vector3<T>; 64],
+    distinct: usize,
+    sum: Vector3<T>,
+    outer: Matrix3<T>,
+    n: usize,
+}
+
+impl<T: Real> DirectionSpread<T> {
+    fn new(angle: T) -> Self {
+        DirectionSpread {
+            cos_limit: angle.cos(),
+            reps: [Vector3::zeros(); 64],
+            distinct: 0,
+            sum: Vector3::zeros(),
+            outer: Matrix3::zeros(),
+            n: 0,
+        }
+    }
+
+    fn add(&mut self, p: &Vector3<T>) {
         let norm = p.norm();
         if !(norm > T::zero()) {
-            continue;
+            return;
         }
         let u = p / norm;
-        sum += u;
-        outer += u * u.transpose();
-        n += 1;
-        let known = reps.iter().take(distinct).any(|r| r.dot(&u) > cos_limit);
+        self.sum += u;
+        self.outer += u * u.transpose();
+        self.n += 1;
+        let known = self
+            .reps
+            .iter()
+            .take(self.distinct)
+            .any(|r| r.dot(&u) > self.cos_limit);
         if !known {
-            if let Some(slot) = reps.get_mut(distinct) {
+            if let Some(slot) = self.reps.get_mut(self.distinct) {
                 *slot = u;
-                distinct += 1;
+                self.distinct += 1;
             }
         }
     }
-    if n == 0 {
-        return (0, T::zero());
+
+    /// (distinct directions, smallest covariance eigenvalue).
+    fn finish(&self) -> (usize, T) {
+        if self.n == 0 {
+            return (0, T::zero());
+        }
+        let nf = c::<T>(self.n as f64);
+        let mean = self.sum / nf;
+        let cov = self.outer / nf - mean * mean.transpose();
+        let spread = SymmetricEigen::try_new(cov, T::default_epsilon(), 200)
+            .map(|e| e.eigenvalues.min())
+            .unwrap_or_else(T::zero);
+        (self.distinct, spread)
     }
-    let nf = c::<T>(n as f64);
-    let mean = sum / nf;
-    let cov = outer / nf - mean * mean.transpose();
-    let spread = SymmetricEigen::try_new(cov, T::default_epsilon(), 200)
-        .map(|e| e.eigenvalues.min())
-        .unwrap_or_else(T::zero);
-    (distinct, spread)
+}
+
+/// The quasi-static poses of a recording that may never be still: its samples in consecutive
+/// blocks of `len` (at least 2), each averaged into a pose of unknown orientation.
+///
+/// A still segment needs a stretch in which the device does not move; a hand-held rotation may
+/// never give one, yet every short block of it is a pose whose mean lies near the |A| = 1 g
+/// sphere: white jitter averages down by √len, a sweep through the block shortens the mean by
+/// only about θ²/24 for a turn of θ radians, and a hand acceleration across gravity changes
+/// |A| to second order only. Each block weighs `1 / (pose_floor² + rel_var)`, `rel_var` its own
+/// relative variance: a still pose outweighs a jittering block by orders of magnitude, and
+/// where every block jitters alike they all weigh alike. Nothing is stored: the blocks are
+/// recomputed on every visit of the sphere fit.
+#[derive(Debug, Clone, Copy)]
+pub struct Blocks<'a, S: ?Sized> {
+    /// The recording (its accelerometer vectors).
+    pub samples: &'a S,
+    /// Samples per block (values below 2 count as 2).
+    pub len: usize,
+}
+
+impl<S: ?Sized> Blocks<'_, S> {
+    /// Calls `f` with every whole block's statistics, in order.
+    fn for_each_block<T: Real, F: FnMut(&Welford<T>)>(&self, mut f: F)
+    where
+        S: Samples<T>,
+    {
+        let len = self.len.max(2);
+        let mut block = Welford::new();
+        self.samples.for_each(|s| {
+            if s.accel.iter().all(|x| x.is_finite()) {
+                block.add(&s.accel);
+            }
+            if block.n >= len {
+                f(&block);
+                block = Welford::new();
+            }
+        });
+    }
+
+    /// Calls `f` with the mean of every whole block, in order.
+    pub fn for_each_mean<T: Real, F: FnMut(&Vector3<T>)>(&self, mut f: F)
+    where
+        S: Samples<T>,
+    {
+        self.for_each_block(|b: &Welford<T>| f(&b.mean));
+    }
 }
 
 /// Collects labelled directions and static poses and fits the accelerometer model.
@@ -775,32 +845,61 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
     /// weighted pose means. The diversity checks (distinct directions, spread) run on the raw
     /// directions before the fit and on the calibrated ones after it.
     pub fn fit_sphere(&self) -> Result<SphereFit<T>, SphereUnavailable<T>> {
+        self.fit_sphere_with::<[crate::fit::Sample<T>]>(None)
+    }
+
+    /// [`fit_sphere`](Self::fit_sphere) with the quasi-static `blocks` of a recording as
+    /// further poses of unknown orientation (see [`Blocks`] for their weights).
+    pub fn fit_sphere_with<S: Samples<T> + ?Sized>(
+        &self,
+        blocks: Option<&Blocks<'_, S>>,
+    ) -> Result<SphereFit<T>, SphereUnavailable<T>> {
         let opts = &self.options;
         let floor = opts.pose_floor * opts.pose_floor;
         let weight = |s: &Welford<T>| {
             let n = c::<T>(s.n.max(1) as f64);
             T::one() / (floor + rel_var(s) / n)
         };
-        let points = FromFn(|f: &mut dyn FnMut(Vector3<T>, T)| {
-            for s in self.slots() {
-                f(s.stats.mean, weight(&s.stats));
+        let block_limit = opts.max_block_rel_std * opts.max_block_rel_std;
+        let each_block = |f: &mut dyn FnMut(&Welford<T>)| {
+            if let Some(blocks) = blocks {
+                blocks.for_each_block(|b: &Welford<T>| {
+                    if rel_var(b) <= block_limit {
+                        f(b)
+                    }
+                });
             }
-            for p in self.used_poses() {
-                f(p.mean, weight(p));
-            }
-        });
+        };
+        // Blocks weigh `block_scale / (floor + rel_var)`; `block_scale` is refined below.
+        let points_with = |block_scale: T| {
+            FromFn(move |f: &mut dyn FnMut(Vector3<T>, T)| {
+                for s in self.slots() {
+                    f(s.stats.mean, weight(&s.stats));
+                }
+                for p in self.used_poses() {
+                    f(p.mean, weight(p));
+                }
+                each_block(&mut |b| f(b.mean, block_scale / (floor + rel_var(b))));
+            })
+        };
         let fit_options = FitOptions {
             huber: opts.huber,
             ..FitOptions::default()
         };
-        let means = || {
-            self.slots()
-                .map(|s| s.stats.mean)
-                .chain(self.used_poses().map(|p| p.mean))
+        let spread_of = |map: &dyn Fn(&Vector3<T>) -> Vector3<T>| {
+            let mut spread = DirectionSpread::new(opts.distinct_angle);
+            for s in self.slots() {
+                spread.add(&map(&s.stats.mean));
+            }
+            for p in self.used_poses() {
+                spread.add(&map(&p.mean));
+            }
+            each_block(&mut |b| spread.add(&map(&b.mean)));
+            spread.finish()
         };
         // Pre-check on the raw directions (about the raw zero, which is within a few percent
         // of g of the zero-acceleration reading for any accelerometer), before fitting.
-        let (distinct, spread) = direction_spread(means(), opts.distinct_angle);
+        let (distinct, spread) = spread_of(&|m| *m);
         if distinct < opts.min_distinct {
             return Err(SphereUnavailable::TooFewPoses {
                 distinct,
@@ -813,7 +912,37 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
                 needed: opts.min_spread,
             });
         }
-        let fitted = match ellipsoid::fit(&points, EllipsoidModel::Full, &fit_options) {
+        let mut fitted = ellipsoid::fit(&points_with(T::one()), EllipsoidModel::Full, &fit_options);
+        // A block's own variance sees jitter but not a smooth hand acceleration along gravity,
+        // which moves |A| of the whole block: the blocks' residuals after a first fit measure
+        // that. Their weights are scaled so that a block weighs as the inverse of its actual
+        // mean square residual, and the fit repeated.
+        if let (Ok(first), Some(_)) = (&fitted, blocks) {
+            let (mut sum, mut sum_w, mut n) = (T::zero(), T::zero(), 0usize);
+            each_block(&mut |b| {
+                let r = first.ellipsoid.residual(&b.mean);
+                let w = T::one() / (floor + rel_var(b));
+                if r.is_finite() {
+                    sum += w * r * r;
+                    sum_w += w;
+                    n += 1;
+                }
+            });
+            // Σw·r² / n = mean of r²/(floor + rel_var): 1 when the own variance explains it.
+            let excess = sum / c::<T>(n.max(1) as f64);
+            if n >= opts.min_distinct
+                && excess > T::one()
+                && excess.is_finite()
+                && sum_w > T::zero()
+            {
+                fitted = ellipsoid::fit(
+                    &points_with(excess.recip()),
+                    EllipsoidModel::Full,
+                    &fit_options,
+                );
+            }
+        }
+        let fitted = match fitted {
             Ok(r) => r,
             Err(e) => {
                 return Err(match e {
@@ -834,8 +963,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         };
         // The same checks on the calibrated directions.
         let e = fitted.ellipsoid;
-        let (distinct, spread) =
-            direction_spread(means().map(|m| e.apply(&m)), opts.distinct_angle);
+        let (distinct, spread) = spread_of(&|m| e.apply(m));
         if distinct < opts.min_distinct {
             return Err(SphereUnavailable::TooFewPoses {
                 distinct,
@@ -855,10 +983,19 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         if !fitted.converged {
             return Err(SphereUnavailable::NoConvergence);
         }
-        let (sum_r2, used) = means().fold((T::zero(), 0usize), |(a, n), m| {
-            let r = e.residual(&m);
-            (a + r * r, n + 1)
-        });
+        let (mut sum_r2, mut used) = (T::zero(), 0usize);
+        let mut add = |m: &Vector3<T>| {
+            let r = e.residual(m);
+            sum_r2 += r * r;
+            used += 1;
+        };
+        for s in self.slots() {
+            add(&s.stats.mean);
+        }
+        for p in self.used_poses() {
+            add(&p.mean);
+        }
+        each_block(&mut |b| add(&b.mean));
         Ok(SphereFit {
             symmetric: e.matrix,
             centre: e.centre,
@@ -878,7 +1015,16 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
     /// reason is in [`AccelFit::sphere`]). A mirrored axis map is handled (`P` with a negative
     /// determinant, [`AccelFit::mirrored`]) by eq. 6 and by the Procrustes step alike.
     pub fn fit(&self) -> Result<AccelFit<T>, AccelError<T>> {
-        let sphere = self.fit_sphere();
+        self.fit_with::<[crate::fit::Sample<T>]>(None)
+    }
+
+    /// [`fit`](Self::fit) with the quasi-static `blocks` of a recording as further poses for the
+    /// sphere fit ([`fit_sphere_with`](Self::fit_sphere_with)).
+    pub fn fit_with<S: Samples<T> + ?Sized>(
+        &self,
+        blocks: Option<&Blocks<'_, S>>,
+    ) -> Result<AccelFit<T>, AccelError<T>> {
+        let sphere = self.fit_sphere_with(blocks);
         match sphere {
             Ok(sf) => {
                 if self.slot_count >= 2 {

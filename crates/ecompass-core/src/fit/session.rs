@@ -18,7 +18,7 @@
 //!
 //! No heap: the fits visit the sample sets a bounded number of times.
 
-use crate::fit::accel::{AccelCalibrator, AccelError, AccelFit, AccelOptions, Labelling};
+use crate::fit::accel::{AccelCalibrator, AccelError, AccelFit, AccelOptions, Blocks, Labelling};
 use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{self, AutoFit, EllipsoidModel, FitError, FitOptions, MagOf};
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError, Pairs};
@@ -104,7 +104,7 @@ impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for StillPairs<'_, S, T> {
             }
             pushed += 1;
             if let Some(window) = detector.window() {
-                last_weight = window.weight;
+                last_weight = quasi_static_weight(window.accel_rel_std, self.still.accel_threshold);
                 // The window now ends at `pushed − 1`; its centre is `pushed − 1 − half`.
                 while emitted + half < pushed {
                     if let Some(p) = delay.get(emitted % MAX_HALF_WINDOW) {
@@ -127,6 +127,19 @@ impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for StillPairs<'_, S, T> {
             emitted += 1;
         }
     }
+}
+
+/// The weight of a sample in the dip fit from the relative RMS deviation `rel_std` of the
+/// accelerometer about its local mean: the inverse of the variance it adds to the gravity
+/// direction, relative to a still sample's, `1 / (1 + (rel_std / threshold)²)`. A still sample
+/// weighs about 1; one that jitters by five times the still threshold weighs 1/26, so where every
+/// sample jitters alike they all weigh alike and none of the orientations is thrown away.
+fn quasi_static_weight<T: Real>(rel_std: T, threshold: T) -> T {
+    if !(rel_std.is_finite() && threshold > T::zero()) {
+        return T::zero();
+    }
+    let r = rel_std / threshold;
+    T::one() / (T::one() + r * r)
 }
 
 /// Smallest conditioning ratio of a full ellipsoid fit used when a reduced model leaves
@@ -404,7 +417,8 @@ pub struct Quality<T> {
     pub field_rms: T,
     /// Mean dip, radians.
     pub dip: T,
-    /// RMS spread of the dip over still samples, radians.
+    /// RMS spread of the dip over still samples, radians, less (in quadrature) its white
+    /// sample-to-sample part: what hand jitter and sensor noise explain is not counted.
     pub dip_spread: T,
     /// Fraction of the sphere of calibrated field directions covered (72 equal cells).
     pub coverage: T,
@@ -497,9 +511,22 @@ where
             } else {
                 still = Some(poses);
             }
-            let fit = calibrator.fit().map_err(CalibrateError::Accel)?;
-            let fit =
-                prefer_exact_positions(&calibrator, fit, &Unlabelled(mag_data), &options.still);
+            let rotation = Unlabelled(mag_data);
+            let blocks = Blocks {
+                samples: &rotation,
+                len: (options.still.window / 5).max(2),
+            };
+            // Still poses first; a rotation that never pauses leaves the sphere fit without
+            // enough of them, and its quasi-static blocks stand in.
+            let mut fit = calibrator.fit().map_err(CalibrateError::Accel)?;
+            if fit.sphere.is_err() {
+                if let Ok(with_blocks) = calibrator.fit_with(Some(&blocks)) {
+                    if with_blocks.sphere.is_ok() {
+                        fit = with_blocks;
+                    }
+                }
+            }
+            let fit = prefer_exact_positions(&calibrator, fit, &blocks, &options.still);
             (fit.calibration, Some(fit), still)
         }
     };
@@ -545,10 +572,22 @@ where
         MagCalibration::from_parts(&(rotation * ellipsoid.matrix * field), &ellipsoid.centre);
 
     // Quality over the final calibration.
-    let (dip, dip_spread) = match misalignment {
+    let (dip, mut dip_spread) = match misalignment {
         Ok(m) => (m.dip, m.dip_spread),
         Err(_) => dip_statistics(&samples, &weighting_accel, &mag_cal),
     };
+    // The part of the spread that per-sample noise (hand jitter, sensor noise) explains is no
+    // inconsistency of the sensors: only the rest is judged.
+    if let Some(white) = dip_white_noise(&StillPairs {
+        samples: &samples,
+        accel: weighting_accel,
+        mag: mag_cal,
+        still: options.still,
+    }) {
+        dip_spread = (dip_spread * dip_spread - white * white)
+            .max(T::zero())
+            .sqrt();
+    }
     let mut calibration = Calibration::new(accel_cal, mag_cal);
     if field.is_finite() && field > T::zero() && dip.is_finite() {
         calibration = calibration.with_reference(field, dip);
@@ -642,17 +681,44 @@ fn pose_rms<T: Real, S: Samples<T> + ?Sized>(
     }
 }
 
+/// Mean square of `|A| − 1` (g²) over the quasi-static blocks of a recording under
+/// `calibration`, and the number of blocks.
+fn block_ms<T: Real, S: Samples<T> + ?Sized>(
+    blocks: &Blocks<'_, S>,
+    calibration: &AccelCalibration<T>,
+) -> (T, usize) {
+    let (mut sum2, mut n) = (T::zero(), 0usize);
+    blocks.for_each_mean(|mean| {
+        let e = calibration.apply(mean).norm() - T::one();
+        if e.is_finite() {
+            sum2 += e * e;
+            n += 1;
+        }
+    });
+    if n == 0 {
+        (T::zero(), 0)
+    } else {
+        (sum2 / c::<T>(n as f64), n)
+    }
+}
+
 /// Eq. 6 uses every labelled position whole; the sphere fit uses them only for the rotation.
 /// When the positions were placed exactly, eq. 6 is the better calibration (the positions are
-/// long, clean averages, the rotation-dance poses are short and shaky); when they were placed
-/// off, eq. 6 turns the placement errors into scale and skew errors. The still poses of the
-/// rotation, which eq. 6 never saw, tell the two apart: eq. 6 is kept when it predicts their
-/// |A| = 1 g about as well as the sphere fit that was fitted to them (within a factor of
-/// [`EQ6_POSE_RMS_RATIO`], or below [`EQ6_POSE_RMS_FLOOR`] g).
+/// long, clean averages, the rotation's poses are short and shaky); when they were placed
+/// off, eq. 6 turns the placement errors into scale and skew errors. The poses of the rotation,
+/// which eq. 6 never saw, tell the two apart:
+/// - with at least three still segments, eq. 6 is kept when it predicts their |A| = 1 g about as
+///   well as the sphere fit that was fitted to them (within a factor of
+///   [`EQ6_POSE_RMS_RATIO`], or below [`EQ6_POSE_RMS_FLOOR`] g);
+/// - otherwise (a rotation that is never still), on its quasi-static blocks, whose jitter makes
+///   both errors large but alike: eq. 6 is kept when its mean square exceeds the sphere fit's by
+///   less than [`EQ6_BLOCK_EXCESS`]², or than four times the share of the noise that the
+///   sphere's nine parameters absorb (9/n of its mean square): the jitter cancels in the
+///   difference; a scale or skew error of a few per cent from misplaced positions does not.
 fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
     calibrator: &AccelCalibrator<T, N>,
     fit: AccelFit<T>,
-    poses: &S,
+    blocks: &Blocks<'_, S>,
     still: &StillConfig<T>,
 ) -> AccelFit<T> {
     if fit.method != crate::fit::accel::AccelMethod::SphereProcrustes {
@@ -661,9 +727,20 @@ fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
     let Ok(eq6) = calibrator.fit_six_position() else {
         return fit;
     };
-    let (sphere_rms, n) = pose_rms(poses, &fit.calibration, still);
-    let (eq6_rms, _) = pose_rms(poses, &eq6.calibration, still);
-    if n >= 3 && eq6_rms <= (sphere_rms * c(EQ6_POSE_RMS_RATIO)).max(c(EQ6_POSE_RMS_FLOOR)) {
+    let (sphere_rms, n) = pose_rms(blocks.samples, &fit.calibration, still);
+    let keep_eq6 = if n >= 3 {
+        let (eq6_rms, _) = pose_rms(blocks.samples, &eq6.calibration, still);
+        eq6_rms <= (sphere_rms * c(EQ6_POSE_RMS_RATIO)).max(c(EQ6_POSE_RMS_FLOOR))
+    } else {
+        let (sphere_ms, n) = block_ms(blocks, &fit.calibration);
+        let (eq6_ms, _) = block_ms(blocks, &eq6.calibration);
+        // The sphere fit's nine parameters absorb about 9/n of the blocks' noise; what eq. 6
+        // loses against it up to a few times that is noise, not a placement error.
+        let excess = c::<T>(EQ6_BLOCK_EXCESS);
+        let overfit = sphere_ms * c::<T>(4.0 * 9.0) / c::<T>(n.max(1) as f64);
+        n >= 3 && eq6_ms - sphere_ms <= (excess * excess).max(overfit)
+    };
+    if keep_eq6 {
         // Keep the sphere fit's figures for the report: it was computed, eq. 6 won.
         let mut chosen = eq6;
         chosen.sphere = fit.sphere;
@@ -673,6 +750,8 @@ fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
     }
 }
 
+/// See [`prefer_exact_positions`]: 3 mg.
+const EQ6_BLOCK_EXCESS: f64 = 0.003;
 /// See [`prefer_exact_positions`].
 const EQ6_POSE_RMS_RATIO: f64 = 2.0;
 /// See [`prefer_exact_positions`]: 1 mg.
@@ -708,6 +787,37 @@ fn dip_statistics<T: Real, S: Samples<T> + ?Sized>(
     let mean = s_sum / w_sum;
     let var = (s2_sum / w_sum - mean * mean).max(T::zero());
     (mean, var.sqrt())
+}
+
+/// The white (sample-to-sample) part of the dip's scatter, radians: from the weighted mean
+/// square difference of consecutive samples' dips, half of which is the variance of noise that
+/// is independent from sample to sample; a smooth change of the dip (a magnet passing, a
+/// misalignment) hardly moves consecutive samples apart. `None` with fewer than 16 pairs.
+fn dip_white_noise<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Option<T> {
+    let (mut sum_w, mut sum_d2, mut n) = (T::zero(), T::zero(), 0usize);
+    let mut previous: Option<(T, T)> = None;
+    pairs.for_each_pair(|a, m, w| {
+        let denominator = a.norm() * m.norm();
+        let sin_dip = a.dot(m) / denominator;
+        if !(denominator > T::zero() && sin_dip.is_finite() && w > T::zero()) {
+            previous = None;
+            return;
+        }
+        let dip = sin_dip.max(-T::one()).min(T::one()).asin();
+        if let Some((dip0, w0)) = previous {
+            let weight = w.min(w0);
+            let d = dip - dip0;
+            sum_w += weight;
+            sum_d2 += weight * d * d;
+            n += 1;
+        }
+        previous = Some((dip, w));
+    });
+    if n < 16 || !(sum_w > T::zero()) {
+        return None;
+    }
+    let white = (sum_d2 / sum_w / c(2.0)).sqrt();
+    white.is_finite().then_some(white)
 }
 
 /// The calibration's own heading uncertainty (1σ, radians): an error of the calibrated field
