@@ -279,7 +279,9 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
     } else {
         "raw".into()
     });
-    file.dip_deg = Some(q.dip.to_degrees());
+    // No dip without gravity (a magnetometer-only file): none is stored or compared.
+    let dip_known = report.calibration.reference.is_some();
+    file.dip_deg = dip_known.then(|| q.dip.to_degrees());
     file.axes = Some(AxesRecord {
         accel: settings.axes.0.to_string(),
         mag: settings.axes.1.to_string(),
@@ -315,8 +317,8 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         "field": q.field,
         "field_ut": field_ut,
         "field_rms_percent": q.field_rms * 100.0,
-        "dip_deg": q.dip.to_degrees(),
-        "dip_spread_deg": q.dip_spread.to_degrees(),
+        "dip_deg": dip_known.then(|| q.dip.to_degrees()),
+        "dip_spread_deg": dip_known.then(|| q.dip_spread.to_degrees()),
         "coverage_percent": q.coverage * 100.0,
         "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
         "mag_model": report.mag.fit.model.to_string(),
@@ -327,7 +329,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         "accel": accel,
         "expected_field": expected,
     }));
-    let comparison = settings.model.as_ref().map(|model| {
+    let comparison = settings.model.as_ref().filter(|_| dip_known).map(|model| {
         crate::location::compare_fitted(
             model,
             &crate::location::Fitted {

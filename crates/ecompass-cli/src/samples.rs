@@ -32,7 +32,8 @@ pub struct Row {
     pub line: u64,
     /// Time in seconds, when the file has a `t` column.
     pub t: Option<f64>,
-    /// Accelerometer reading (in the file's unit, times the accelerometer scale).
+    /// Accelerometer reading (in the file's unit, times the accelerometer scale); NaN in a
+    /// magnetometer-only file ([`Recording::has_accel`]).
     pub accel: [f64; 3],
     /// Magnetometer reading, when the file has magnetometer columns.
     pub mag: Option<[f64; 3]>,
@@ -60,6 +61,15 @@ pub struct Recording {
     pub scales: Scales,
     /// Rows skipped because a value was not finite (only with `skip_bad_rows`).
     pub skipped: Vec<u64>,
+}
+
+impl Recording {
+    /// `false` for a magnetometer-only file (no `ax,ay,az` columns).
+    pub fn has_accel(&self) -> bool {
+        self.rows
+            .iter()
+            .any(|r| r.accel.iter().all(|x| x.is_finite()))
+    }
 }
 
 /// How to read a file.
@@ -263,7 +273,11 @@ pub fn read_samples_limited<R: Read>(
         .filter(|(_, c)| c.is_none())
         .map(|(a, _)| *a)
         .collect();
-    if !missing.is_empty() {
+    let mag_columns = columns.iter().skip(3).filter(|c| c.is_some()).count();
+    // A magnetometer-only log (what Magneto, MotionCal and most sketches record): no
+    // accelerometer columns at all, in a file read for its magnetometer.
+    let mag_only = missing.len() == 3 && options.require_mag && mag_columns == 3;
+    if !missing.is_empty() && !mag_only {
         return Err(cli_err!(
             "{name} has no column {} (columns found: {})",
             missing.join(", "),
@@ -405,7 +419,11 @@ pub fn read_samples_limited<R: Read>(
                     Some(col) => Some(number(col, "t")?),
                     None => None,
                 },
-                accel: scale3([ax, ay, az], accel_factor, 0)?,
+                accel: if mag_only {
+                    [f64::NAN; 3]
+                } else {
+                    scale3([ax, ay, az], accel_factor, 0)?
+                },
                 mag: match mag_present {
                     3 => Some(scale3([mx, my, mz], mag_factor, 3)?),
                     _ => None,

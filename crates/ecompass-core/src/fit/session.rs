@@ -301,6 +301,9 @@ pub enum Problem<T> {
     MisalignmentUnknown,
     /// The accelerometer's rotation to the body is not calibrated (no labelled positions).
     AccelRotationUnknown,
+    /// No sample had a usable accelerometer reading (a magnetometer-only log): hard and soft
+    /// iron only; neither the misalignment nor the dip (nor its disturbance check) is known.
+    NoGravity,
     /// The magnetometer's axes are far from the accelerometer's: wrong axis maps or mislabelled
     /// positions, not a mounting error (radians).
     AxesDisagree {
@@ -355,6 +358,11 @@ impl<T: Real + fmt::Display> fmt::Display for Problem<T> {
             ),
             Problem::AccelRotationUnknown => f.write_str(
                 "no labelled positions: the accelerometer's rotation to the body is not calibrated",
+            ),
+            Problem::NoGravity => f.write_str(
+                "no accelerometer readings: hard and soft iron only; the misalignment to the \
+                 accelerometer and the dip are not estimated (record the accelerometer with the \
+                 magnetometer to calibrate them)",
             ),
             Problem::AxesDisagree { angle } => write!(
                 f,
@@ -415,7 +423,7 @@ pub struct Quality<T> {
     pub field: T,
     /// RMS of `|M|/field − 1` over the samples used.
     pub field_rms: T,
-    /// Mean dip, radians.
+    /// Mean dip, radians (0 when unknown: see [`Problem::NoGravity`]).
     pub dip: T,
     /// RMS spread of the dip over still samples, radians, less (in quadrature) its white
     /// sample-to-sample part: what hand jitter and sensor noise explain is not counted.
@@ -572,10 +580,13 @@ where
         MagCalibration::from_parts(&(rotation * ellipsoid.matrix * field), &ellipsoid.centre);
 
     // Quality over the final calibration.
-    let (dip, mut dip_spread) = match misalignment {
-        Ok(m) => (m.dip, m.dip_spread),
+    // No dip at all when no sample has a usable accelerometer reading (a magnetometer-only
+    // log): then there is no dip reference either.
+    let measured_dip = match misalignment {
+        Ok(m) => Some((m.dip, m.dip_spread)),
         Err(_) => dip_statistics(&samples, &weighting_accel, &mag_cal),
     };
+    let (dip, mut dip_spread) = measured_dip.unwrap_or((T::zero(), T::zero()));
     // The part of the spread that per-sample noise (hand jitter, sensor noise) explains is no
     // inconsistency of the sensors: only the rest is judged.
     if let Some(white) = dip_white_noise(&StillPairs {
@@ -589,7 +600,7 @@ where
             .sqrt();
     }
     let mut calibration = Calibration::new(accel_cal, mag_cal);
-    if field.is_finite() && field > T::zero() && dip.is_finite() {
+    if field.is_finite() && field > T::zero() && dip.is_finite() && measured_dip.is_some() {
         calibration = calibration.with_reference(field, dip);
     }
     if !calibration.is_valid() {
@@ -610,13 +621,16 @@ where
         mag_used: auto.fit.used,
         mag_rejected: auto.fit.rejected,
     };
-    let verdict = judge(
+    let mut verdict = judge(
         &quality,
         &auto,
         &misalignment,
         accel_fit.as_ref(),
         &options.acceptance,
     );
+    if measured_dip.is_none() {
+        Verdict::push(&mut verdict.limitations, Problem::NoGravity);
+    }
     Ok(Report {
         calibration,
         accel: accel_fit,
@@ -758,12 +772,12 @@ const EQ6_POSE_RMS_RATIO: f64 = 2.0;
 const EQ6_POSE_RMS_FLOOR: f64 = 0.001;
 
 /// Mean and RMS spread of the dip over gravity-weighted samples (used when the misalignment
-/// fit did not give them).
+/// fit did not give them); `None` when no sample has a usable accelerometer reading.
 fn dip_statistics<T: Real, S: Samples<T> + ?Sized>(
     samples: &S,
     accel: &AccelCalibration<T>,
     mag: &MagCalibration<T>,
-) -> (T, T) {
+) -> Option<(T, T)> {
     let tolerance = c(misalignment::DEFAULT_GRAVITY_TOLERANCE);
     let (mut w_sum, mut s_sum, mut s2_sum) = (T::zero(), T::zero(), T::zero());
     samples.for_each(|s| {
@@ -782,11 +796,11 @@ fn dip_statistics<T: Real, S: Samples<T> + ?Sized>(
         }
     });
     if !(w_sum > T::zero()) {
-        return (T::zero(), T::zero());
+        return None;
     }
     let mean = s_sum / w_sum;
     let var = (s2_sum / w_sum - mean * mean).max(T::zero());
-    (mean, var.sqrt())
+    Some((mean, var.sqrt()))
 }
 
 /// The white (sample-to-sample) part of the dip's scatter, radians: from the weighted mean
@@ -983,12 +997,16 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for Report<T> {
             "field strength {:.4} (in the magnetometer's input unit)",
             q.field
         )?;
-        writeln!(
-            f,
-            "dip {:.2}°, spread {:.2}° RMS",
-            degrees(q.dip),
-            degrees(q.dip_spread)
-        )?;
+        if self.calibration.reference.is_some() {
+            writeln!(
+                f,
+                "dip {:.2}°, spread {:.2}° RMS",
+                degrees(q.dip),
+                degrees(q.dip_spread)
+            )?;
+        } else {
+            writeln!(f, "dip not measured")?;
+        }
         writeln!(
             f,
             "coverage of field directions {:.0} %",
