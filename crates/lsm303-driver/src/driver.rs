@@ -237,7 +237,7 @@ macro_rules! lsm303_api {
             ) -> Result<(), $crate::Error<E>> {
                 self.check(&config)?;
                 let old = self.config;
-                self.commit(config, $crate::shadow::all_regs(self.chip)) $($aw)* ?;
+                self.commit(config, $crate::shadow::all_regs(self.chip, &old, &config)) $($aw)* ?;
                 self.settle(delay, &old) $($aw)*;
                 Ok(())
             }
@@ -245,19 +245,22 @@ macro_rules! lsm303_api {
             /// Sets the accelerometer power mode and data rate together (some rates exist in
             /// one mode only), writes CTRL_REG4_A and CTRL_REG1_A and waits the datasheet
             /// mode-change time.
+            ///
+            /// From low-power to high resolution CTRL_REG1_A is written first (LPen cleared
+            /// before HR is set), so the chip never holds LPen = 1 with HR = 1. Power-down
+            /// (`AccelOdr::PowerDown`) clears LPen: CTRL_REG1_A reads 0x07 as after reset.
             pub $($async_kw)* fn set_accel_mode_and_odr<D: $($delay)*>(
                 &mut self,
                 delay: &mut D,
                 mode: $crate::AccelMode,
                 odr: $crate::AccelOdr,
             ) -> Result<(), $crate::Error<E>> {
-                use $crate::shadow::Reg;
                 let old = self.config;
                 let mut new = old;
                 new.accel_mode = mode;
                 new.accel_odr = odr;
                 self.check(&new)?;
-                self.commit(new, &[Reg::Ctrl4A, Reg::Ctrl1A]) $($aw)* ?;
+                self.commit(new, &$crate::shadow::accel_mode_regs(&old, &new)) $($aw)* ?;
                 self.settle(delay, &old) $($aw)*;
                 Ok(())
             }
@@ -508,7 +511,7 @@ macro_rules! lsm303_api {
                 delay: &mut D,
             ) -> Result<$crate::SelfTestReport, $crate::Error<E>> {
                 use $crate::selftest::{accel_report, ACCEL_SAMPLES, ACCEL_WAIT_US};
-                use $crate::shadow::Reg;
+                use $crate::shadow::{accel_mode_regs, Reg};
                 self.require($crate::Chip::Agr, "a self-test")?;
                 let saved = self.config;
                 let mut test = saved;
@@ -516,7 +519,7 @@ macro_rules! lsm303_api {
                 test.accel_odr = $crate::AccelOdr::Hz100;
                 test.accel_scale = $crate::AccelScale::G2;
                 test.block_data_update = true;
-                self.commit(test, &[Reg::Ctrl4A, Reg::Ctrl1A]) $($aw)* ?;
+                self.commit(test, &accel_mode_regs(&saved, &test)) $($aw)* ?;
                 delay.delay_us(ACCEL_WAIT_US) $($aw)*;
                 let off = self.accel_sum(delay, ACCEL_SAMPLES) $($aw)* ?;
                 self.self_test.accel = $crate::registers::accel::ST0;
@@ -524,7 +527,7 @@ macro_rules! lsm303_api {
                 delay.delay_us(ACCEL_WAIT_US) $($aw)*;
                 let on = self.accel_sum(delay, ACCEL_SAMPLES) $($aw)* ?;
                 self.self_test.accel = 0;
-                self.commit(saved, &[Reg::Ctrl4A, Reg::Ctrl1A]) $($aw)* ?;
+                self.commit(saved, &accel_mode_regs(&test, &saved)) $($aw)* ?;
                 self.settle(delay, &test) $($aw)*;
                 Ok(accel_report(off, on))
             }

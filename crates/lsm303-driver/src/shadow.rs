@@ -39,10 +39,12 @@ pub(crate) struct SelfTestBits {
     pub(crate) mag: bool,
 }
 
-/// Registers written by a full configuration, in the order written.
-pub(crate) const fn all_regs(chip: Chip) -> &'static [Reg] {
-    match chip {
-        Chip::Agr => &[
+/// Registers written by a full configuration from `old` to `new`, in the order written.
+///
+/// CTRL_REG4_A goes before CTRL_REG1_A unless [`ctrl1_first`] says otherwise.
+pub(crate) fn all_regs(chip: Chip, old: &Config, new: &Config) -> &'static [Reg] {
+    match (chip, ctrl1_first(old, new)) {
+        (Chip::Agr, false) => &[
             Reg::Ctrl4A,
             Reg::TempCfgA,
             Reg::Ctrl1A,
@@ -50,8 +52,35 @@ pub(crate) const fn all_regs(chip: Chip) -> &'static [Reg] {
             Reg::CfgBM,
             Reg::CfgAM,
         ],
-        Chip::Dlhc => &[Reg::Ctrl4A, Reg::Ctrl1A, Reg::CraM, Reg::CrbM, Reg::MrM],
+        (Chip::Agr, true) => &[
+            Reg::Ctrl1A,
+            Reg::Ctrl4A,
+            Reg::TempCfgA,
+            Reg::CfgCM,
+            Reg::CfgBM,
+            Reg::CfgAM,
+        ],
+        (Chip::Dlhc, false) => &[Reg::Ctrl4A, Reg::Ctrl1A, Reg::CraM, Reg::CrbM, Reg::MrM],
+        (Chip::Dlhc, true) => &[Reg::Ctrl1A, Reg::Ctrl4A, Reg::CraM, Reg::CrbM, Reg::MrM],
     }
+}
+
+/// CTRL_REG4_A and CTRL_REG1_A in the order to write them when going from `old` to `new`.
+pub(crate) fn accel_mode_regs(old: &Config, new: &Config) -> [Reg; 2] {
+    if ctrl1_first(old, new) {
+        [Reg::Ctrl1A, Reg::Ctrl4A]
+    } else {
+        [Reg::Ctrl4A, Reg::Ctrl1A]
+    }
+}
+
+/// Whether CTRL_REG1_A must be written before CTRL_REG4_A: when the chip's CTRL_REG1_A has
+/// LPen set and the new CTRL_REG4_A sets HR. Writing CTRL_REG4_A first would pass through
+/// LPen = 1 with HR = 1, which the datasheet does not allow ([`AccelMode`]); clearing LPen
+/// first passes through normal mode. In the usual order (CTRL_REG4_A first) the chip passes
+/// through `(old LPen, new HR)`, valid in every other case.
+pub(crate) fn ctrl1_first(old: &Config, new: &Config) -> bool {
+    old.lpen() && new.hr()
 }
 
 impl Config {
@@ -74,6 +103,19 @@ impl Config {
             mag_temperature_compensation: false,
             mag_offset_cancellation: false,
         }
+    }
+
+    /// CTRL_REG1_A LPen under this configuration: set in low-power mode while the
+    /// accelerometer runs. Power-down (ODR = 0000) clears it, so a powered-down accelerometer
+    /// reads back the reset value 0x07 whatever mode it will resume in.
+    pub(crate) const fn lpen(&self) -> bool {
+        matches!(self.accel_mode, AccelMode::LowPower)
+            && !matches!(self.accel_odr, AccelOdr::PowerDown)
+    }
+
+    /// CTRL_REG4_A HR under this configuration: set in high-resolution mode.
+    pub(crate) const fn hr(&self) -> bool {
+        matches!(self.accel_mode, AccelMode::HighResolution)
     }
 
     /// Checks the configuration against the chip's datasheet rules.
@@ -113,11 +155,7 @@ impl Config {
     pub(crate) fn reg_value(&self, chip: Chip, st: SelfTestBits, reg: Reg) -> (u8, u8, u8) {
         match reg {
             Reg::Ctrl1A => {
-                let lp = if matches!(self.accel_mode, AccelMode::LowPower) {
-                    accel::LPEN
-                } else {
-                    0
-                };
+                let lp = if self.lpen() { accel::LPEN } else { 0 };
                 (
                     ACCEL_ADDR,
                     accel::CTRL_REG1_A,
@@ -130,11 +168,7 @@ impl Config {
                 } else {
                     0
                 };
-                let hr = if matches!(self.accel_mode, AccelMode::HighResolution) {
-                    accel::HR
-                } else {
-                    0
-                };
+                let hr = if self.hr() { accel::HR } else { 0 };
                 let st = if matches!(chip, Chip::Agr) {
                     st.accel
                 } else {

@@ -77,6 +77,38 @@ fn async_detect_init_and_read_are_transaction_exact() {
 }
 
 #[test]
+fn async_mode_changes_clear_lpen_first_and_on_power_down() {
+    // Reset → LP 100 Hz (0x5F) → HR 100 Hz: CTRL_REG1_A 0x57 before CTRL_REG4_A 0x08 →
+    // LP → power-down: CTRL_REG1_A 0x07.
+    let t = [
+        T::write(ACC, vec![acc::CTRL_REG4_A, 0x00]),
+        T::write(ACC, vec![acc::CTRL_REG1_A, 0x5F]),
+        T::write(ACC, vec![acc::CTRL_REG1_A, 0x57]),
+        T::write(ACC, vec![acc::CTRL_REG4_A, 0x08]),
+        T::write(ACC, vec![acc::CTRL_REG4_A, 0x00]),
+        T::write(ACC, vec![acc::CTRL_REG1_A, 0x5F]),
+        T::write(ACC, vec![acc::CTRL_REG4_A, 0x00]),
+        T::write(ACC, vec![acc::CTRL_REG1_A, 0x07]),
+    ];
+    block_on(async {
+        use lsm303_driver::{AccelMode::*, AccelOdr::*};
+        let mut s = Lsm303Async::new_agr(Mock::new(&t));
+        let mut delay = embedded_hal_mock::eh1::delay::NoopDelay::new();
+        for (mode, odr) in [
+            (LowPower, Hz100),
+            (HighResolution, Hz100),
+            (LowPower, Hz100),
+            (LowPower, PowerDown),
+        ] {
+            s.set_accel_mode_and_odr(&mut delay, mode, odr)
+                .await
+                .unwrap();
+        }
+        s.destroy().done();
+    });
+}
+
+#[test]
 fn async_bus_errors_propagate() {
     let t = [T::write_read(MAG, vec![dlhc_mag::OUT_X_H_M], vec![0; 6])
         .with_error(ErrorKind::ArbitrationLoss)];

@@ -44,6 +44,8 @@ fn every_accel_odr_code_in_every_mode() {
                     Hz1620LowPower | Hz5376LowPower => mode == LowPower,
                     _ => true,
                 };
+                // Power-down leaves LPen clear (CTRL_REG1_A = 0x07, the reset value).
+                let lp = if odr == PowerDown { 0 } else { lp };
                 let t = if allowed {
                     vec![ctrl4(hr), ctrl1(code | lp | ALL_AXES)]
                 } else {
@@ -91,14 +93,15 @@ fn accel_mode_changes_wait_the_datasheet_times() {
         done(s);
     }
     // After init (HR, 100 Hz): to normal 1/ODR; to LP at 400 Hz 1/ODR = 2.5 ms; back to HR
-    // at 25 Hz 7/ODR = 280 ms; same mode, new rate 1/ODR; no change, no wait.
+    // at 25 Hz 7/ODR = 280 ms (CTRL_REG1_A first: LPen cleared before HR is set); same mode,
+    // new rate 1/ODR; no change, no wait.
     let mut s = agr_initialised(&[
         ctrl4(acc::BDU),
         ctrl1(acc::ODR_100HZ | ALL_AXES),
         ctrl4(acc::BDU),
         ctrl1(acc::ODR_400HZ | acc::LPEN | ALL_AXES),
-        ctrl4(acc::BDU | acc::HR),
         ctrl1(acc::ODR_25HZ | ALL_AXES),
+        ctrl4(acc::BDU | acc::HR),
         ctrl4(acc::BDU | acc::HR),
         ctrl1(acc::ODR_10HZ | ALL_AXES),
         ctrl4(acc::BDU | acc::HR),

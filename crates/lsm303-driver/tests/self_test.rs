@@ -59,7 +59,7 @@ fn accel_self_test_traffic(off: [i16; 3], on: [i16; 3]) -> Vec<T> {
 #[test]
 fn accel_self_test_passes_and_restores_the_configuration() {
     let off = [10, -20, 256];
-    let on = [110, 130, 456]; // +100, +150, +200 LSB: within 17..360
+    let on = [110, 130, 456]; // +100, +150, +200 LSB: within 17.4..369.2 (68..1440 mg)
     let mut s = agr_initialised(&accel_self_test_traffic(off, on));
     let before = *s.config();
     // 90 ms after setup, 90 ms after enabling, then back to HR at 100 Hz: 7/ODR = 70 ms.
@@ -72,18 +72,28 @@ fn accel_self_test_passes_and_restores_the_configuration() {
     delay.done();
     assert!(report.passed);
     assert_eq!(report.delta_lsb, [100.0, 150.0, 200.0]);
-    assert_eq!((report.min_lsb, report.max_lsb), (17.0, 360.0));
+    // ST's 68..1440 mg at the driver's 3.9 mg/LSB (normal mode, ±2 g).
+    assert_eq!(
+        (report.min_lsb, report.max_lsb),
+        (68_000.0 / 3_900.0, 1_440_000.0 / 3_900.0)
+    );
     assert_eq!(*s.config(), before);
     done(s);
 }
 
 #[test]
-fn accel_self_test_fails_outside_the_limits() {
-    for on in [[26, -4, 272], [371, 341, 617]] {
-        // +16 LSB (below 17) on X, or +361 on X (above 360).
-        let mut s = agr_initialised(&accel_self_test_traffic([10, -20, 256], on));
+fn accel_self_test_limits_are_68_to_1440_mg() {
+    // Changes on X at 3.9 mg/LSB (the other axes +100 and +200 LSB): +17 LSB = 66.3 mg and
+    // +370 LSB = 1443 mg fail; +18 LSB = 70.2 mg and +369 LSB = 1439.1 mg pass (the rounded
+    // 17..360 LSB limits gave the opposite verdict for +17 and +369).
+    for (x, passes) in [(17, false), (18, true), (369, true), (370, false)] {
+        let off = [10, -20, 256];
+        let on = [off[0] + x, off[1] + 100, off[2] + 200];
+        let mut s = agr_initialised(&accel_self_test_traffic(off, on));
         let report = s.accel_self_test(&mut NoopDelay::new()).unwrap();
-        assert!(!report.passed, "{on:?}: {report:?}");
+        println!("+{x} LSB = {:.1} mg: {report:?}", f64::from(x) * 3.9);
+        assert_eq!(report.passed, passes, "+{x} LSB: {report:?}");
+        assert_eq!(report.delta_lsb[0], f32::from(x));
         done(s);
     }
 }
