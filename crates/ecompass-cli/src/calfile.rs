@@ -12,7 +12,7 @@
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
-use ecompass_core::{AccelCalibration, Calibration, MagCalibration};
+use ecompass_core::{AccelCalibration, AxisMap, Calibration, MagCalibration};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -50,6 +50,11 @@ pub struct CalibrationFile {
     /// Axis maps applied to the raw readings before the models.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub axes: Option<AxesRecord>,
+    /// Axis maps the fit applied to the columns of its sample files, when not `axes`:
+    /// `calibrate` and `record` save samples already in body axes (`+x+y+z`), while `axes` is
+    /// the chip's map. `heading --input` applies these (else `axes`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_axes: Option<AxesRecord>,
     /// Sensor name, e.g. `LSM303AGR`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor: Option<String>,
@@ -75,6 +80,7 @@ impl CalibrationFile {
             field_unit: None,
             dip_deg: None,
             axes: None,
+            input_axes: None,
             sensor: None,
             created: Some(today_utc()),
             quality: None,
@@ -127,14 +133,118 @@ impl CalibrationFile {
                 return Err(format!("dip_deg {dip} is not an angle in [-90, 90]"));
             }
         }
+        if let Some(unit) = &self.field_unit {
+            if !FIELD_UNITS.contains(&unit.as_str()) {
+                return Err(format!(
+                    "field_unit {} is not one of {}",
+                    quoted(unit),
+                    FIELD_UNITS.join(", ")
+                ));
+            }
+        }
+        for axes in [&self.axes, &self.input_axes].into_iter().flatten() {
+            axes.maps()?;
+        }
+        if let Some(created) = &self.created {
+            created
+                .parse::<crate::location::Date>()
+                .map_err(|_| format!("created {} is not a date YYYY-MM-DD", quoted(created)))?;
+        }
+        if let Some(sensor) = &self.sensor {
+            if sensor.chars().count() > MAX_TEXT_CHARS || sensor.chars().any(char::is_control) {
+                return Err(format!(
+                    "sensor {} is not a name (at most {MAX_TEXT_CHARS} characters, no control characters)",
+                    quoted(sensor)
+                ));
+            }
+        }
+        if let Some(model) = &self.location {
+            check_model(model)?;
+        }
         Ok(())
     }
 }
 
-/// Reads and validates a calibration file.
+/// Units `field` may be stated in.
+pub const FIELD_UNITS: [&str; 8] = ["uT", "nT", "mT", "gauss", "G", "mG", "raw", "counts"];
+
+/// Longest free-text field (the sensor's name), characters.
+pub const MAX_TEXT_CHARS: usize = 200;
+
+/// Text for a message: quoted and escaped, cut to 60 characters.
+fn quoted(text: &str) -> String {
+    let short: String = text.chars().take(60).collect();
+    let more = if short.len() < text.len() { "…" } else { "" };
+    format!("{short:?}{more}")
+}
+
+/// Checks the World Magnetic Model record: a known model, a place on Earth, finite numbers.
+fn check_model(model: &crate::location::FieldModel) -> Result<(), String> {
+    if !(model.model.len() <= 16 && model.model.chars().all(|c| c.is_ascii_alphanumeric())) {
+        return Err(format!(
+            "location.model {} is not a model name",
+            quoted(&model.model)
+        ));
+    }
+    let place = &model.location;
+    crate::location::Location::new(place.lat_deg, place.lon_deg, place.alt_m)
+        .map_err(|e| format!("location.location: {e}"))?;
+    for (name, value) in [
+        ("declination_deg", model.declination_deg),
+        ("inclination_deg", model.inclination_deg),
+        ("total_ut", model.total_ut),
+        ("horizontal_ut", model.horizontal_ut),
+        ("declination_sigma_deg", model.declination_sigma_deg),
+        ("inclination_sigma_deg", model.inclination_sigma_deg),
+        ("total_sigma_ut", model.total_sigma_ut),
+    ] {
+        if !value.is_finite() {
+            return Err(format!("location.{name} {value} is not finite"));
+        }
+    }
+    Ok(())
+}
+
+impl AxesRecord {
+    /// The (accelerometer, magnetometer) maps: the accelerometer's may be mirrored, the
+    /// magnetometer's must be a rotation.
+    pub fn maps(&self) -> Result<(AxisMap, AxisMap), String> {
+        let accel = AxisMap::parse_mirrored(&self.accel)
+            .map_err(|e| format!("axes.accel {} is not an axis map: {e}", quoted(&self.accel)))?;
+        let mag = AxisMap::parse(&self.mag)
+            .map_err(|e| format!("axes.mag {} is not an axis map: {e}", quoted(&self.mag)))?;
+        Ok((accel, mag))
+    }
+}
+
+/// Largest calibration file read, bytes (a calibration is a few KB): a bigger file, or an
+/// endless stream such as `/dev/zero`, is refused after this many bytes.
+pub const MAX_CALIBRATION_BYTES: u64 = 4 << 20;
+
+/// Reads and validates a calibration file (at most [`MAX_CALIBRATION_BYTES`]).
 pub fn read(path: &Path) -> CliResult<CalibrationFile> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| cli_err!("cannot read calibration {}: {e}", path.display()))?;
+    use std::io::Read;
+    let cannot = |e: std::io::Error| cli_err!("cannot read calibration {}: {e}", path.display());
+    let file = std::fs::File::open(path).map_err(cannot)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_CALIBRATION_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(cannot)?;
+    if bytes.len() as u64 > MAX_CALIBRATION_BYTES {
+        return Err(cli_err!(
+            "{} is not a usable calibration: it is longer than {} MiB (a calibration is a few KB)",
+            path.display(),
+            MAX_CALIBRATION_BYTES >> 20
+        )
+        .hint("give the JSON file that `fit` or `calibrate` wrote"));
+    }
+    let text = String::from_utf8(bytes).map_err(|e| {
+        cli_err!(
+            "{} is not a usable calibration: not UTF-8 text (byte {})",
+            path.display(),
+            e.utf8_error().valid_up_to() + 1
+        )
+    })?;
     parse(&text)
         .map_err(|message| cli_err!("{} is not a usable calibration: {message}", path.display()))
 }
@@ -248,45 +358,168 @@ pub fn write(path: &Path, file: &CalibrationFile) -> CliResult<()> {
     write_atomic(path, text.as_bytes(), true)
 }
 
-/// Writes bytes to `path` through a temporary file in the same folder and a rename, so the
-/// path holds either the old content or the whole new one. With `backup`, an existing file is
-/// copied to `path.bak` first.
+/// Writes bytes to `path` as [`write_atomic_with`] does.
 pub fn write_atomic(path: &Path, bytes: &[u8], backup: bool) -> CliResult<()> {
-    let dir = match path.parent() {
+    write_atomic_with(path, backup, |out| out.write_all(bytes))
+}
+
+/// Temporary names made by this process so far (several writes to one folder never share one).
+static TEMP_SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// A temporary name next to `path`: `.NAME.WHAT-PID-N`.
+fn temp_name(dir: &Path, name: &std::ffi::OsStr, what: &str) -> PathBuf {
+    let n = TEMP_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    dir.join(format!(
+        ".{}.{what}-{}-{n}",
+        name.to_string_lossy(),
+        std::process::id()
+    ))
+}
+
+/// The hint for a failed write.
+fn write_hint(e: &std::io::Error) -> &'static str {
+    match e.kind() {
+        std::io::ErrorKind::PermissionDenied => "choose a folder you can write to (-o)",
+        std::io::ErrorKind::NotFound => "the folder does not exist: create it or choose another",
+        _ => "check the free space and the folder",
+    }
+}
+
+/// Writes what `write` produces to `path` so that the path holds either the old content or the
+/// whole new one: through a temporary file in the same folder, synced, then renamed over the
+/// path. With `backup`, an existing file is kept as `path.bak`, replaced atomically too (a hard
+/// link of the old file under a temporary name renamed onto `path.bak`, never a copy in place),
+/// so the backup is always one whole earlier file even with concurrent writers.
+///
+/// A path that exists and is not a regular file (a device such as `/dev/null`, a FIFO, or a
+/// symlink to one) is written in place, never replaced by a regular file; a symlink to a
+/// regular file is followed (the link stays, its target is replaced). The temporary files are
+/// removed on failure and on Ctrl-C or SIGTERM ([`crate::signals`]).
+pub fn write_atomic_with<F>(path: &Path, backup: bool, write: F) -> CliResult<()>
+where
+    F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
+{
+    let fail = |what: &str, e: std::io::Error| -> CliError {
+        cli_err!("cannot {what} {}: {e}", path.display()).hint(write_hint(&e))
+    };
+    let target = match std::fs::metadata(path) {
+        Ok(meta) if meta.is_dir() => {
+            return Err(cli_err!("cannot write {}: it is a folder", path.display())
+                .hint("give a file name inside it (-o)"))
+        }
+        Ok(meta) if !meta.is_file() => return write_in_place(path, write),
+        Ok(_) if is_symlink(path) => std::fs::canonicalize(path).map_err(|e| fail("write", e))?,
+        _ => path.to_path_buf(),
+    };
+    let dir = match target.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path
+    let name = target
         .file_name()
         .ok_or_else(|| cli_err!("{} is not a file name", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let fail = |what: &str, e: std::io::Error| -> CliError {
-        let _ = std::fs::remove_file(&tmp);
-        let hint = match e.kind() {
-            std::io::ErrorKind::PermissionDenied => "choose a folder you can write to (-o)",
-            std::io::ErrorKind::NotFound => {
-                "the folder does not exist: create it or choose another"
-            }
-            _ => "check the free space and the folder",
-        };
-        cli_err!("cannot {what} {}: {e}", path.display()).hint(hint)
-    };
-    let mut out = std::fs::File::create(&tmp).map_err(|e| fail("write", e))?;
-    out.write_all(bytes)
-        .and_then(|()| out.sync_all())
+    let (tmp, mut out) = crate::signals::TempFile::create(temp_name(&dir, name, "tmp"), |p| {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(p)
+    })
+    .map_err(|e| fail("write", e))?;
+    let mut buffered = std::io::BufWriter::new(&mut out);
+    write(&mut buffered)
+        .and_then(|()| buffered.flush())
         .map_err(|e| fail("write", e))?;
+    drop(buffered);
+    out.sync_all().map_err(|e| fail("write", e))?;
     drop(out);
-    if backup && path.exists() {
-        let mut bak = path.as_os_str().to_owned();
-        bak.push(".bak");
-        std::fs::copy(path, PathBuf::from(bak)).map_err(|e| fail("back up", e))?;
+    if backup {
+        back_up(&target, &dir, name).map_err(|e| fail("back up", e))?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| fail("replace", e))?;
+    std::fs::rename(tmp.path(), &target).map_err(|e| fail("replace", e))?;
+    tmp.keep();
     Ok(())
+}
+
+fn is_symlink(path: &Path) -> bool {
+    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink())
+}
+
+/// Writes to a path that is not a regular file (a device, a FIFO) in place.
+fn write_in_place<F>(path: &Path, write: F) -> CliResult<()>
+where
+    F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
+{
+    let fail =
+        |e: std::io::Error| cli_err!("cannot write {}: {e}", path.display()).hint(write_hint(&e));
+    let mut out = std::fs::OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(fail)?;
+    let mut buffered = std::io::BufWriter::new(&mut out);
+    write(&mut buffered)
+        .and_then(|()| buffered.flush())
+        .map_err(fail)
+}
+
+/// Keeps the file at `target` (if any) as `target.bak`: a hard link under a temporary name,
+/// renamed onto the backup's name. Where hard links are not possible (some file systems), a
+/// copy under the temporary name is renamed instead: still never a copy in place.
+fn back_up(target: &Path, dir: &Path, name: &std::ffi::OsStr) -> std::io::Result<()> {
+    let mut bak = target.as_os_str().to_owned();
+    bak.push(".bak");
+    let (tmp, linked) =
+        crate::signals::TempFile::create(
+            temp_name(dir, name, "bak"),
+            |p| match std::fs::hard_link(target, p) {
+                Ok(()) => Ok(Ok(())),
+                Err(e) => Ok(Err(e)),
+            },
+        )?;
+    match linked {
+        Ok(()) => {}
+        // Nothing to back up (the first write), or the old file is gone.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(_) => {
+            std::fs::copy(target, tmp.path())?;
+            std::fs::File::open(tmp.path())?.sync_all()?;
+        }
+    }
+    std::fs::rename(tmp.path(), PathBuf::from(bak))?;
+    tmp.keep();
+    Ok(())
+}
+
+/// Refuses an output that is one of the inputs (the same file, by any path): writing it would
+/// destroy the input.
+pub fn refuse_same_file(output: &Path, inputs: &[&Path]) -> CliResult<()> {
+    let Ok(out) = std::fs::metadata(output) else {
+        return Ok(());
+    };
+    if !out.is_file() {
+        return Ok(());
+    }
+    for input in inputs {
+        if std::fs::metadata(input).is_ok_and(|m| same_file(&m, &out)) {
+            return Err(cli_err!(
+                "the output {} is the input {}: writing it would destroy the input",
+                output.display(),
+                input.display()
+            )
+            .hint("choose another output name (-o)"));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(unix)]
+fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    a.dev() == b.dev() && a.ino() == b.ino()
+}
+
+#[cfg(not(unix))]
+fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
+    a.len() == b.len() && a.modified().ok() == b.modified().ok()
 }
 
 /// Today's date in UTC, `YYYY-MM-DD`.

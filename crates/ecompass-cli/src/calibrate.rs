@@ -18,33 +18,22 @@ use ecompass_core::fit::Position;
 use ecompass_core::{AxisMap, Vector3};
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Exit code after Ctrl-C (128 + SIGINT), as shells report a process ended by it.
-pub const INTERRUPTED_EXIT_CODE: i32 = 130;
+pub const INTERRUPTED_EXIT_CODE: i32 = crate::signals::INTERRUPTED_EXIT_CODE;
 
 /// The error of a capture stopped by Ctrl-C.
 pub fn interrupted() -> CliError {
     cli_err!("interrupted (Ctrl-C)").with_exit_code(INTERRUPTED_EXIT_CODE)
 }
 
-/// The stop flag Ctrl-C sets, with its handler installed on first use. A second Ctrl-C ends
-/// the process at once (exit 130), for when the first one is not seen (a hung bus).
+/// The stop flag Ctrl-C (or SIGTERM) sets, with the handler installed on first use. A second
+/// signal ends the process at once (exit 130, temporary files removed), for when the first one
+/// is not seen (a hung bus).
 pub fn ctrl_c_flag() -> Arc<AtomicBool> {
-    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
-    FLAG.get_or_init(|| {
-        let flag = Arc::new(AtomicBool::new(false));
-        let seen = flag.clone();
-        // Without a handler (another one is installed) Ctrl-C keeps its default action.
-        let _ = ctrlc::set_handler(move || {
-            if seen.swap(true, Ordering::SeqCst) {
-                std::process::exit(INTERRUPTED_EXIT_CODE);
-            }
-        });
-        flag
-    })
-    .clone()
+    crate::signals::stop_flag()
 }
 
 /// How the procedure runs.
@@ -485,9 +474,9 @@ pub struct CalibrateArgs {
     /// Where to save the raw samples of the run (default: next to the output, NAME-samples.csv).
     #[arg(long, value_name = "FILE")]
     samples: Option<std::path::PathBuf>,
-    /// Samples captured in each position.
-    #[arg(long, default_value_t = 100)]
-    samples_per_position: usize,
+    /// Samples captured in each position (10-10000).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(10..=10_000))]
+    samples_per_position: u16,
     /// Expected field strength in µT, compared with the fit.
     #[arg(long, value_name = "UT")]
     field_ut: Option<f64>,
@@ -543,7 +532,7 @@ pub fn run_with(
     };
     let interactive = !args.plain && std::io::IsTerminal::is_terminal(&std::io::stdout());
     let procedure = Procedure {
-        samples_per_position: args.samples_per_position.max(10),
+        samples_per_position: usize::from(args.samples_per_position),
         target_coverage: 0.85,
         max_rotation: Duration::from_secs(180),
         max_wait: Duration::from_secs(60),
@@ -641,6 +630,11 @@ pub fn run_with(
     file.axes = Some(crate::calfile::AxesRecord {
         accel: axes.0.to_string(),
         mag: axes.1.to_string(),
+    });
+    // The samples file is saved in body axes: `heading --input` applies no map to it.
+    file.input_axes = Some(crate::calfile::AxesRecord {
+        accel: AxisMap::IDENTITY.to_string(),
+        mag: AxisMap::IDENTITY.to_string(),
     });
     crate::fitting::fold_scales(&mut file, accel_scale, mag_scale);
     if let Some(serde_json::Value::Object(quality)) = file.quality.as_mut() {

@@ -1,13 +1,12 @@
 //! Argument parsing and dispatch.
 
-use crate::error::{CliError, CliResult};
+use crate::error::CliResult;
 use crate::export::{ExportFormat, FloatType};
 use crate::samples::{read_samples, ReadOptions};
 use crate::{calfile, cli_err, export, heading};
 use clap::{Args, Parser, Subcommand};
 use ecompass_core::AxisMap;
 use std::ffi::OsString;
-use std::io::Write;
 use std::path::PathBuf;
 
 /// Tilt-compensated electronic compass: calibrate, fit, heading, export.
@@ -63,13 +62,13 @@ ecompass-cli export -c calibration.json --format c --float f32 > calibration.h"
 #[derive(Debug, Args, Clone)]
 pub(crate) struct InputArgs {
     /// Chip-to-body axis map applied to both sensors' columns, e.g. `+y+x-z`.
-    #[arg(long, value_name = "MAP")]
+    #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
     axes: Option<String>,
     /// Accelerometer axis map (overrides --axes; may be mirrored, e.g. `-x+y+z`).
-    #[arg(long, value_name = "MAP")]
+    #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
     accel_axes: Option<String>,
     /// Magnetometer axis map (overrides --axes).
-    #[arg(long, value_name = "MAP")]
+    #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
     mag_axes: Option<String>,
     /// Multiply accelerometer columns by this factor to get g.
     #[arg(long, value_name = "FACTOR")]
@@ -90,6 +89,12 @@ impl InputArgs {
             require_mag,
             skip_bad_rows: self.skip_bad_rows,
         }
+    }
+
+    /// The axis maps when any axis option was given.
+    pub(crate) fn explicit_axes(&self) -> CliResult<Option<(AxisMap, AxisMap)>> {
+        let given = self.axes.is_some() || self.accel_axes.is_some() || self.mag_axes.is_some();
+        given.then(|| self.axes()).transpose()
     }
 
     /// The (accelerometer, magnetometer) axis maps.
@@ -177,7 +182,7 @@ impl LocationArgs {
         let date = crate::location::Date::parse_or_today(self.date.as_deref())?;
         let model = crate::location::model_at(&location, date)?;
         if let Some(warning) = model.warning() {
-            eprintln!("warning: {warning}");
+            crate::output::note(&format!("warning: {warning}"));
         }
         Ok(Some(model))
     }
@@ -266,8 +271,10 @@ where
     };
     match dispatch(cli) {
         Ok(()) => 0,
+        // A closed pipe (`| head`) ends the output; it is not an error.
+        Err(e) if e.closed_output => 0,
         Err(e) => {
-            eprintln!("error: {e}");
+            crate::output::note(&format!("error: {e}"));
             // 130 after Ctrl-C, as shells report an interrupted command.
             e.exit_code.unwrap_or(1)
         }
@@ -295,8 +302,8 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
     let accel_given = match &args.accel_from {
         Some(path) => Some(calfile::read(path)?.accel),
         None if args.accel.is_none() => {
-            eprintln!(
-                "note: no --accel file: the accelerometer is taken as calibrated (readings in g)"
+            crate::output::note(
+                "note: no --accel file: the accelerometer is taken as calibrated (readings in g)",
             );
             None
         }
@@ -313,12 +320,11 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
     };
     let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&outcome.file.quality).map_err(|e| cli_err!("{e}"))?
-        );
+        let json =
+            serde_json::to_string_pretty(&outcome.file.quality).map_err(|e| cli_err!("{e}"))?;
+        crate::output::report(&format!("{json}\n"))?;
     } else {
-        print!("{}", outcome.text);
+        crate::output::report(&outcome.text)?;
     }
     if !outcome.accepted {
         return Err(cli_err!(
@@ -327,7 +333,7 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
         .hint("see the reasons above; repeat the recording covering more orientations, away from steel and magnets"));
     }
     calfile::write(&args.output, &outcome.file)?;
-    eprintln!("wrote {}", args.output.display());
+    crate::output::note(&format!("wrote {}", args.output.display()));
     Ok(())
 }
 
@@ -336,10 +342,10 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
     let declination = match (args.declination, args.location.model()?) {
         (Some(d), _) => Some(d),
         (None, Some(model)) => {
-            eprintln!(
+            crate::output::note(&format!(
                 "{} declination at {} on {}: {:+.2}° (true heading = magnetic + declination)",
                 model.model, model.location, model.date, model.declination_deg
-            );
+            ));
             Some(model.declination_deg)
         }
         (None, None) => None,
@@ -349,17 +355,31 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
     let mut out = std::io::BufWriter::new(stdout.lock());
     let result = match &args.input {
         Some(input) => {
-            let axes = args.input_args.axes()?;
+            let axes = heading::input_axes(&file, args.input_args.explicit_axes()?)?;
             let recording = read_samples(input, &args.input_args.read_options(true))?;
+            if !recording.skipped.is_empty() {
+                crate::output::note(&format!(
+                    "note: {} rows could not be read; their status is {}",
+                    recording.skipped.len(),
+                    heading::BAD_ROW
+                ));
+            }
             heading::write_headings(&mut out, &compass, &recording, axes)
         }
         None => {
+            // The calibration's chip map (checked against explicit ones); else the board default.
+            let axes = match (file.axes.as_ref(), args.input_args.explicit_axes()?) {
+                (None, None) => None,
+                (recorded, explicit) => {
+                    Some(heading::agreed_axes(recorded, explicit)?.1.to_string())
+                }
+            };
             let source = crate::live::SourceArgs {
                 simulate: args.simulate,
                 bus: args.bus.clone(),
                 chip: None,
                 board: None,
-                axes: file.axes.as_ref().map(|a| a.mag.clone()),
+                axes,
                 scenario: crate::live::SimScenario::Clean,
                 seed: 1,
             };
@@ -367,15 +387,21 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
             heading::live(&mut out, &compass, Some(&file), &source, args.rate, count)
         }
     };
-    match result {
-        // A closed pipe (`| head`) ends the output; it is not an error.
-        Err(e) if e.message.contains("Broken pipe") => Ok(()),
-        other => other,
-    }
+    result
 }
 
 fn run_report(args: &ReportArgs) -> CliResult<()> {
     let file = calfile::read(&args.calibration)?;
+    let inputs: Vec<&std::path::Path> = [
+        Some(&args.calibration),
+        Some(&args.mag),
+        args.accel.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    .map(PathBuf::as_path)
+    .collect();
+    calfile::refuse_same_file(&args.output, &inputs)?;
     let axes = args.input_args.axes()?;
     let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
     let accel = match &args.accel {
@@ -383,23 +409,21 @@ fn run_report(args: &ReportArgs) -> CliResult<()> {
         None => None,
     };
     let summary = crate::report::render_report(&file, &mag, accel.as_ref(), axes, &args.output)?;
-    eprintln!("{summary}");
+    crate::output::note(&summary.to_string());
     Ok(())
 }
 
 fn run_export(args: &ExportArgs) -> CliResult<()> {
     let file = calfile::read(&args.calibration)?;
-    let text = match args.format {
-        ExportFormat::Rust => export::to_rust(&file, args.float),
-        ExportFormat::C => export::to_c(&file, args.float),
-        ExportFormat::Json => {
-            serde_json::to_string_pretty(&file).map_err(|e| cli_err!("{e}"))? + "\n"
-        }
-    };
+    if let Some(path) = &args.output {
+        calfile::refuse_same_file(path, &[&args.calibration])?;
+    }
+    let text = export::render(&file, args.format, args.float).map_err(|m| {
+        cli_err!("{} cannot be exported: {m}", args.calibration.display())
+            .hint("export with --float f64, or check the calibration")
+    })?;
     match &args.output {
         Some(path) => calfile::write_atomic(path, text.as_bytes(), false),
-        None => std::io::stdout()
-            .write_all(text.as_bytes())
-            .map_err(|e| CliError::new(format!("cannot write the output: {e}"))),
+        None => crate::output::stdout(&text),
     }
 }

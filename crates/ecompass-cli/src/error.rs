@@ -11,6 +11,9 @@ pub struct CliError {
     pub hint: Option<String>,
     /// The process exit code this error asks for, when not the usual 1 (130 after Ctrl-C).
     pub exit_code: Option<i32>,
+    /// The output's reader went away (a closed pipe, as with `| head`): the command ends
+    /// quietly with exit code 0, printing nothing.
+    pub closed_output: bool,
 }
 
 impl CliError {
@@ -20,6 +23,16 @@ impl CliError {
             message: message.into(),
             hint: None,
             exit_code: None,
+            closed_output: false,
+        }
+    }
+
+    /// The output's reader went away: end quietly, exit code 0 (see the field `closed_output`).
+    pub fn output_closed() -> Self {
+        CliError {
+            closed_output: true,
+            exit_code: Some(0),
+            ..CliError::new("the output was closed by its reader")
         }
     }
 

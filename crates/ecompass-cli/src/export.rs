@@ -2,6 +2,7 @@
 //! constructors), a C header, or normalised JSON.
 
 use crate::calfile::CalibrationFile;
+use ecompass_core::AxisMap;
 
 /// Output formats of `export`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -59,6 +60,81 @@ fn rows(matrix: &[[f64; 3]; 3], float: FloatType, lang: Lang) -> String {
     }
 }
 
+/// The creation date, re-rendered from its parsed value: no text of the file reaches the
+/// generated source (a date that does not parse is left out).
+fn created(file: &CalibrationFile) -> Option<crate::location::Date> {
+    file.created.as_deref()?.parse().ok()
+}
+
+/// The axis maps, re-rendered from their parsed values (maps that do not parse are left out).
+fn axes(file: &CalibrationFile) -> Option<(AxisMap, AxisMap)> {
+    file.axes.as_ref()?.maps().ok()
+}
+
+/// Every number the export writes, named for messages.
+fn numbers(file: &CalibrationFile) -> Vec<(String, f64)> {
+    let mut all = Vec::new();
+    for (name, matrix, offset) in [
+        ("accel", &file.accel.matrix, &file.accel.offset),
+        ("mag", &file.mag.matrix, &file.mag.offset),
+    ] {
+        for (i, row) in matrix.iter().enumerate() {
+            for (j, &x) in row.iter().enumerate() {
+                all.push((format!("{name}.matrix row {} entry {}", i + 1, j + 1), x));
+            }
+        }
+        for (k, &x) in offset.iter().enumerate() {
+            all.push((format!("{name}.offset entry {}", k + 1), x));
+        }
+    }
+    if let (Some(field), Some(dip)) = (file.field, file.dip_deg) {
+        all.push(("field".into(), field));
+        all.push(("dip (radians)".into(), dip.to_radians()));
+    }
+    all
+}
+
+/// Checks that every number survives the float type: with `f32`, a value beyond its range
+/// (it would become `inf`) or below its smallest normal number (it would lose its precision or
+/// become 0) is refused.
+pub fn check_float(file: &CalibrationFile, float: FloatType) -> Result<(), String> {
+    for (name, x) in numbers(file) {
+        if !x.is_finite() {
+            return Err(format!("{name} is {x}, not a finite number"));
+        }
+        if float == FloatType::F32 && x != 0.0 {
+            let narrow = x as f32;
+            if !narrow.is_finite() {
+                return Err(format!(
+                    "{name} is {x:e}, beyond the range of f32 (±{:e}): it would become inf",
+                    f32::MAX
+                ));
+            }
+            if !narrow.is_normal() {
+                return Err(format!(
+                    "{name} is {x:e}, below the smallest normal f32 ({:e}): it would lose its precision or become 0",
+                    f32::MIN_POSITIVE
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The export of a validated calibration in `format`, after [`check_float`].
+pub fn render(
+    file: &CalibrationFile,
+    format: ExportFormat,
+    float: FloatType,
+) -> Result<String, String> {
+    check_float(file, float)?;
+    Ok(match format {
+        ExportFormat::Rust => to_rust(file, float),
+        ExportFormat::C => to_c(file, float),
+        ExportFormat::Json => serde_json::to_string_pretty(file).map_err(|e| e.to_string())? + "\n",
+    })
+}
+
 /// Rust source defining `CALIBRATION` (and `ACCEL_AXES`/`MAG_AXES` text when recorded).
 pub fn to_rust(file: &CalibrationFile, float: FloatType) -> String {
     let ty = match float {
@@ -67,15 +143,12 @@ pub fn to_rust(file: &CalibrationFile, float: FloatType) -> String {
     };
     let mut out = String::new();
     out.push_str("// Calibration exported by ecompass-cli");
-    if let Some(created) = &file.created {
+    if let Some(created) = created(file) {
         out.push_str(&format!(" (made {created})"));
     }
     out.push_str(".\n// Raw readings must be mapped to body axes first");
-    if let Some(axes) = &file.axes {
-        out.push_str(&format!(
-            ": accelerometer {}, magnetometer {}",
-            axes.accel, axes.mag
-        ));
+    if let Some((accel, mag)) = axes(file) {
+        out.push_str(&format!(": accelerometer {accel}, magnetometer {mag}"));
     }
     out.push_str(".\n");
     out.push_str("use ecompass_core::{AccelCalibration, Calibration, MagCalibration};\n\n");
@@ -110,14 +183,12 @@ pub fn to_rust(file: &CalibrationFile, float: FloatType) -> String {
         ));
     }
     out.push_str(";\n");
-    if let Some(axes) = &file.axes {
+    if let Some((accel, mag)) = axes(file) {
         out.push_str(&format!(
-            "\n/// Accelerometer chip-to-body axis map (`AxisMap::parse_mirrored`).\npub const ACCEL_AXES: &str = {:?};\n",
-            axes.accel
+            "\n/// Accelerometer chip-to-body axis map (`AxisMap::parse_mirrored`).\npub const ACCEL_AXES: &str = \"{accel}\";\n"
         ));
         out.push_str(&format!(
-            "/// Magnetometer chip-to-body axis map (`AxisMap::parse`).\npub const MAG_AXES: &str = {:?};\n",
-            axes.mag
+            "/// Magnetometer chip-to-body axis map (`AxisMap::parse`).\npub const MAG_AXES: &str = \"{mag}\";\n"
         ));
     }
     out
@@ -131,7 +202,7 @@ pub fn to_c(file: &CalibrationFile, float: FloatType) -> String {
     };
     let mut out = String::new();
     out.push_str("/* Calibration exported by ecompass-cli");
-    if let Some(created) = &file.created {
+    if let Some(created) = created(file) {
         out.push_str(&format!(" (made {created})"));
     }
     out.push_str(
@@ -166,10 +237,9 @@ pub fn to_c(file: &CalibrationFile, float: FloatType) -> String {
             literal(dip.to_radians(), float, Lang::C)
         ));
     }
-    if let Some(axes) = &file.axes {
+    if let Some((accel, mag)) = axes(file) {
         out.push_str(&format!(
-            "/* Chip-to-body axis maps: accelerometer {}, magnetometer {}. */\n",
-            axes.accel, axes.mag
+            "/* Chip-to-body axis maps: accelerometer {accel}, magnetometer {mag}. */\n"
         ));
     }
     out.push_str("\n#endif /* ECOMPASS_CALIBRATION_H */\n");

@@ -1,6 +1,6 @@
 //! `heading --input FILE`: roll, pitch, heading and status for every row of a sample file.
 
-use crate::calfile::CalibrationFile;
+use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::samples::Recording;
@@ -37,16 +37,25 @@ pub fn format_row(result: &Result<ecompass_core::Attitude<f64>, Invalid<f64>>) -
     }
 }
 
-/// Writes the heading CSV for a recording (already in body axes, or mapped by `axes`).
+/// The status of a row `--skip-bad-rows` skipped (a value that is not a finite number, or a
+/// sensor's saturation or overflow marker): the row keeps its place in the output.
+pub const BAD_ROW: &str = "bad_row";
+
+/// Writes the heading CSV for a recording (already in body axes, or mapped by `axes`): one
+/// output row per input row, in order; a row the reader skipped gets the status [`BAD_ROW`].
 pub fn write_headings<W: Write>(
     out: &mut W,
     compass: &Compass<f64>,
     recording: &Recording,
     axes: (AxisMap, AxisMap),
 ) -> CliResult<()> {
-    let io = |e: std::io::Error| cli_err!("cannot write the output: {e}");
+    let io = |e: std::io::Error| crate::output::write_error(&e);
     writeln!(out, "roll_deg,pitch_deg,heading_deg,status").map_err(io)?;
+    let mut skipped = recording.skipped.iter().copied().peekable();
     for row in &recording.rows {
+        while skipped.next_if(|&line| line < row.line).is_some() {
+            writeln!(out, ",,,{BAD_ROW}").map_err(io)?;
+        }
         let Some(mag) = row.mag else {
             return Err(cli_err!("line {}: no magnetometer values", row.line));
         };
@@ -54,8 +63,62 @@ pub fn write_headings<W: Write>(
         let m = axes.1.apply(&Vector3::from(mag));
         writeln!(out, "{}", format_row(&compass.update(&a, &m))).map_err(io)?;
     }
+    for _ in skipped {
+        writeln!(out, ",,,{BAD_ROW}").map_err(io)?;
+    }
     out.flush().map_err(io)
 }
+
+/// The axis maps to apply: the `recorded` ones (from the calibration), or identity for a file
+/// that records none. `explicit` maps (from `--axes`, `--accel-axes`, `--mag-axes`) must agree
+/// with recorded ones.
+pub fn agreed_axes(
+    recorded: Option<&AxesRecord>,
+    explicit: Option<(AxisMap, AxisMap)>,
+) -> CliResult<(AxisMap, AxisMap)> {
+    let recorded = recorded
+        .map(|a| a.maps().map_err(|m| cli_err!("the calibration's {m}")))
+        .transpose()?;
+    match (recorded, explicit) {
+        (Some(recorded), Some(given)) if recorded != given => Err(cli_err!(
+            "the axis maps given (accelerometer {}, magnetometer {}) disagree with the calibration's (accelerometer {}, magnetometer {})",
+            given.0,
+            given.1,
+            recorded.0,
+            recorded.1
+        )
+        .hint("drop --axes/--accel-axes/--mag-axes: the calibration's maps are applied; or fit again with the new maps")),
+        (Some(maps), _) | (None, Some(maps)) => Ok(maps),
+        (None, None) => Ok((AxisMap::IDENTITY, AxisMap::IDENTITY)),
+    }
+}
+
+/// The axis maps `heading --input` applies to a sample file: the ones the calibration was
+/// fitted with, checked against `explicit` ones. These are its `input_axes`; else, for a file
+/// made live (it names its `sensor`: `calibrate` before `input_axes` was recorded), identity, as
+/// `calibrate` saves its samples in body axes; else its `axes` (`fit` records the maps it
+/// applied to the files' columns).
+pub fn input_axes(
+    file: &CalibrationFile,
+    explicit: Option<(AxisMap, AxisMap)>,
+) -> CliResult<(AxisMap, AxisMap)> {
+    let body = AxesRecord {
+        accel: AxisMap::IDENTITY.to_string(),
+        mag: AxisMap::IDENTITY.to_string(),
+    };
+    let recorded = match (&file.input_axes, &file.sensor) {
+        (Some(maps), _) => Some(maps),
+        (None, Some(_)) => Some(&body),
+        (None, None) => file.axes.as_ref(),
+    };
+    agreed_axes(recorded, explicit)
+}
+
+/// Slowest live output rate, Hz (one row an hour).
+pub const MIN_RATE_HZ: f64 = 1.0 / 3600.0;
+
+/// Fastest live output rate asked for, Hz (above the sensor's rate every sample is a row).
+pub const MAX_RATE_HZ: f64 = 1000.0;
 
 /// Live headings: `t,roll_deg,pitch_deg,heading_deg,status` rows at `rate` Hz from a live
 /// source (the calibration's axis maps apply), for `count` rows or until the source fails. A
@@ -69,8 +132,11 @@ pub fn live<W: Write>(
     count: Option<u64>,
 ) -> CliResult<()> {
     use crate::capture::Source;
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(cli_err!("--rate must be a positive number of Hz"));
+    if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
+        return Err(
+            cli_err!("--rate {rate} is not a rate in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz")
+                .hint("the sensor runs at 50 Hz: a faster rate gives every sample"),
+        );
     }
     let axes = source.axes()?;
     let mut live = source.open()?;
@@ -84,7 +150,7 @@ pub fn live<W: Write>(
         sim.act(crate::simulate::Step::Rotate);
     }
     let every = (live.rate_hz() / rate).round().max(1.0) as u64;
-    let io = |e: std::io::Error| cli_err!("cannot write the output: {e}");
+    let io = |e: std::io::Error| crate::output::write_error(&e);
     writeln!(out, "t,roll_deg,pitch_deg,heading_deg,status").map_err(io)?;
     let mut n = 0u64;
     let mut rows = 0u64;

@@ -17,9 +17,11 @@ pub mod guide;
 pub mod heading;
 pub mod live;
 pub mod location;
+pub mod output;
 pub mod record;
 pub mod report;
 pub mod samples;
+pub mod signals;
 pub mod simulate;
 
 pub(crate) mod cli;

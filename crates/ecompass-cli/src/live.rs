@@ -64,7 +64,7 @@ pub struct SourceArgs {
     #[arg(long, value_enum, conflicts_with = "axes")]
     pub board: Option<Board>,
     /// Magnetometer chip-to-body map, e.g. `+x-y-z` (the accelerometer gets its negation).
-    #[arg(long, value_name = "MAP")]
+    #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
     pub axes: Option<String>,
     /// Simulated scenario.
     #[arg(long, value_enum, default_value = "clean")]

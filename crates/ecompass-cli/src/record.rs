@@ -5,18 +5,21 @@ use crate::capture::Source;
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::live::SourceArgs;
-use crate::samples::{write_samples, Row};
+use crate::samples::{write_samples, Row, MAX_ROWS};
 use crate::simulate::Step;
 use clap::Args;
 use ecompass_core::fit::Position;
 use std::path::PathBuf;
+
+/// Longest recording, seconds: [`MAX_ROWS`] samples at 50 Hz (the most `fit` reads).
+pub const MAX_DURATION_S: f64 = 40_000.0;
 
 /// Options of `record`.
 #[derive(Debug, Args)]
 pub struct RecordArgs {
     #[command(flatten)]
     source: SourceArgs,
-    /// Seconds to record.
+    /// Seconds to record (at most 40000, the most rows `fit` reads at 50 Hz).
     #[arg(long, default_value_t = 60.0)]
     duration: f64,
     /// Output CSV (raw counts in body axes: t,ax,ay,az,mx,my,mz).
@@ -24,28 +27,51 @@ pub struct RecordArgs {
     output: PathBuf,
 }
 
+/// A number for a message, exponent form when plain digits would be long.
+fn short(x: f64) -> String {
+    if x != 0.0 && !(1e-3..1e7).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// Runs `record`. With `--simulate` the virtual user performs the six positions (unlabelled,
 /// as a person recording a continuous file would) and then the rotation.
 pub fn run(args: &RecordArgs) -> CliResult<()> {
-    if !(args.duration.is_finite() && args.duration > 0.0) {
-        return Err(cli_err!("--duration must be a positive number of seconds"));
+    if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
+        return Err(cli_err!(
+            "--duration {} is not a number of seconds in (0, {MAX_DURATION_S}]",
+            short(args.duration)
+        )
+        .hint(
+            "a recording longer than about 11 h is more rows than `fit` reads: record in parts",
+        ));
     }
     let axes = args.source.axes()?;
     let mut source = args.source.open()?;
     let rate = source.rate_hz();
-    let n = (args.duration * rate).round() as usize;
+    let n = (args.duration * rate).round();
+    if !(1.0..=MAX_ROWS as f64).contains(&n) {
+        return Err(cli_err!(
+            "--duration {} s at {rate} Hz is {n} samples: give between one sample and {MAX_ROWS}",
+            short(args.duration)
+        ));
+    }
+    let n = n as usize;
     if let Some(sim) = source.sim_mut() {
         for position in Position::ALL {
             sim.act(Step::Position(position));
         }
         sim.act(Step::Rotate);
     }
-    eprintln!(
+    crate::output::note(&format!(
         "recording {n} samples ({:.0} s) from {}",
         args.duration,
         source.describe()
-    );
-    let mut rows = Vec::with_capacity(n);
+    ));
+    // Grown as samples arrive, never reserved from the duration.
+    let mut rows = Vec::new();
     let mut failure = None;
     for i in 0..n {
         match source.next_sample() {
@@ -66,12 +92,12 @@ pub fn run(args: &RecordArgs) -> CliResult<()> {
     let mut bytes = Vec::new();
     write_samples(&mut bytes, &rows)?;
     write_atomic(&args.output, &bytes, false)?;
-    eprintln!(
+    crate::output::note(&format!(
         "wrote {} samples to {} ({} dropped to bus errors)",
         rows.len(),
         args.output.display(),
         source.dropped()
-    );
+    ));
     match failure {
         Some(e) => Err(e.hint(format!(
             "the {} samples read before the failure were saved",

@@ -380,6 +380,15 @@ impl Data {
             })
             .collect::<CliResult<Vec<_>>>()?;
         let cal: Vec<Vector3<f64>> = raw.iter().map(|r| file.mag.apply(r)).collect();
+        for ((row, r), m) in mag.rows.iter().zip(&raw).zip(&cal) {
+            check_drawable(row.line, "magnetometer reading", r, m)?;
+        }
+        if let Some(recording) = accel {
+            for row in &recording.rows {
+                let r = axes.0.apply(&Vector3::from(row.accel));
+                check_drawable(row.line, "accelerometer reading", &r, &file.accel.apply(&r))?;
+            }
+        }
         let norms: Vec<f64> = cal.iter().map(|m| m.norm()).collect();
         let (field, field_from_file) = match file.field {
             Some(f) => (f, true),
@@ -429,6 +438,41 @@ impl Data {
             raw_unit: raw_unit(mag),
         })
     }
+}
+
+/// Largest magnitude of a reading, raw or calibrated, the report draws: far beyond any sensor
+/// in any unit (1e12 nT is a million tesla), and small enough that squares and sums of squares
+/// stay finite. Beyond it the axes' ticks cannot be computed (plotters loops for ever).
+pub const MAX_DRAWN_VALUE: f64 = 1e12;
+
+/// Refuses a row whose raw reading `raw` or calibrated value `cal` is beyond
+/// [`MAX_DRAWN_VALUE`], naming its line.
+fn check_drawable(line: u64, what: &str, raw: &Vector3<f64>, cal: &Vector3<f64>) -> CliResult<()> {
+    let too_big = |v: &Vector3<f64>| {
+        v.iter()
+            .any(|x| !x.is_finite() || x.abs() > MAX_DRAWN_VALUE)
+    };
+    if too_big(raw) || too_big(cal) {
+        return Err(cli_err!(
+            "line {line}: the {what} ({}), calibrated ({}), is beyond ±{MAX_DRAWN_VALUE:e}: no sensor reads that",
+            short_vector(raw),
+            short_vector(cal)
+        )
+        .hint("check the file's units and columns, or remove the row"));
+    }
+    Ok(())
+}
+
+/// A vector for a message, large and small numbers in exponent form.
+fn short_vector(v: &Vector3<f64>) -> String {
+    let short = |x: f64| {
+        if x == 0.0 || (1e-3..1e7).contains(&x.abs()) {
+            num(x)
+        } else {
+            format!("{x:.3e}")
+        }
+    };
+    format!("{}, {}, {}", short(v.x), short(v.y), short(v.z))
 }
 
 type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
