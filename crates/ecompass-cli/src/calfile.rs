@@ -485,7 +485,9 @@ fn back_up(target: &Path, dir: &Path, name: &std::ffi::OsStr) -> std::io::Result
         }
     }
     std::fs::rename(tmp.path(), PathBuf::from(bak))?;
-    tmp.keep();
+    // Dropping `tmp` removes the temporary name if it is still there: a rename between two
+    // links of one file (another writer just backed up the same old file) does nothing.
+    drop(tmp);
     Ok(())
 }
 

@@ -133,10 +133,15 @@ pub fn live<W: Write>(
 ) -> CliResult<()> {
     use crate::capture::Source;
     if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
-        return Err(
-            cli_err!("--rate {rate} is not a rate in [{MIN_RATE_HZ}, {MAX_RATE_HZ}] Hz")
-                .hint("the sensor runs at 50 Hz: a faster rate gives every sample"),
-        );
+        let shown = if rate != 0.0 && !(1e-3..1e7).contains(&rate.abs()) {
+            format!("{rate:e}")
+        } else {
+            format!("{rate}")
+        };
+        return Err(cli_err!(
+            "--rate {shown} is not a rate from one row an hour to {MAX_RATE_HZ} Hz"
+        )
+        .hint("the sensor runs at 50 Hz: a faster rate gives every sample"));
     }
     let axes = source.axes()?;
     let mut live = source.open()?;
