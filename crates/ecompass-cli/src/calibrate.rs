@@ -545,7 +545,8 @@ pub fn run_with(
         roll_runs: usize::from(args.roll_runs),
         roll_stops: crate::simulate::ROLL_STOPS,
     };
-    let mut out = out;
+    // The dialogue never fails; a failure to show it is checked before the calibration is written.
+    let mut out = crate::output::Dialogue::new(out);
     say(
         &mut out,
         &format!(
@@ -659,6 +660,12 @@ pub fn run_with(
     if stop.load(Ordering::SeqCst) {
         return Err(interrupted().hint(format!(
             "the samples were saved to {}; no calibration was written",
+            samples_file.display()
+        )));
+    }
+    if let Some(e) = out.failure() {
+        return Err(e.add_hint(&format!(
+            "the report could not be shown; the samples were saved to {}; no calibration was written",
             samples_file.display()
         )));
     }

@@ -45,3 +45,58 @@ pub fn note(text: &str) {
     let mut err = std::io::stderr().lock();
     let _ = writeln!(err, "{text}").and_then(|()| err.flush());
 }
+
+/// A writer for a dialogue (the guided `calibrate`) that never fails: a closed reader drops
+/// the rest quietly, another failure is kept for [`Dialogue::failure`] so the command can
+/// refuse to write its result unseen.
+#[derive(Debug)]
+pub struct Dialogue<W> {
+    inner: W,
+    closed: bool,
+    failure: Option<std::io::Error>,
+}
+
+impl<W: Write> Dialogue<W> {
+    /// Wraps `inner`.
+    pub fn new(inner: W) -> Self {
+        Dialogue {
+            inner,
+            closed: false,
+            failure: None,
+        }
+    }
+
+    /// The error of the first failed write other than a closed reader, as [`write_error`].
+    pub fn failure(&self) -> Option<CliError> {
+        self.failure.as_ref().map(write_error)
+    }
+
+    fn absorb(&mut self, result: std::io::Result<()>) {
+        match result {
+            Ok(()) => {}
+            Err(e) if e.kind() == ErrorKind::BrokenPipe => self.closed = true,
+            Err(e) => {
+                self.closed = true;
+                self.failure.get_or_insert(e);
+            }
+        }
+    }
+}
+
+impl<W: Write> Write for Dialogue<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if !self.closed {
+            let result = self.inner.write_all(buf);
+            self.absorb(result);
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if !self.closed {
+            let result = self.inner.flush();
+            self.absorb(result);
+        }
+        Ok(())
+    }
+}

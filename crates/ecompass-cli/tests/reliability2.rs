@@ -247,6 +247,37 @@ fn output_streams_closed_or_full() {
     assert_eq!(dir.names(), ["S.csv", "good.json"]);
 }
 
+#[test]
+fn calibrate_dialogue_closed_or_full() {
+    let dir = Tmp::new("calibrate-streams");
+    let cal = dir.path("c.json");
+    std::fs::write(&cal, EXISTING).unwrap();
+    let args = ["calibrate", "--simulate", "-o", s(&cal)];
+    // The dialogue (with the report and verdict) cannot be shown: no calibration is written
+    // unseen; the samples are saved.
+    let o = run_with(&args, dev_full(), Stdio::piped());
+    assert_eq!(o.code, Some(1), "{o:#?}");
+    assert!(
+        o.stderr
+            .contains("error: cannot write the output: No space left on device"),
+        "{}",
+        o.stderr
+    );
+    assert!(
+        o.stderr
+            .contains("the report could not be shown; the samples were saved to"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(std::fs::read(&cal).unwrap(), EXISTING);
+    assert_eq!(dir.names(), ["c-samples.csv", "c.json"]);
+    // Nobody reads the dialogue (`| head -1`): the calibration is written as usual.
+    let o = with_closed_stdout(&args);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    calfile::read(&cal).unwrap();
+    assert_eq!(std::fs::read(dir.path("c.json.bak")).unwrap(), EXISTING);
+}
+
 // ---------------------------------------------------------------------------------------------
 // 2. Counts and durations
 // ---------------------------------------------------------------------------------------------
@@ -550,6 +581,24 @@ fn heading_applies_the_calibration_axes() {
     println!("rows ok with the calibration's maps: {:.1} %", ok * 100.0);
     // Measured 90 %: the rest is the rotation's near-vertical poses; margin 10 points.
     assert!(ok > 0.8, "{ok}");
+    // What heading gave before (the columns taken as body axes): mostly wrong.
+    let file = calfile::read(&cal).unwrap();
+    let rows =
+        ecompass_cli::samples::read_samples(&rec, &ecompass_cli::samples::ReadOptions::default())
+            .unwrap();
+    let mut unmapped = Vec::new();
+    let identity = ecompass_core::AxisMap::IDENTITY;
+    ecompass_cli::heading::write_headings(
+        &mut unmapped,
+        &ecompass_cli::heading::compass_for(&file, None),
+        &rows,
+        (identity, identity),
+    )
+    .unwrap();
+    let before = ok_fraction(&String::from_utf8(unmapped).unwrap());
+    println!("rows ok without the maps: {:.1} %", before * 100.0);
+    // Measured 0.8 %; margin 9 points.
+    assert!(before < 0.1, "{before}");
     // An explicit map that disagrees is an error; nothing is written to stdout.
     let o = cli(&[
         "heading",
