@@ -555,33 +555,30 @@ fn refused_inputs_and_capacity() {
     assert!(matches!(cal.fit().unwrap_err(), AccelError::Sphere(_)));
 }
 
-fn read_acc_log() -> Option<Vec<Sample<f64>>> {
+/// The ck-explorer accelerometer log (tests/data); a missing file fails the test.
+fn read_acc_log() -> Vec<Sample<f64>> {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/ck-explorer/acc_log.csv"
+        "/../../tests/data/ck-explorer/acc_log.csv"
     );
-    let Ok(text) = std::fs::read_to_string(path) else {
-        println!("note: {path} not found, test skipped");
-        return None;
-    };
-    Some(
-        text.lines()
-            .skip(1)
-            .map(|l| {
-                let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
-                Sample {
-                    accel: Vector3::new(v[0], v[1], v[2]),
-                    mag: Vector3::zeros(),
-                }
-            })
-            .collect(),
-    )
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (the recordings ship in tests/data)"));
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.trim().parse().unwrap()).collect();
+            Sample {
+                accel: Vector3::new(v[0], v[1], v[2]),
+                mag: Vector3::zeros(),
+            }
+        })
+        .collect()
 }
 
 /// The real recording (16,000 rows in g, 160 blocks of 100 samples at static-ish orientations,
 /// no labels): the sphere fit over its still segments brings |A| to 1 g.
 fn real_recording<T: Real>() {
-    let Some(rows) = read_acc_log() else { return };
+    let rows = read_acc_log();
     let rows: Vec<Sample<T>> = rows
         .iter()
         .map(|s| Sample {

@@ -88,10 +88,16 @@ fn axis_maps_apply_to_raw_counts() {
         "{}",
         att.heading_deg()
     );
-    // Without the maps the same counts do not give the right heading.
-    let unmapped =
-        Compass::new(cal).update_raw(body_to_chip(accel_map, &a), body_to_chip(mag_map, &m));
-    assert!(unmapped.map_or(true, |att| (att.heading_deg() - 90.0).abs() > 10.0));
+    // Without the maps the same counts give a heading (the chip z still reads +1 g, so the
+    // device looks level), but the wrong one: x and y of the field are swapped.
+    let unmapped = Compass::new(cal)
+        .update_raw(body_to_chip(accel_map, &a), body_to_chip(mag_map, &m))
+        .expect("level without the maps too");
+    assert!(
+        (unmapped.heading_deg() - 90.0).abs() > 10.0,
+        "{}",
+        unmapped.heading_deg()
+    );
 }
 
 #[test]
@@ -176,28 +182,51 @@ fn every_reason_is_reported() {
         Err(Invalid::Acceleration { .. })
     ));
 
-    // Every reason has a message and a code.
-    for reason in [
-        Invalid::NonFinite,
-        Invalid::Acceleration { magnitude: 0.1 },
-        Invalid::NearVertical { pitch: 1.55 },
-        Invalid::NoHorizontalField {
-            roll: 0.0,
-            pitch: 0.0,
-        },
-        Invalid::FieldStrength {
-            ratio: 1.3,
-            roll: 0.0,
-            pitch: 0.0,
-        },
-        Invalid::Dip {
-            dip: 1.2,
-            roll: 0.0,
-            pitch: 0.0,
-        },
-    ] {
-        assert!(!reason.to_string().is_empty());
-        assert!(!reason.code().is_empty());
+    // Every reason has a message that says what was seen (with its number) and a distinct
+    // code.
+    let reasons = [
+        (Invalid::NonFinite, "non_finite", "not finite"),
+        (
+            Invalid::Acceleration { magnitude: 0.1 },
+            "acceleration",
+            "0.100 g",
+        ),
+        (
+            Invalid::NearVertical { pitch: 1.55 },
+            "near_vertical",
+            "88.8°",
+        ),
+        (
+            Invalid::NoHorizontalField {
+                roll: 0.0,
+                pitch: 0.0,
+            },
+            "no_horizontal_field",
+            "no horizontal",
+        ),
+        (
+            Invalid::FieldStrength {
+                ratio: 1.3,
+                roll: 0.0,
+                pitch: 0.0,
+            },
+            "field_strength",
+            "130.0 %",
+        ),
+        (
+            Invalid::Dip {
+                dip: 1.2,
+                roll: 0.0,
+                pitch: 0.0,
+            },
+            "dip",
+            "68.8°",
+        ),
+    ];
+    for (reason, code, needle) in reasons {
+        assert_eq!(reason.code(), code);
+        let text = reason.to_string();
+        assert!(text.contains(needle), "{code}: {text}");
     }
 }
 

@@ -556,15 +556,20 @@ fn degenerate_inputs_give_typed_errors() {
         fit_algebraic(hyperboloid.as_slice(), EllipsoidModel::Full).unwrap_err(),
         FitError::NotAnEllipsoid
     );
-    for e in [
-        FitError::Identical,
-        FitError::Planar,
-        FitError::TooFewPoints {
-            valid: 1,
-            needed: 4,
-        },
+    // Each message says what is wrong with the points, with the numbers.
+    for (e, needles) in [
+        (FitError::Identical, &["same", "no surface"][..]),
+        (FitError::Planar, &["plane", "normal"][..]),
+        (
+            FitError::TooFewPoints {
+                valid: 1,
+                needed: 4,
+            },
+            &["too few", "1", "4"][..],
+        ),
     ] {
-        assert!(!e.to_string().is_empty());
+        let text = e.to_string();
+        assert!(needles.iter().all(|n| text.contains(n)), "{e:?}: {text}");
     }
 }
 
@@ -606,6 +611,11 @@ fn planar_points_are_refused_by_3d_models_and_fitted_as_a_circle() {
 // Partial coverage: conditioning and the model choice
 // ----------------------------------------------------------------------------------------------
 
+/// Centre error limits of the fallback fit (radii) for the 90° and 45° caps. Measured with this
+/// test's seed (13): 0.19 and 0.15; limits about 2×. (Over test seeds 1-11 the same caps give
+/// 0.03-0.27 and 0.10-0.58: the 45° cap is where the centre is least determined.)
+const CAP_CENTRE_LIMIT: [f64; 2] = [0.4, 0.35];
+
 #[test]
 fn partial_coverage_is_ill_conditioned_and_the_chooser_falls_back() {
     let mut rng = Rng(13);
@@ -645,7 +655,14 @@ fn partial_coverage_is_ill_conditioned_and_the_chooser_falls_back() {
             auto.fit.conditioning
         );
         let err = (auto.fit.ellipsoid.centre - truth.centre).norm() / truth.radii.mean();
-        assert!(err < 0.5, "cap {half_deg}: {err}");
+        println!(
+            "cap {half_deg}°: fallback {:?}, centre error {err:.4} radii",
+            auto.fit.model
+        );
+        assert!(
+            err < CAP_CENTRE_LIMIT[usize::from(half_deg < 60.0)],
+            "cap {half_deg}: {err}"
+        );
     }
 }
 
@@ -763,38 +780,41 @@ fn symmetric_square_root() {
 // Real recordings
 // ----------------------------------------------------------------------------------------------
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data");
+/// The recordings shipped with the repository (`tests/data`, see its README).
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data");
 
-/// The named columns of a CSV file with a header, as f64 rows; `None` (with a note) when the
-/// file is absent. Rows with an unparsable field are kept with NaN there.
-fn read_columns(path: &str, names: &[&str]) -> Option<Vec<Vec<f64>>> {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        println!("note: {path} not found, skipping");
-        return None;
-    };
+/// The named columns of a CSV file with a header, as f64 rows. A missing file fails the test:
+/// the recordings are part of the repository. Rows with an unparsable field are kept with NaN
+/// there.
+fn read_columns(path: &str, names: &[&str]) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (the recordings ship in tests/data)"));
     let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').map(str::trim).collect();
+    let header: Vec<&str> = lines
+        .next()
+        .expect("a header line")
+        .split(',')
+        .map(str::trim)
+        .collect();
     let index: Vec<usize> = names
         .iter()
         .map(|n| header.iter().position(|h| h == n).expect("column"))
         .collect();
-    Some(
-        lines
-            .filter(|l| !l.trim().is_empty())
-            .map(|l| {
-                let fields: Vec<&str> = l.split(',').collect();
-                index
-                    .iter()
-                    .map(|&i| {
-                        fields
-                            .get(i)
-                            .and_then(|f| f.trim().parse().ok())
-                            .unwrap_or(f64::NAN)
-                    })
-                    .collect()
-            })
-            .collect(),
-    )
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let fields: Vec<&str> = l.split(',').collect();
+            index
+                .iter()
+                .map(|&i| {
+                    fields
+                        .get(i)
+                        .and_then(|f| f.trim().parse().ok())
+                        .unwrap_or(f64::NAN)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn vectors(rows: &[Vec<f64>], first: usize) -> Vec<Vector3<f64>> {
@@ -814,9 +834,7 @@ fn magnitude_spread(values: impl Iterator<Item = f64>) -> f64 {
 #[test]
 fn real_tumble_ck_explorer() {
     let path = format!("{DATA}/ck-explorer/acc_mag_log.csv");
-    let Some(rows) = read_columns(&path, &["mx", "my", "mz"]) else {
-        return;
-    };
+    let rows = read_columns(&path, &["mx", "my", "mz"]);
     let mag = vectors(&rows, 0);
     assert!(mag.len() > 10_000);
     let raw_spread = magnitude_spread(mag.iter().map(|m| m.norm()));
@@ -866,10 +884,6 @@ fn real_tumble_ck_explorer() {
 #[test]
 fn real_floor_robot_ubot_is_planar() {
     let dir = format!("{DATA}/ubot-lsm303dlhc");
-    if std::fs::metadata(&dir).is_err() {
-        println!("note: {dir} not found, skipping");
-        return;
-    }
     // By recording time (README): still; one slow turn; slides; many turns.
     let names = ["8_32_451", "15_2_281", "28_56_539", "34_55_410"];
     let turning = [false, true, false, true];
@@ -877,7 +891,7 @@ fn real_floor_robot_ubot_is_planar() {
     let mut all = Vec::new();
     for (name, turns) in names.iter().zip(turning) {
         let path = format!("{dir}/etc_LSM303__2021_1_9_5_22_{name}.csv");
-        let rows = read_columns(&path, &["mx_uT", "my_uT", "mz_uT"]).unwrap();
+        let rows = read_columns(&path, &["mx_uT", "my_uT", "mz_uT"]);
         let mag = vectors(&rows, 0);
         let mean = mag.iter().sum::<Vector3<f64>>() / mag.len() as f64;
         let mut coverage = Coverage::<f64>::new();

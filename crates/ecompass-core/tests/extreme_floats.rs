@@ -218,7 +218,11 @@ fn samples_of<T: Real>(x: &[T], labels: &[u8]) -> Vec<(Sample<T>, Option<Positio
         .collect()
 }
 
-fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
+/// Runs every fit on the set and checks what each one that succeeds returns; gives the source
+/// lines of the success checks that ran (a clean set must reach all of them, see
+/// `check_fits_reaches_every_success_check`).
+fn check_fits<T: Real>(x: &[T], labels: &[u8]) -> Vec<u32> {
+    let mut reached = Vec::new();
     let set = samples_of(x, labels);
     let plain: Vec<Sample<T>> = set.iter().map(|(s, _)| *s).collect();
     let points: Vec<Vector3<T>> = plain.iter().map(|s| s.mag).collect();
@@ -230,17 +234,21 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
         EllipsoidModel::Circle,
     ] {
         if let Ok(fit) = ellipsoid::fit(points.as_slice(), model, &options) {
+            reached.push(line!());
             assert!(fit.ellipsoid.mag_calibration().is_valid(), "{fit:?}");
             assert!(fit.rms.is_finite(), "{fit:?}");
         }
         if let Ok(e) = ellipsoid::fit_algebraic(points.as_slice(), model) {
+            reached.push(line!());
             assert!(e.mag_calibration().is_valid(), "{e:?}");
         }
     }
     if let Ok(auto) = ellipsoid::fit_auto(&MagOf(plain.as_slice()), &options) {
+        reached.push(line!());
         assert!(auto.fit.ellipsoid.mag_calibration().is_valid(), "{auto:?}");
     }
     if let Some(s) = ellipsoid::symmetric_sqrt(&Matrix3::from_row_slice(&x[0..9])) {
+        reached.push(line!());
         assert!(s.iter().all(|v| v.is_finite()), "{s:?}");
     }
     // Accelerometer: labelled readings and poses.
@@ -256,9 +264,11 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
         }
     }
     if let Ok(fit) = calibrator.fit() {
+        reached.push(line!());
         assert!(fit.calibration.is_valid(), "{:?}", fit.calibration);
     }
     if let Ok(fit) = calibrator.fit_six_position() {
+        reached.push(line!());
         assert!(fit.calibration.is_valid(), "{:?}", fit.calibration);
     }
     let _ = calibrator.fit_sphere();
@@ -269,9 +279,11 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
     );
     // The seed's method as printed.
     if let Ok(cal) = accel_eq6(set.iter().filter_map(|(s, l)| l.map(|p| (p, s.accel)))) {
+        reached.push(line!());
         assert!(cal.is_valid(), "{cal:?}");
     }
     if let Ok(cal) = mag_plain_ellipsoid(plain.as_slice(), x[0]) {
+        reached.push(line!());
         assert!(cal.is_valid(), "{cal:?}");
     }
     // Still detection, coverage, Procrustes, misalignment.
@@ -310,15 +322,18 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
     );
     let _ = cell_centre::<T>(x.len());
     if let Ok(fit) = procrustes(plain.iter().map(|s| (s.accel, s.mag))) {
+        reached.push(line!());
         assert!(fit.rotation.iter().all(|v| v.is_finite()), "{fit:?}");
     }
     let m = Matrix3::from_row_slice(&x[0..9]);
     if let Ok(r) = nearest_rotation(&m) {
+        reached.push(line!());
         assert!(r.iter().all(|v| v.is_finite()), "{r:?}");
         let angle = rotation_angle(&r);
         assert!(angle.is_finite() && angle >= T::zero() && angle <= T::pi() + t(1e-3));
     }
     if let Ok(p) = polar(&m) {
+        reached.push(line!());
         assert!(p.rotation.iter().all(|v| v.is_finite()), "{p:?}");
     }
     let pairs: Vec<(Vector3<T>, Vector3<T>, T)> = plain
@@ -329,6 +344,7 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
         assert!(*w >= T::zero(), "gravity weight {w:?}");
     }
     if let Ok(mis) = fit_misalignment(pairs.as_slice(), &misalignment::Options::default()) {
+        reached.push(line!());
         assert!(mis.rotation.iter().all(|v| v.is_finite()), "{mis:?}");
         assert!(mis.dip.is_finite(), "{mis:?}");
     }
@@ -345,6 +361,7 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
         ),
     ];
     for report in results.into_iter().flatten() {
+        reached.push(line!());
         assert!(report.calibration.is_valid(), "{:?}", report.calibration);
         let q = report.quality;
         if report.verdict.accepted() {
@@ -354,6 +371,7 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) {
             assert!(q.heading_uncertainty.is_finite(), "{q:?}");
         }
     }
+    reached
 }
 
 /// Points on a field sphere (raw-ish counts) with some values replaced by extremes: the fits
@@ -465,6 +483,50 @@ proptest! {
     ) {
         check_fits(&near_sphere(&angles, &extremes), &labels);
     }
+}
+
+/// The success checks of `check_fits` are not dead: on a clean, physically consistent session
+/// (the six positions in g, each turned about the vertical through a full circle, a field
+/// dipping 60° with hard iron and axis scales) every fit succeeds and its check runs: 4
+/// ellipsoid models × (robust + algebraic), auto, accelerometer fit and six-position fit, eq. 6,
+/// plain ellipsoid, Procrustes, nearest rotation, polar, misalignment and 2 sessions = 19 of the
+/// 20 (the symmetric square root takes the first nine numbers as a matrix, which is not
+/// positive definite here; `ellipsoid.rs` tests it).
+#[test]
+fn check_fits_reaches_every_success_check() {
+    fn session<T: Real>() -> (Vec<T>, Vec<u8>) {
+        // Position 5 first: its gravity has x > 0, so the plain ellipsoid's field (x[0]) is
+        // positive.
+        let order = [5u8, 6, 1, 2, 3, 4];
+        let dip = 60f64.to_radians();
+        let (mut x, mut labels) = (Vec::new(), Vec::new());
+        for k in 0..240 {
+            let p = order[k % 6];
+            let g: Vector3<f64> = Position::from_number(p).unwrap().gravity();
+            let e1 = g.cross(&Vector3::new(0.3, 0.5, 0.8)).normalize();
+            let e2 = g.cross(&e1);
+            let theta = k as f64 * 0.1;
+            let f = (e1 * theta.cos() + e2 * theta.sin()) * dip.cos() + g * dip.sin();
+            for v in [
+                g.x,
+                g.y,
+                g.z,
+                480.0 * f.x + 100.0,
+                470.0 * f.y - 50.0,
+                500.0 * f.z + 20.0,
+            ] {
+                x.push(t(v));
+            }
+            labels.push(p);
+        }
+        (x, labels)
+    }
+    let (x64, labels) = session::<f64>();
+    let (x32, _) = session::<f32>();
+    let r64 = check_fits(&x64, &labels);
+    let r32 = check_fits(&x32, &labels);
+    println!("success checks reached (source lines): f64 {r64:?}, f32 {r32:?}");
+    assert_eq!((r64.len(), r32.len()), (19, 19));
 }
 
 /// The 48 signed permutations, by index.

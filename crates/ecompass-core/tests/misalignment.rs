@@ -706,7 +706,8 @@ fn corrected_raw_samples_and_the_composed_calibration() {
         worst_plain = worst_plain.max(e_plain.to_degrees());
     }
     println!("worst heading error: with Q {worst_fixed:.3}°, without {worst_plain:.3}°");
-    assert!(worst_fixed < 0.3);
+    // Measured 0.054° (noise-free poses: what is left is the fit's own error); limit ~1.9×.
+    assert!(worst_fixed < 0.1, "{worst_fixed}°");
     assert!(worst_plain > 2.0);
 }
 
@@ -835,7 +836,8 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
         .unwrap();
         let err_g = error_deg(&fit_g.rotation, &q_true);
         println!("  |A|-weighted: err {err_g:.4}°");
-        assert!(err_g < 1.0, "|A|-weighted rotation error {err_g}°");
+        // Measured 0.38°, 0.12°, 0.43° (seeds 1-3): hand motion leaks in; limit ~1.9× the worst.
+        assert!(err_g < 0.8, "|A|-weighted rotation error {err_g}°");
 
         // f32, from the same data.
         let still32: Vec<(Vector3<f32>, Vector3<f32>, f32)> = still
@@ -906,26 +908,24 @@ fn simulator_magnet_event_is_rejected() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Real recordings (shared/data, see its README): physical consistency only, no ground truth.
+// Real recordings (tests/data, see its README): physical consistency only, no ground truth.
 
-fn read_csv(relative: &str) -> Option<Vec<[f64; 6]>> {
-    let path = format!(
-        "{}/../../../shared/data/{relative}",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let Ok(text) = std::fs::read_to_string(&path) else {
-        println!("note: {relative} not found, skipping");
-        return None;
-    };
-    Some(
-        text.lines()
-            .skip(1)
-            .filter_map(|l| {
-                let v: Vec<f64> = l.split(',').filter_map(|x| x.trim().parse().ok()).collect();
-                (v.len() >= 6).then(|| [v[0], v[1], v[2], v[3], v[4], v[5]])
-            })
-            .collect(),
-    )
+/// The first six numeric columns of a recording in `tests/data`. A missing file fails the test:
+/// the recordings are part of the repository.
+fn read_csv(relative: &str) -> Vec<[f64; 6]> {
+    let path = format!("{}/../../tests/data/{relative}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (the recordings ship in tests/data)"));
+    let rows: Vec<[f64; 6]> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let v: Vec<f64> = l.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            (v.len() >= 6).then(|| [v[0], v[1], v[2], v[3], v[4], v[5]])
+        })
+        .collect();
+    assert!(rows.len() > 100, "{path}: only {} rows", rows.len());
+    rows
 }
 
 /// Dip spread (weighted RMS of asin(â·Q m̂) about its weighted mean), degrees.
@@ -945,9 +945,7 @@ fn dip_spread_deg(pairs: &[(Vector3<f64>, Vector3<f64>, f64)], q: &Matrix3<f64>)
 /// is small (both sensors on one board), and moves exactly with an extra known rotation.
 #[test]
 fn real_tumble_ck_explorer() {
-    let Some(rows) = read_csv("ck-explorer/acc_mag_log.csv") else {
-        return;
-    };
+    let rows = read_csv("ck-explorer/acc_mag_log.csv");
     let samples: Vec<Sample<f64>> = rows
         .iter()
         .map(|r| Sample {
@@ -977,7 +975,8 @@ fn real_tumble_ck_explorer() {
         fit.samples_used
     );
     assert!(fit.observability > 0.5);
-    assert!(fit.angle_deg() < 5.0);
+    // Measured 0.93° (both sensors on one board); limit ~1.6×.
+    assert!(fit.angle_deg() < 1.5, "{}°", fit.angle_deg());
     assert!(after < before);
     assert!(fit.dip_spread_deg() < 3.0);
     // An extra known 10° rotation of the magnetometer data is recovered on top.
@@ -1007,9 +1006,7 @@ fn real_floor_robot_is_unobservable() {
         "ubot-lsm303dlhc/etc_LSM303__2021_1_9_5_22_15_2_281.csv",
         "ubot-lsm303dlhc/etc_LSM303__2021_1_9_5_22_34_55_410.csv",
     ] {
-        let Some(rows) = read_csv(file) else {
-            return;
-        };
+        let rows = read_csv(file);
         // Rough hard-iron centre: min/max midpoint of the magnetometer (the turns are planar).
         let mut lo = Vector3::repeat(f64::MAX);
         let mut hi = Vector3::repeat(f64::MIN);

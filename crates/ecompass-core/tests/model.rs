@@ -18,7 +18,23 @@ fn const_calibration_applies_row_major() {
     assert_eq!(a, Vector3::new(1.5, 3.5, 8.0)); // first column + offset
     let m = BOTH.mag.apply(&Vector3::new(2.0, 2.0, 2.0));
     assert_eq!(m, Vector3::new(2.0, 0.0, -4.0));
-    assert_eq!(BOTH.reference.map(|r| r.field), Some(48.0));
+}
+
+/// The reference of a const calibration drives the compass's disturbance check: a field 30 %
+/// stronger than the reference is refused, the reference field itself is not.
+#[test]
+fn const_reference_drives_the_disturbance_check() {
+    use ecompass_core::{Compass, Invalid};
+    let id = Calibration::<f32>::identity().with_reference(48.0, 1.15);
+    let compass = Compass::new(id);
+    // Level, nose north, a 48 µT field dipping 1.15 rad (down is +z in the body frame).
+    let a = Vector3::new(0.0, 0.0, 1.0);
+    let m = Vector3::new(48.0 * 1.15f32.cos(), 0.0, 48.0 * 1.15f32.sin());
+    assert!(compass.update(&a, &m).is_ok());
+    assert!(matches!(
+        compass.update(&a, &(m * 1.3)),
+        Err(Invalid::FieldStrength { .. })
+    ));
 }
 
 #[test]
@@ -27,8 +43,9 @@ fn apply_matches_the_nalgebra_formula() {
     let o = Vector3::new(3.0, -2.0, 7.5);
     let accel = AccelCalibration::from_parts(&p, &o);
     let mag = MagCalibration::from_parts(&p, &o);
-    assert_eq!(accel.matrix(), p);
-    assert_eq!(mag.offset(), o);
+    // Stored row-major (the layout `export` writes and firmware constants use).
+    assert_eq!(accel.matrix[1], [0.05, 1.1, 0.3]);
+    assert_eq!(mag.offset, [3.0, -2.0, 7.5]);
     for r in [Vector3::new(1.0, 2.0, 3.0), Vector3::new(-40.0, 5.5, 0.25)] {
         approx::assert_relative_eq!(accel.apply(&r), p * r + o, epsilon = 1e-12);
         approx::assert_relative_eq!(mag.apply(&r), p * (r - o), epsilon = 1e-12);

@@ -203,7 +203,9 @@ fn degenerate_and_invalid_inputs() {
     acc.add(&Vector3::x(), &Vector3::y());
     acc.add_weighted(&Vector3::y(), &Vector3::z(), -1.0);
     assert_eq!(acc.solve().unwrap_err(), ProcrustesError::NonFinite);
-    assert!(!ProcrustesError::Degenerate.to_string().is_empty());
+    assert!(ProcrustesError::Degenerate
+        .to_string()
+        .contains("do not span at least a plane"));
 }
 
 #[test]

@@ -293,7 +293,8 @@ fn simulator_baseline_and_what_the_misalignment_adds() {
             q.angle_deg()
         );
         assert!(baseline > 1.0, "baseline unexpectedly good: {baseline}°");
-        assert!(improved < 0.5, "with the misalignment: {improved}°");
+        // Measured 0.162°, 0.191°, 0.166° (seeds 1-3); limit ~1.8× the worst.
+        assert!(improved < 0.35, "with the misalignment: {improved}°");
         assert!(improved < 0.3 * baseline);
     }
 }

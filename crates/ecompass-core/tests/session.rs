@@ -124,9 +124,13 @@ fn placement_errors_do_not_bias_the_heading() {
     assert!(typical <= 1.0, "placement: {typical}° RMS over seeds");
 }
 
+/// Harsh sessions (20 % soft iron, large hard iron, 2 % spikes, partial coverage) are all
+/// accepted (the README's "none refused") and accurate.
 #[test]
-fn harsh_sessions_are_accurate_or_refused() {
-    for seed in [1, 2, 3] {
+fn harsh_sessions_are_accepted_and_accurate() {
+    let mut accepted = 0;
+    let mut worst = 0.0f64;
+    for seed in HARSH_SEEDS {
         let (data, report) = run(&Scenario::harsh(seed));
         let (ours, max) = heading_error(&data, &Compass::new(report.calibration));
         eprintln!(
@@ -136,10 +140,23 @@ fn harsh_sessions_are_accurate_or_refused() {
             report.verdict.limitations().collect::<Vec<_>>()
         );
         if report.verdict.accepted() {
-            assert!(ours <= 3.0, "harsh {seed}: accepted with {ours}°");
+            accepted += 1;
+            worst = worst.max(ours);
         }
     }
+    eprintln!(
+        "harsh: {accepted} of {} accepted, worst {worst:.3}° RMS",
+        HARSH_SEEDS.len()
+    );
+    assert_eq!(accepted, HARSH_SEEDS.len(), "harsh sessions refused");
+    assert!(worst <= HARSH_LIMIT_DEG, "harsh: accepted with {worst}°");
 }
+
+/// Seeds of the harsh test.
+const HARSH_SEEDS: [u64; 3] = [1, 2, 3];
+/// The harsh sessions' worst heading error with a margin: measured 0.197°, 0.251°, 0.170°
+/// (seeds 1-3), limit 2× the worst.
+const HARSH_LIMIT_DEG: f64 = 0.5;
 
 #[test]
 #[ignore]

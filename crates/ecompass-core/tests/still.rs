@@ -386,12 +386,10 @@ fn assignment_angles() {
 fn real_recording_segments() {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/ck-explorer/acc_log.csv"
+        "/../../tests/data/ck-explorer/acc_log.csv"
     );
-    let Ok(text) = std::fs::read_to_string(path) else {
-        println!("note: {path} not found, test skipped");
-        return;
-    };
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (the recordings ship in tests/data)"));
     let data: Vec<Sample<f32>> = text
         .lines()
         .skip(1)

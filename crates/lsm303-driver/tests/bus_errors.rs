@@ -257,17 +257,25 @@ fn bus_errors_display_their_kind() {
     );
     assert_eq!(e.bus(), Some(&ErrorKind::ArbitrationLoss));
     assert_eq!(Error::<ErrorKind>::MagOverflow.bus_kind(), None);
-    let all: [Error<ErrorKind>; 4] = [
-        Error::MagOverflow,
-        Error::Timeout,
-        Error::InvalidConfig("x"),
-        Error::Unsupported {
-            chip: lsm303_driver::Chip::Dlhc,
-            what: "a self-test",
-        },
+    // Each message names what happened (and carries the detail it was given).
+    let all: [(Error<ErrorKind>, &str); 4] = [
+        (Error::MagOverflow, "overflow"),
+        (Error::Timeout, "timed out"),
+        (
+            Error::InvalidConfig("ODR 7"),
+            "invalid configuration: ODR 7",
+        ),
+        (
+            Error::Unsupported {
+                chip: lsm303_driver::Chip::Dlhc,
+                what: "a self-test",
+            },
+            "does not support a self-test",
+        ),
     ];
-    for e in all {
-        assert!(!e.to_string().is_empty());
+    for (e, needle) in all {
+        let text = e.to_string();
+        assert!(text.contains(needle), "{e:?}: {text}");
     }
     assert_eq!(
         Error::<ErrorKind>::Unsupported {

@@ -3,9 +3,125 @@
 use embedded_hal::i2c::{ErrorKind, ErrorType, NoAcknowledgeSource, Operation};
 
 use super::VectorSource;
-use crate::config::{AccelMode, AccelScale, MagGain};
 use crate::registers::{accel, agr_mag, dlhc_mag, ACCEL_ADDR, AUTO_INCREMENT, MAG_ADDR};
-use crate::{AccelSensitivity, Chip, Device};
+use crate::{Chip, Device};
+
+/// The chip's conversion facts, typed by hand from the datasheets and kept apart from the
+/// driver's constants (`AccelSensitivity`, `MagGain`, `decode`): the model plays the chip, so a
+/// wrong sensitivity or byte order in the driver shows in every driver + model round trip
+/// instead of cancelling out.
+///
+/// Sources: LSM303AGR datasheet DS12144 (DocID027765), Table 3 "Sensor characteristics"
+/// (LA_So, M_So) and §8 (CTRL_REG4_A BLE, CFG_REG_C_M BLE, OFFSET_x_REG_M); LSM303DLHC
+/// datasheet DS9393 (DocID018771), Table 3 (LA_So) and Table 75 (GN gains), §7 (register order
+/// X, Z, Y of the magnetometer outputs, high byte first).
+mod datasheet {
+    /// Accelerometer operating mode, from CTRL_REG1_A LPen and CTRL_REG4_A HR.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub(super) enum Mode {
+        /// HR = 1: 12-bit output.
+        HighResolution,
+        /// Neither bit: 10-bit output.
+        Normal,
+        /// LPen = 1: 8-bit output.
+        LowPower,
+    }
+
+    impl Mode {
+        /// Bits of the left-justified two's-complement output.
+        pub(super) const fn bits(self) -> u32 {
+            match self {
+                Mode::HighResolution => 12,
+                Mode::Normal => 10,
+                Mode::LowPower => 8,
+            }
+        }
+    }
+
+    /// LSM303AGR LA_So in µg/LSB (Table 3: mg/digit 0.98, 1.95, 3.9, 11.72 in high-resolution
+    /// mode; 3.9, 7.82, 15.63, 46.9 in normal mode; 15.63, 31.26, 62.52, 187.58 in low-power
+    /// mode), for full-scale bits FS = 00 ±2 g, 01 ±4 g, 10 ±8 g, 11 ±16 g.
+    const fn agr_accel_ug(mode: Mode, fs: u8) -> u32 {
+        match (mode, fs & 0b11) {
+            (Mode::HighResolution, 0b00) => 980,
+            (Mode::HighResolution, 0b01) => 1_950,
+            (Mode::HighResolution, 0b10) => 3_900,
+            (Mode::HighResolution, _) => 11_720,
+            (Mode::Normal, 0b00) => 3_900,
+            (Mode::Normal, 0b01) => 7_820,
+            (Mode::Normal, 0b10) => 15_630,
+            (Mode::Normal, _) => 46_900,
+            (Mode::LowPower, 0b00) => 15_630,
+            (Mode::LowPower, 0b01) => 31_260,
+            (Mode::LowPower, 0b10) => 62_520,
+            (Mode::LowPower, _) => 187_580,
+        }
+    }
+
+    /// LSM303DLHC LA_So at 12 bits (Table 3: 1, 2, 4, 12 mg/LSB at ±2, ±4, ±8, ±16 g); the
+    /// 10-bit and 8-bit outputs drop 2 and 4 bits, so their LSB is 4× and 16× as large.
+    const fn dlhc_accel_ug(mode: Mode, fs: u8) -> u32 {
+        let twelve_bit = match fs & 0b11 {
+            0b00 => 1_000,
+            0b01 => 2_000,
+            0b10 => 4_000,
+            _ => 12_000,
+        };
+        twelve_bit << (12 - mode.bits())
+    }
+
+    /// Accelerometer sensitivity in µg/LSB of the AGR (`agr`) or the DLHC in `mode` at
+    /// full-scale bits `fs`.
+    pub(super) fn accel_ug_per_lsb(agr: bool, mode: Mode, fs: u8) -> f32 {
+        let ug = if agr {
+            agr_accel_ug(mode, fs)
+        } else {
+            dlhc_accel_ug(mode, fs)
+        };
+        ug as f32
+    }
+
+    /// LSM303AGR M_So: 1.5 mgauss/LSB = 150 nT/LSB (Table 3).
+    pub(super) const AGR_MAG_NT_PER_LSB: f32 = 150.0;
+
+    /// LSM303DLHC magnetometer gain in LSB/gauss (X and Y, Z) for CRB_REG_M GN\[2:0\]
+    /// (Table 75): 001 ±1.3 gauss 1100/980, 010 ±1.9 855/760, 011 ±2.5 670/600, 100 ±4.0
+    /// 450/400, 101 ±4.7 400/355, 110 ±5.6 330/295, 111 ±8.1 230/205. GN = 000 is not
+    /// documented; the model treats it as 001.
+    pub(super) const fn dlhc_lsb_per_gauss(gn: u8) -> (u16, u16) {
+        match gn & 0b111 {
+            0b010 => (855, 760),
+            0b011 => (670, 600),
+            0b100 => (450, 400),
+            0b101 => (400, 355),
+            0b110 => (330, 295),
+            0b111 => (230, 205),
+            _ => (1100, 980),
+        }
+    }
+
+    /// A 16-bit output word as its two register bytes, lowest address first: little-endian
+    /// (low byte first) unless the chip's BLE bit asks for big-endian.
+    pub(super) const fn word_bytes(word: u16, big_endian: bool) -> [u8; 2] {
+        let (low, high) = ((word & 0xFF) as u8, (word >> 8) as u8);
+        if big_endian {
+            [high, low]
+        } else {
+            [low, high]
+        }
+    }
+
+    /// The AGR's hard-iron offset registers OFFSET_X_REG_L_M..OFFSET_Z_REG_H_M (0x45..0x4A):
+    /// three two's-complement words, low byte first.
+    pub(super) const fn offset_words(bytes: [u8; 6]) -> [i16; 3] {
+        [
+            (bytes[0] as u16 | (bytes[1] as u16) << 8) as i16,
+            (bytes[2] as u16 | (bytes[3] as u16) << 8) as i16,
+            (bytes[4] as u16 | (bytes[5] as u16) << 8) as i16,
+        ]
+    }
+}
+use datasheet::Mode;
 
 /// Reference temperature of the model's DLHC sensor (the datasheet documents none).
 const DLHC_REFERENCE_C: f32 = 25.0;
@@ -455,25 +571,20 @@ impl<S: VectorSource> SimulatedLsm303<S> {
         }
     }
 
-    fn accel_mode(&self) -> AccelMode {
+    fn accel_mode(&self) -> Mode {
         if self.accel.get(accel::CTRL_REG1_A) & accel::LPEN != 0 {
-            AccelMode::LowPower
+            Mode::LowPower
         } else if self.accel.get(accel::CTRL_REG4_A) & accel::HR != 0 {
-            AccelMode::HighResolution
+            Mode::HighResolution
         } else {
-            AccelMode::Normal
+            Mode::Normal
         }
     }
 
     fn convert_accel(&mut self) {
         let ctrl4 = self.accel.get(accel::CTRL_REG4_A);
         let mode = self.accel_mode();
-        let scale = match (ctrl4 >> accel::FS_SHIFT) & 0b11 {
-            0b00 => AccelScale::G2,
-            0b01 => AccelScale::G4,
-            0b10 => AccelScale::G8,
-            _ => AccelScale::G16,
-        };
+        let fs = (ctrl4 >> accel::FS_SHIFT) & 0b11;
         let mut mg = self.source.accel_mg();
         let st = (ctrl4 >> 1) & 0b11;
         if matches!(self.chip, Chip::Agr) && (st == 0b01 || st == 0b10) {
@@ -482,18 +593,17 @@ impl<S: VectorSource> SimulatedLsm303<S> {
                 *v += sign * d;
             }
         }
-        let ug = AccelSensitivity::of(self.chip, mode, scale).micro_g_per_lsb() as f32;
-        let (lo, hi) = mode.count_range();
+        let ug = datasheet::accel_ug_per_lsb(matches!(self.chip, Chip::Agr), mode, fs);
+        let bits = mode.bits();
+        let (lo, hi) = (-(1i32 << (bits - 1)), (1i32 << (bits - 1)) - 1);
+        // CTRL_REG4_A bit 6: BLE.
         let big_endian = ctrl4 & (1 << 6) != 0;
         let mut out = [0u8; 6];
         for (pair, v) in out.chunks_exact_mut(2).zip(mg) {
-            let counts = round_clamp(v * 1000.0 / ug, i32::from(lo), i32::from(hi));
-            let word = ((counts as i16) as u16) << mode.shift();
-            pair.copy_from_slice(&if big_endian {
-                word.to_be_bytes()
-            } else {
-                word.to_le_bytes()
-            });
+            let counts = round_clamp(v * 1000.0 / ug, lo, hi);
+            // Left-justified in the 16-bit word.
+            let word = ((counts as i16) as u16) << (16 - bits);
+            pair.copy_from_slice(&datasheet::word_bytes(word, big_endian));
         }
         self.accel.set_block(accel::OUT_X_L_A, &out);
         finish_conversion(&mut self.accel.conv);
@@ -505,7 +615,7 @@ impl<S: VectorSource> SimulatedLsm303<S> {
             let t = self.source.temperature_c();
             let word = round_clamp((t - AGR_REFERENCE_C) * 256.0, -32768, 32767) as i16;
             // 8-bit resolution in low-power mode, 10-bit otherwise.
-            let mask: u16 = if matches!(mode, AccelMode::LowPower) {
+            let mask: u16 = if mode == Mode::LowPower {
                 0xFF00
             } else {
                 0xFFC0
@@ -547,35 +657,23 @@ impl<S: VectorSource> SimulatedLsm303<S> {
         for (i, o) in (agr_mag::OFFSET_X_REG_L_M..).zip(offsets.iter_mut()) {
             *o = self.mag.get(i);
         }
-        let offsets = crate::decode::le_words(offsets);
+        let offsets = datasheet::offset_words(offsets);
+        // CFG_REG_C_M bit 3: BLE.
         let big_endian = cfg_c & (1 << 3) != 0;
         let mut out = [0u8; 6];
         for ((pair, v), off) in out.chunks_exact_mut(2).zip(nt).zip(offsets) {
-            // 1.5 mgauss = 150 nT per LSB; the hard-iron offset is subtracted (AGR §8,
-            // OFFSET_x_REG_M).
-            let counts = round_clamp(v / 150.0, -32768, 32767) - i32::from(off);
+            // The hard-iron offset is subtracted (AGR §8, OFFSET_x_REG_M).
+            let counts =
+                round_clamp(v / datasheet::AGR_MAG_NT_PER_LSB, -32768, 32767) - i32::from(off);
             let word = counts.clamp(-32768, 32767) as i16;
-            pair.copy_from_slice(&if big_endian {
-                word.to_be_bytes()
-            } else {
-                word.to_le_bytes()
-            });
+            pair.copy_from_slice(&datasheet::word_bytes(word as u16, big_endian));
         }
         self.mag.set_block(agr_mag::OUTX_L_REG_M, &out);
     }
 
     fn convert_dlhc_mag(&mut self, nt: [f32; 3]) {
-        let gain = match self.mag.get(dlhc_mag::CRB_REG_M) >> dlhc_mag::GN_SHIFT {
-            0b010 => MagGain::Gauss1_9,
-            0b011 => MagGain::Gauss2_5,
-            0b100 => MagGain::Gauss4_0,
-            0b101 => MagGain::Gauss4_7,
-            0b110 => MagGain::Gauss5_6,
-            0b111 => MagGain::Gauss8_1,
-            // 001, and the undocumented 000.
-            _ => MagGain::Gauss1_3,
-        };
-        let (xy, z) = gain.lsb_per_gauss();
+        let (xy, z) =
+            datasheet::dlhc_lsb_per_gauss(self.mag.get(dlhc_mag::CRB_REG_M) >> dlhc_mag::GN_SHIFT);
         let [x, y, zf] = nt;
         let encode = |v: f32, lsb_per_gauss: u16| -> i16 {
             let counts = round_clamp(v * f32::from(lsb_per_gauss) / 100_000.0, -100_000, 100_000);
@@ -586,9 +684,10 @@ impl<S: VectorSource> SimulatedLsm303<S> {
             }
         };
         let (x, y, zc) = (encode(x, xy), encode(y, xy), encode(zf, z));
-        let [xh, xl] = x.to_be_bytes();
-        let [zh, zl] = zc.to_be_bytes();
-        let [yh, yl] = y.to_be_bytes();
+        // High byte first, in the order X, Z, Y (DLHC §7: OUT_X_H_M 0x03 .. OUT_Y_L_M 0x08).
+        let [xh, xl] = datasheet::word_bytes(x as u16, true);
+        let [zh, zl] = datasheet::word_bytes(zc as u16, true);
+        let [yh, yl] = datasheet::word_bytes(y as u16, true);
         self.mag
             .set_block(dlhc_mag::OUT_X_H_M, &[xh, xl, zh, zl, yh, yl]);
 
@@ -658,5 +757,68 @@ mod tests {
         assert_eq!(round_clamp(1.49, -10, 10), 1);
         assert_eq!(round_clamp(1e9, -10, 10), 10);
         assert_eq!(round_clamp(f32::NAN, -10, 10), 0);
+    }
+
+    /// The driver's sensitivities agree with the model's datasheet tables (typed separately),
+    /// so the round trips through the model check the driver against the datasheet.
+    #[test]
+    fn the_drivers_constants_match_the_models_datasheet_tables() {
+        use crate::{AccelMode, AccelScale, AccelSensitivity, MagGain};
+        let modes = [
+            (AccelMode::HighResolution, Mode::HighResolution),
+            (AccelMode::Normal, Mode::Normal),
+            (AccelMode::LowPower, Mode::LowPower),
+        ];
+        let scales = [
+            AccelScale::G2,
+            AccelScale::G4,
+            AccelScale::G8,
+            AccelScale::G16,
+        ];
+        for chip in [Chip::Agr, Chip::Dlhc] {
+            for (driver_mode, mode) in modes {
+                for (fs, scale) in (0u8..).zip(scales) {
+                    let driver = AccelSensitivity::of(chip, driver_mode, scale).micro_g_per_lsb();
+                    let model = datasheet::accel_ug_per_lsb(chip == Chip::Agr, mode, fs);
+                    assert_eq!(driver as f32, model, "{chip:?} {mode:?} FS {fs}");
+                }
+                assert_eq!(u32::from(driver_mode.bits()), mode.bits());
+            }
+        }
+        // Spot values typed from the tables, not derived: AGR LP ±16 g, DLHC LP ±16 g.
+        assert_eq!(
+            datasheet::accel_ug_per_lsb(true, Mode::LowPower, 3),
+            187_580.0
+        );
+        assert_eq!(
+            datasheet::accel_ug_per_lsb(false, Mode::LowPower, 3),
+            192_000.0
+        );
+        let gains = [
+            (0b001, MagGain::Gauss1_3),
+            (0b010, MagGain::Gauss1_9),
+            (0b011, MagGain::Gauss2_5),
+            (0b100, MagGain::Gauss4_0),
+            (0b101, MagGain::Gauss4_7),
+            (0b110, MagGain::Gauss5_6),
+            (0b111, MagGain::Gauss8_1),
+        ];
+        for (gn, gain) in gains {
+            assert_eq!(
+                datasheet::dlhc_lsb_per_gauss(gn),
+                gain.lsb_per_gauss(),
+                "GN {gn:03b}"
+            );
+        }
+        assert_eq!(
+            crate::decode::le_words([0x34, 0x12, 0xFF, 0xFF, 0x00, 0x80]),
+            datasheet::offset_words([0x34, 0x12, 0xFF, 0xFF, 0x00, 0x80])
+        );
+        assert_eq!(
+            datasheet::offset_words([0x34, 0x12, 0xFF, 0xFF, 0x00, 0x80]),
+            [0x1234, -1, i16::MIN]
+        );
+        assert_eq!(datasheet::word_bytes(0x1234, false), [0x34, 0x12]);
+        assert_eq!(datasheet::word_bytes(0x1234, true), [0x12, 0x34]);
     }
 }
