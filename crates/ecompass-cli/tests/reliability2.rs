@@ -919,7 +919,20 @@ fn signals_remove_the_temporary_file() {
             "SIG{signal}: {status:?}\n{stderr}"
         );
         assert!(!temp.exists(), "SIG{signal} left {}", temp.display());
-        assert_eq!(dir.names(), before, "SIG{signal}");
+        // A signal that lands after the backup step leaves `c.json.bak`: a whole copy of the
+        // untouched original, which is allowed; nothing else may appear.
+        let names: Vec<_> = dir
+            .names()
+            .into_iter()
+            .filter(|n| {
+                !(n.ends_with(".bak")
+                    && std::fs::read(out.with_extension("json.bak"))
+                        .ok()
+                        .as_deref()
+                        == Some(EXISTING))
+            })
+            .collect();
+        assert_eq!(names, before, "SIG{signal}");
         assert_eq!(std::fs::read(&out).unwrap(), EXISTING);
         drop(process.stdin.take());
     }
