@@ -1,4 +1,4 @@
-//! Whole calibrations of other people's real recordings (`shared/data`, see its README):
+//! Whole calibrations of other people's real recordings (`tests/data`, see its README):
 //! physical consistency after calibration, not numbers copied from our own output.
 
 use ecompass_cli::fitting::{fit, to_samples, FitSettings};
@@ -8,14 +8,15 @@ use ecompass_core::fit::Sample;
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration};
 use std::path::PathBuf;
 
-fn data(path: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")).join(path);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipped: {} is not present", p.display());
-        None
-    }
+/// A recording shipped in `tests/data`; a missing file fails the test.
+fn data(path: &str) -> PathBuf {
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data")).join(path);
+    assert!(
+        p.is_file(),
+        "{} is missing (the recordings ship in tests/data)",
+        p.display()
+    );
+    p
 }
 
 fn settings() -> FitSettings {
@@ -64,9 +65,7 @@ fn spreads(
 
 #[test]
 fn ck_explorer_tumble_is_consistent_after_calibration() {
-    let Some(path) = data("ck-explorer/acc_mag_log.csv") else {
-        return;
-    };
+    let path = data("ck-explorer/acc_mag_log.csv");
     // Accelerometer already calibrated by the author (g); magnetometer raw (gauss).
     let recording = read_samples(
         &path,
@@ -100,18 +99,22 @@ fn ck_explorer_tumble_is_consistent_after_calibration() {
     assert!(outcome.accepted, "{}", outcome.text);
 }
 
+/// The ubot floor robot (nearly level throughout). The still and sliding logs trace no surface:
+/// no calibration, with the reason. The logs with turns are fitted as a planar circle and the
+/// report says so; the whole session is refused (a circle leaves the offset along the vertical
+/// undetermined, so no heading away from level can be trusted), as the README states.
 #[test]
 fn ubot_floor_robot_is_reported_planar() {
-    let mut planar_seen = 0;
-    for name in [
-        "etc_LSM303__2021_1_9_5_22_8_32_451.csv",
-        "etc_LSM303__2021_1_9_5_22_15_2_281.csv",
-        "etc_LSM303__2021_1_9_5_22_28_56_539.csv",
-        "etc_LSM303__2021_1_9_5_22_34_55_410.csv",
-    ] {
-        let Some(path) = data(&format!("ubot-lsm303dlhc/{name}")) else {
-            return;
-        };
+    // (file, turns)
+    let files = [
+        ("etc_LSM303__2021_1_9_5_22_8_32_451.csv", false),
+        ("etc_LSM303__2021_1_9_5_22_15_2_281.csv", true),
+        ("etc_LSM303__2021_1_9_5_22_28_56_539.csv", false),
+        ("etc_LSM303__2021_1_9_5_22_34_55_410.csv", true),
+    ];
+    let (mut planar_refused, mut no_surface) = (0, 0);
+    for (name, turns) in files {
+        let path = data(&format!("ubot-lsm303dlhc/{name}"));
         let recording = read_samples(
             &path,
             &ReadOptions {
@@ -121,33 +124,30 @@ fn ubot_floor_robot_is_reported_planar() {
         )
         .unwrap();
         // The accelerometer columns are m/s²: the loader converts them to g.
-        let outcome = fit(None, &recording, &settings());
-        match outcome {
-            Ok(outcome) => {
-                eprintln!("{name}:\n{}", outcome.text);
+        match (turns, fit(None, &recording, &settings())) {
+            (true, Ok(outcome)) => {
+                eprintln!("{name}: accepted {}:\n{}", outcome.accepted, outcome.text);
                 let report = outcome.report.as_ref().expect("a session fit has a report");
                 let planar = report
                     .verdict
                     .limitations()
                     .any(|p| matches!(p, ecompass_core::fit::session::Problem::Planar));
-                // Either refused, or accepted only as a planar (circle) calibration, said so.
-                assert!(!outcome.accepted || planar, "{}", outcome.text);
-                assert!(outcome.text.contains("planar") || !outcome.accepted);
-                planar_seen += usize::from(planar);
+                assert!(planar, "{name}: not reported planar:\n{}", outcome.text);
+                assert!(outcome.text.contains("planar"), "{}", outcome.text);
+                assert!(!outcome.accepted, "{name}: accepted:\n{}", outcome.text);
+                planar_refused += 1;
             }
-            Err(e) => {
-                // Refused outright: the message must say why.
+            (false, Err(e)) => {
                 let text = e.to_string();
                 eprintln!("{name}: {text}");
-                assert!(
-                    text.contains("plane")
-                        || text.contains("planar")
-                        || text.contains("no surface"),
-                    "{text}"
-                );
+                assert!(text.contains("no surface"), "{name}: {text}");
+                no_surface += 1;
             }
+            (turns, outcome) => panic!(
+                "{name} (turns: {turns}): unexpected outcome {:?}",
+                outcome.map(|o| o.text)
+            ),
         }
     }
-    // The logs with turns are recognised as planar (the still and sliding ones are refused).
-    assert!(planar_seen >= 1, "no log was reported planar");
+    assert_eq!((planar_refused, no_surface), (2, 2));
 }

@@ -481,6 +481,10 @@ fn heading_error(file: &CalibrationFile, data: &ScenarioData) -> f64 {
     rms(&errors)
 }
 
+/// Largest heading error (degrees RMS on the true test poses) an accepted session may have: the
+/// accepted sessions of these tests measure 0.11-0.21°; the gate is ~2× the worst.
+const GATE_DEG: f64 = 0.45;
+
 /// How a session ended: refused with the text shown, or accepted with its heading error.
 #[derive(Debug)]
 enum Verdict {
@@ -538,6 +542,14 @@ fn fit_session_with(
     }
 }
 
+/// The session was accepted (and, by [`fit_session`], within the gate); gives its error.
+fn expect_accepted(verdict: Verdict) -> f64 {
+    match verdict {
+        Verdict::Accepted(e) => e,
+        Verdict::Refused(text) => panic!("refused, expected an accepted session:\n{text}"),
+    }
+}
+
 fn expect_refused(verdict: Verdict, reasons: &[&str]) -> String {
     match verdict {
         Verdict::Refused(text) => {
@@ -566,25 +578,27 @@ fn sensor_saturated_readings() {
     }
     let line = n - 1500 + 2;
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &[&format!(
             "line {line}, column my: 32767 is the full scale of a 16-bit sensor: the reading is saturated"
         )],
     );
-    // Told to skip such rows, the fit is accurate (or refused for outliers, never wrong).
-    match fit_session_with(&dir, &rows, &data, 1.0, &["--skip-bad-rows"]) {
-        Verdict::Accepted(_) => {}
-        v @ Verdict::Refused(_) => {
-            expect_refused(v, &["outliers"]);
-        }
-    }
+    // Told to skip such rows, the rest is a clean session: accepted and accurate (measured
+    // 0.14°).
+    expect_accepted(fit_session_with(
+        &dir,
+        &rows,
+        &data,
+        GATE_DEG,
+        &["--skip-bad-rows"],
+    ));
     // An axis pinned at the 12-bit full scale through a whole position: refused.
     let mut rows = session_rows(&data);
     for r in rows.iter_mut().filter(|r| r.p == Some(1)) {
         r.a[2] = 2047.0;
     }
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &["disagrees with the fit by"],
     );
 }
@@ -601,17 +615,19 @@ fn sensor_dlhc_overflow_value() {
     }
     let line = n - 900 + 2;
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &[&format!(
             "line {line}, column mx: -4096 is the LSM303DLHC's overflow marker"
         )],
     );
-    match fit_session_with(&dir, &rows, &data, 1.0, &["--skip-bad-rows"]) {
-        Verdict::Accepted(_) => {}
-        v @ Verdict::Refused(_) => {
-            expect_refused(v, &["outliers"]);
-        }
-    }
+    // Skipping the 20 overflowed rows leaves a clean session: accepted (measured 0.12°).
+    expect_accepted(fit_session_with(
+        &dir,
+        &rows,
+        &data,
+        GATE_DEG,
+        &["--skip-bad-rows"],
+    ));
 }
 
 #[test]
@@ -658,7 +674,7 @@ fn sensor_stuck_axis() {
         r.m[2] = -217.0;
     }
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &[
             "planar",
             "Planar",
@@ -672,7 +688,7 @@ fn sensor_stuck_axis() {
         r.a[1] = 3.0;
     }
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &["accelerometer", "disagrees", "varies"],
     );
 }
@@ -689,7 +705,7 @@ fn sensor_all_samples_identical() {
         })
         .collect();
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &["no calibration could be computed"],
     );
 }
@@ -712,10 +728,9 @@ fn sensor_planar_data() {
         .collect();
     let mut rows = rows_of(&data.positions, 0.0);
     rows.extend(rows_of(&samples, 100.0));
-    let verdict = fit_session(&dir, &rows, &data, 1.0);
-    if let Verdict::Refused(text) = &verdict {
-        assert!(text.contains("planar") || text.contains("circle"), "{text}");
-    }
+    // The six positions put the field in six more directions, off the level turn's cone, so
+    // the magnetometer is determined in 3-D: accepted and accurate (measured 0.11°).
+    expect_accepted(fit_session(&dir, &rows, &data, GATE_DEG));
 }
 
 #[test]
@@ -728,7 +743,7 @@ fn sensor_collinear_data() {
         r.m = [x, 0.5 * x, -0.25 * x];
     }
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &["no calibration could be computed: magnetometer"],
     );
 }
@@ -741,12 +756,9 @@ fn sensor_five_positions() {
         .into_iter()
         .filter(|r| r.p != Some(6))
         .collect();
-    match fit_session(&dir, &rows, &data, 1.0) {
-        Verdict::Accepted(_) => {}
-        v @ Verdict::Refused(_) => {
-            expect_refused(v, &["position"]);
-        }
-    }
+    // Five positions and the rotation: the sphere fit on the still segments does not need the
+    // sixth, so the session is accepted and accurate (measured 0.21°).
+    expect_accepted(fit_session(&dir, &rows, &data, GATE_DEG));
 }
 
 #[test]
@@ -762,7 +774,7 @@ fn sensor_mislabelled_position() {
         };
     }
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &["disagrees with the fit by", "mislabelled"],
     );
 }
@@ -782,7 +794,7 @@ fn sensor_movement_during_a_position() {
         rows[k].m = d.m;
     }
     expect_refused(
-        fit_session(&dir, &rows, &data, 1.0),
+        fit_session(&dir, &rows, &data, GATE_DEG),
         &["disagrees with the fit by", "moved"],
     );
 }
@@ -799,13 +811,13 @@ fn sensor_magnet_near_the_sensor_during_the_rotation() {
     });
     let data = scenario.generate();
     let rows = session_rows(&data);
-    // Judged against the undisturbed truth: a calibration bent by the magnet must not pass.
-    match fit_session(&dir, &rows, &data, 1.0) {
-        Verdict::Accepted(_) => {}
-        v @ Verdict::Refused(_) => {
-            expect_refused(v, &["dip angle varies", "outliers", "|M| varies"]);
-        }
-    }
+    // A magnet of up to 250 mG for 25 s of the 60 s rotation bends the field in a large part
+    // of the data: the session is refused with the reason (a calibration bent by the magnet
+    // must not pass, and redoing the rotation away from the magnet is the right advice).
+    expect_refused(
+        fit_session(&dir, &rows, &data, GATE_DEG),
+        &["dip angle varies", "outliers", "|M| varies"],
+    );
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -127,7 +127,9 @@ fn survey_shots_with_roll_runs_align_the_body_axes() {
     );
     let floor = heading_rms(&test_poses, truth);
     eprintln!("test-pose heading RMS with the runs {ours:.3}°, true parameters {floor:.3}°");
-    assert!(ours <= 0.4, "{ours}° RMS after aligning to the runs");
+    // Measured 0.137° (this device, seed 11); 0.123-0.177° over simulator seeds 1-7 and 11.
+    // Limit ~1.7× the worst seed.
+    assert!(ours <= 0.3, "{ours}° RMS after aligning to the runs");
 
     // Without the run labels the same shots cannot pin the body axes: refused, not wrong.
     let without = write("free.csv", false);
