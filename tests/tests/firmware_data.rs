@@ -21,7 +21,7 @@ use ecompass_core::{
     AccelCalibration, Attitude, AxisMap, Calibration, Compass, Invalid, MagCalibration, Real,
     Vector3,
 };
-use ecompass_sim::Scenario;
+use ecompass_sim::{Scenario, TruePose};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -37,6 +37,16 @@ const ACCEL_AXES: &str = "-x+y+z";
 /// attitude.rs). Generated into `heading_cases.rs`; the generator asserts the observed maximum
 /// stays below a quarter of it. (Against the host's f32 the firmware must be bit-exact.)
 const F64_BOUND_RAD: f64 = 1e-5;
+
+/// Largest roll/pitch error of one still sample through the true calibration against the
+/// simulator's true pose (degrees): sensor noise and hand tremor of one sample only. Measured
+/// 0.431°; limit ~2×.
+const TILT_LIMIT_DEG: f64 = 0.9;
+/// RMS heading error of those samples (degrees): measured 0.958°; limit ~2×.
+const HEADING_RMS_LIMIT_DEG: f64 = 1.9;
+/// Largest heading error of one of them (degrees): measured 2.92° (one test-pose sample);
+/// limit ~1.7×. A wrong axis map or sign gives tens of degrees.
+const HEADING_LIMIT_DEG: f64 = 5.0;
 
 #[allow(dead_code)]
 mod checked_in {
@@ -144,19 +154,23 @@ fn angle_diff(a: f64, b: f64) -> f64 {
     }
 }
 
+/// A raw reading in body axes, where it comes from, and the simulator's true attitude when
+/// the device was still (test poses and six positions).
+type Reading = ([i16; 3], [i16; 3], &'static str, Option<TruePose>);
+
 /// Raw readings in body axes, with a short label of where each comes from.
-fn body_readings(file: &CalibrationFile) -> Vec<([i16; 3], [i16; 3], &'static str)> {
+fn body_readings(file: &CalibrationFile) -> Vec<Reading> {
     let data = Scenario::clean(SEED).generate();
     let mut out = Vec::new();
     for pose in &data.test_poses {
         for k in [0, 25] {
             let s = &pose.samples[k];
-            out.push((s.accel, s.mag, "test pose"));
+            out.push((s.accel, s.mag, "test pose", Some(pose.truth)));
         }
     }
     let step = data.dance.len() / 120;
     for s in data.dance.iter().step_by(step).take(120) {
-        out.push((s.accel, s.mag, "dance"));
+        out.push((s.accel, s.mag, "dance", None));
     }
     for p in 1..=6u8 {
         let s = data
@@ -164,7 +178,7 @@ fn body_readings(file: &CalibrationFile) -> Vec<([i16; 3], [i16; 3], &'static st
             .iter()
             .find(|s| s.position == Some(p))
             .unwrap();
-        out.push((s.accel, s.mag, "six positions"));
+        out.push((s.accel, s.mag, "six positions", Some(s.pose)));
     }
     // Constructed disturbances, from calibrated vectors back to raw counts.
     let cal = file.calibration();
@@ -175,18 +189,19 @@ fn body_readings(file: &CalibrationFile) -> Vec<([i16; 3], [i16; 3], &'static st
     let base = &data.test_poses[3].samples[0];
     let a0 = cal.accel.apply(&to_f64(base.accel));
     let m0 = cal.mag.apply(&to_f64(base.mag));
-    out.push((raw_a(a0 * 0.2), base.mag, "free fall"));
-    out.push((raw_a(a0 * 1.6), base.mag, "high g"));
-    out.push((base.accel, raw_m(m0 * 1.35), "magnet: field strength"));
-    out.push((base.accel, raw_m(m0 * 0.7), "magnet: field strength"));
+    out.push((raw_a(a0 * 0.2), base.mag, "free fall", None));
+    out.push((raw_a(a0 * 1.6), base.mag, "high g", None));
+    out.push((base.accel, raw_m(m0 * 1.35), "magnet: field strength", None));
+    out.push((base.accel, raw_m(m0 * 0.7), "magnet: field strength", None));
     // Same |M|, dip moved by 10°: rotate M about the horizontal axis A × M.
     let axis = a0.cross(&m0).normalize();
     let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), 0.17);
-    out.push((base.accel, raw_m(rot * m0), "magnet: dip"));
+    out.push((base.accel, raw_m(rot * m0), "magnet: dip", None));
     out.push((
         base.accel,
         raw_m(a0.normalize() * m0.norm()),
         "magnet: no horizontal field",
+        None,
     ));
     out
 }
@@ -209,7 +224,7 @@ fn heading_cases(file: &CalibrationFile) -> (String, f64) {
     let mut counts = [0usize; CODES.len()];
     let mut max_diff = 0f64;
     let readings = body_readings(file);
-    for (body_a, body_m, label) in &readings {
+    for (body_a, body_m, label, _) in &readings {
         let (a, m) = (to_chip_a.apply_array(body_a), to_chip_m.apply_array(body_m));
         let (code32, v32) = encode(&c32.update_raw(a, m));
         let (code64, v64) = encode(&c64.update_raw(a, m));
@@ -297,6 +312,58 @@ fn firmware_generated_files_are_current() {
     .filter_map(|(path, text)| check(path, text).err())
     .collect();
     assert!(errors.is_empty(), "{}", errors.join("\n"));
+}
+
+/// The golden cases are right, not only consistent: every still reading (test poses, six
+/// positions) that the host accepts has the simulator's true roll, pitch and heading, to the
+/// sensor noise of one sample (the calibration is the simulator's true one), and the test poses
+/// are all accepted.
+#[test]
+fn still_cases_match_the_simulators_truth() {
+    let file = read_back(&calibration_json(&calibration_file()));
+    let c64 = compass(file.calibration());
+    let to_chip_a = AxisMap::parse_mirrored(ACCEL_AXES).unwrap().inverse();
+    let to_chip_m = AxisMap::parse(MAG_AXES).unwrap().inverse();
+    let (mut worst_tilt, mut worst_heading) = (0f64, 0f64);
+    let (mut checked, mut poses, mut sum_sq) = (0, 0, 0.0);
+    for (body_a, body_m, label, truth) in body_readings(&file) {
+        let Some(truth) = truth else { continue };
+        let (a, m) = (
+            to_chip_a.apply_array(&body_a),
+            to_chip_m.apply_array(&body_m),
+        );
+        let result = c64.update_raw(a, m);
+        if label == "test pose" {
+            poses += 1;
+            assert!(result.is_ok(), "test pose {truth:?}: {result:?}");
+        }
+        // Six positions with the nose up or down are near vertical: no heading, rightly.
+        let Ok(att) = result else { continue };
+        let d =
+            |ours: f64, true_deg: f64| angle_diff(ours, true_deg.to_radians()).abs().to_degrees();
+        worst_tilt = worst_tilt
+            .max(d(att.roll, truth.roll_deg))
+            .max(d(att.pitch, truth.pitch_deg));
+        let e = d(att.heading, truth.heading_deg);
+        worst_heading = worst_heading.max(e);
+        sum_sq += e * e;
+        checked += 1;
+    }
+    let rms = (sum_sq / f64::from(checked)).sqrt();
+    println!(
+        "{checked} still cases ({poses} test-pose samples): worst roll/pitch error {worst_tilt:.3}°, \
+         heading error {rms:.3}° RMS (worst {worst_heading:.3}°) against the simulator's truth"
+    );
+    assert!(rms < HEADING_RMS_LIMIT_DEG, "heading {rms}° RMS");
+    assert!(
+        poses >= 20 && checked >= poses + 4,
+        "{checked} checked, {poses} poses"
+    );
+    assert!(worst_tilt < TILT_LIMIT_DEG, "roll/pitch {worst_tilt}°");
+    assert!(
+        worst_heading < HEADING_LIMIT_DEG,
+        "heading {worst_heading}°"
+    );
 }
 
 /// The firmware's constant is the host's f32 calibration, literal for literal.

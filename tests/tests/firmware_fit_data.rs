@@ -35,6 +35,19 @@ const PARAM_BOUND: f64 = 1e-4;
 /// accept, here over the simulator's test poses. Asserted the same way.
 const HEADING_BOUND_RAD: f64 = 1e-4;
 
+/// Limit of the embedded fit's accelerometer matrix error (relative, see [`parameter_errors`]):
+/// measured 8.69e-4 (printed by `the_session_calibrates_well`), limit ~2×.
+const ACCEL_MATRIX_LIMIT: f64 = 1.7e-3;
+/// Accelerometer offset error, g: measured 3.44e-4, limit ~2×.
+const ACCEL_OFFSET_LIMIT_G: f64 = 7e-4;
+/// Magnetometer matrix error up to scale (relative): measured 1.14e-3, limit ~2×.
+const MAG_MATRIX_LIMIT: f64 = 2.3e-3;
+/// Hard-iron error relative to the true offset: measured 9.69e-4, limit ~2×.
+const HARD_IRON_LIMIT: f64 = 2e-3;
+/// Rotation left between the fitted and true magnetometer matrices, degrees: measured 0.056°
+/// (of the simulated 2° misalignment), limit ~2×.
+const ROTATION_LIMIT_DEG: f64 = 0.11;
+
 fn firmware_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware/qemu-m4f")
 }
@@ -282,11 +295,53 @@ fn firmware_fit_files_are_current() {
     assert!(errors.is_empty(), "{}", errors.join("\n"));
 }
 
-/// The session is a usable one: accepted, and close to the true calibration's heading accuracy.
+/// How far a fitted calibration is from the simulator's true one: accelerometer matrix
+/// (relative, Frobenius), accelerometer offset (g), magnetometer matrix up to its scale
+/// (relative), hard iron (relative to the true offset) and the rotation left between the two
+/// magnetometer matrices (degrees).
+fn parameter_errors(ours: &Calibration<f64>, data: &ScenarioData) -> [f64; 5] {
+    let t = &data.truth;
+    let m = |m: &[[f64; 3]; 3]| ecompass_core::Matrix3::from_fn(|i, j| m[i][j]);
+    let v = |v: &[f64; 3]| Vector3::from(*v);
+    let (pa, ta) = (m(&ours.accel.matrix), m(&t.accel_matrix));
+    let (pm, tm) = (m(&ours.mag.matrix), m(&t.mag_matrix));
+    let scale = (tm.determinant() / pm.determinant()).cbrt();
+    let r = pm * scale * tm.try_inverse().unwrap();
+    let svd = r.svd(true, true);
+    let q = svd.u.unwrap() * svd.v_t.unwrap();
+    let angle = ((q.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+    [
+        (pa - ta).norm() / ta.norm(),
+        (v(&ours.accel.offset) - v(&t.accel_offset)).norm(),
+        (pm * scale - tm).norm() / tm.norm(),
+        (v(&ours.mag.offset) - v(&t.mag_offset)).norm() / v(&t.mag_offset).norm(),
+        angle.to_degrees(),
+    ]
+}
+
+/// The session is a usable one: accepted, close to the true calibration's heading accuracy, and
+/// the embedded fit (the f32 one the firmware must reproduce) is near the simulator's true
+/// parameters, not only near a good heading.
 #[test]
 fn the_session_calibrates_well() {
     let data = scenario().generate();
     let report = fit::<f32>(&data);
     assert!(report.verdict.accepted());
-    assert!(heading_error(&data, widen(&report.calibration)) < 0.3);
+    let ours = widen(&report.calibration);
+    let error = heading_error(&data, ours);
+    let [accel_matrix, accel_offset, mag_matrix, hard_iron, rotation] =
+        parameter_errors(&ours, &data);
+    println!(
+        "fit_expected (f32): heading {error:.3}° RMS; against the true parameters: accelerometer \
+         matrix {accel_matrix:.2e} (relative), offset {accel_offset:.2e} g, magnetometer matrix \
+         {mag_matrix:.2e} (relative, up to scale), hard iron {hard_iron:.2e} (relative), \
+         rotation {rotation:.3}°"
+    );
+    // Measured 0.166°; limit ~1.8×.
+    assert!(error < 0.3, "{error}°");
+    assert!(accel_matrix < ACCEL_MATRIX_LIMIT, "{accel_matrix}");
+    assert!(accel_offset < ACCEL_OFFSET_LIMIT_G, "{accel_offset} g");
+    assert!(mag_matrix < MAG_MATRIX_LIMIT, "{mag_matrix}");
+    assert!(hard_iron < HARD_IRON_LIMIT, "{hard_iron}");
+    assert!(rotation < ROTATION_LIMIT_DEG, "{rotation}°");
 }
