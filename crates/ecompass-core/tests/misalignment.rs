@@ -554,15 +554,14 @@ fn degenerate_inputs_give_typed_errors() {
         matches!(r, Err(MisalignmentError::FieldNearVertical { .. })),
         "{r:?}"
     );
-    // Random directions with no common dip: observable, but the spread says it is garbage.
+    // Random directions with no common dip: there is no rotation to find, and the fit says so
+    // with a typed error (it does not settle: NotConverged) instead of returning one.
     let noise: Vec<_> = (0..2000).map(|_| (rng.unit(), rng.unit(), 1.0)).collect();
-    match fit_misalignment(noise.as_slice(), &Options::default()) {
-        Ok(fit) => {
-            assert!(fit.dip_spread_deg() > 20.0, "{fit:?}");
-            assert!(fit.rotation.iter().all(|x| x.is_finite()));
-        }
-        Err(e) => assert!(!e.to_string().is_empty()),
-    }
+    let r = fit_misalignment(noise.as_slice(), &Options::default());
+    assert!(
+        matches!(r, Err(MisalignmentError::NotConverged { .. })),
+        "{r:?}"
+    );
     // Too few iterations allowed: a typed error, not a half-converged rotation.
     let mut rng = Rng(72);
     let q_true = axis_angle(&rng.unit(), 2f64.to_radians());

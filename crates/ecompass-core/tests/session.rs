@@ -109,6 +109,7 @@ fn placement_errors_do_not_bias_the_heading() {
     // through the faces, so the achievable error depends on how the six errors happen to
     // average; the target is about the typical (RMS over seeds) case.
     let mut all = Vec::new();
+    let mut accepted = 0;
     for seed in 1..=10 {
         let (data, report) = run(&Scenario::placement(seed));
         let (ours, max) = heading_error(&data, &Compass::new(report.calibration));
@@ -116,11 +117,15 @@ fn placement_errors_do_not_bias_the_heading() {
             "placement {seed}: ours {ours:.3}° RMS (max {max:.3}°) accepted {}",
             report.verdict.accepted()
         );
+        // Measured 0.15-1.49° (worst seed 2).
         assert!(ours <= 2.0, "placement {seed}: {ours}°");
+        accepted += usize::from(report.verdict.accepted());
         all.push(ours);
     }
     let typical = rms(&all);
-    eprintln!("placement: RMS over seeds {typical:.3}°");
+    eprintln!("placement: {accepted} of 10 accepted, RMS over seeds {typical:.3}°");
+    // The README's placement row: none refused.
+    assert_eq!(accepted, 10, "placement sessions refused");
     assert!(typical <= 1.0, "placement: {typical}° RMS over seeds");
 }
 
