@@ -11,6 +11,7 @@ use std::process::Command;
 /// re-quantises the simulator's counts to the chip's before the driver reads them. (The
 /// magnetometer LSB is 1.5 mG in both.)
 const SIM_ACCEL_G_PER_LSB: f64 = 1e-3;
+/// LSM303AGR LA_So, high-resolution mode, ±2 g: 0.98 mg/LSB.
 const AGR_ACCEL_G_PER_LSB: f64 = 0.98e-3;
 
 /// Heading error of the calibration in `cal` on the simulated device it was made for, scored
