@@ -127,7 +127,10 @@ pub fn fit(
     }
     let runs = runs_of(&mag.rows)?;
     let has_runs = runs.iter().any(Option::is_some);
-    if settings.shots || (has_runs && mag.rows.len() < SHOTS_AUTO_MAX_ROWS) {
+    if settings.shots
+        || (has_runs && mag.rows.len() < SHOTS_AUTO_MAX_ROWS)
+        || looks_like_shots(&mag.rows)
+    {
         return fit_shots(mag, &runs, settings);
     }
     let mag_samples = to_samples(&mag.rows, settings.axes);
@@ -148,13 +151,52 @@ pub fn fit(
             ))
         }
     };
-    let report = calibrate(input, mag_samples.as_slice(), &options)
-        .map_err(|e| cli_err!("no calibration could be computed: {e}"))?;
+    let report = calibrate(input, mag_samples.as_slice(), &options).map_err(|e| {
+        let error = cli_err!("no calibration could be computed: {e}");
+        if mag.rows.len() < 1000 {
+            error.hint("if every row is one static shot (survey style), add --shots")
+        } else {
+            error
+        }
+    })?;
     let mut result = outcome(report, mag, settings);
     if has_runs {
         align_runs(&mut result, &mag_samples, &runs);
     }
     Ok(result)
+}
+
+/// Fewest rows a shot file is recognised from.
+const SHOTS_AUTO_MIN_ROWS: usize = 9;
+
+/// Smallest median angle between consecutive rows' accelerometer directions for a file
+/// without times to count as static shots: a continuous recording moves by a degree or two
+/// between samples, a survey moves the instrument between shots.
+const SHOTS_AUTO_MIN_STEP_DEG: f64 = 10.0;
+
+/// A survey-style file recognised without `--shots`: no `t` column, few rows
+/// (`SHOTS_AUTO_MIN_ROWS` to `SHOTS_AUTO_MAX_ROWS`), and the orientation changing a lot from
+/// row to row (median step at least `SHOTS_AUTO_MIN_STEP_DEG`).
+fn looks_like_shots(rows: &[Row]) -> bool {
+    if !(SHOTS_AUTO_MIN_ROWS..SHOTS_AUTO_MAX_ROWS).contains(&rows.len())
+        || rows.iter().any(|r| r.t.is_some())
+    {
+        return false;
+    }
+    let mut steps: Vec<f64> = rows
+        .windows(2)
+        .filter_map(|w| {
+            let (a, b) = (Vector3::from(w[0].accel), Vector3::from(w[1].accel));
+            let cos = a.dot(&b) / (a.norm() * b.norm());
+            cos.is_finite()
+                .then(|| cos.clamp(-1.0, 1.0).acos().to_degrees())
+        })
+        .collect();
+    if steps.len() + 1 < SHOTS_AUTO_MIN_ROWS {
+        return false;
+    }
+    steps.sort_by(f64::total_cmp);
+    steps[steps.len() / 2] >= SHOTS_AUTO_MIN_STEP_DEG
 }
 
 /// Aligns the body axes to the roll runs and level turns of the recording (after the
@@ -246,18 +288,25 @@ fn fit_shots(
         accel: settings.axes.0.to_string(),
         mag: settings.axes.1.to_string(),
     });
-    let accepted = result.alignment.is_ok();
-    let text = format!(
-        "{result}verdict: {}\n",
-        if accepted {
-            "ACCEPTED"
-        } else {
-            "REFUSED: no usable run to align the body axes"
-        }
-    );
+    let accepted = result.verdict.accepted();
+    let text = result.to_string();
+    let q = &result.quality;
+    let field_ut = mag.scales.mag_to_ut.map(|s| q.field * s);
     file.quality = Some(json!({
         "accepted": accepted,
+        "refusals": result.verdict.refusals().map(|p| p.to_string()).collect::<Vec<_>>(),
+        "limitations": result.verdict.limitations().map(|p| p.to_string()).collect::<Vec<_>>(),
         "shots": result.shots,
+        "field": q.field,
+        "field_ut": field_ut,
+        "field_rms_percent": q.field_rms * 100.0,
+        "dip_deg": q.dip.to_degrees(),
+        "dip_spread_deg": q.dip_spread.to_degrees(),
+        "coverage_percent": q.coverage * 100.0,
+        "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
+        "mag_model": result.mag.model.to_string(),
+        "misalignment_deg": result.misalignment.as_ref().ok().map(|m| m.angle_deg()),
+        "run_alignment": result.alignment.is_ok(),
         "report": text,
     }));
     Ok(FitOutcome {

@@ -131,16 +131,31 @@ fn survey_shots_with_roll_runs_align_the_body_axes() {
     // Limit ~1.7× the worst seed.
     assert!(ours <= 0.3, "{ours}° RMS after aligning to the runs");
 
-    // Without the run labels the same shots cannot pin the body axes: refused, not wrong.
+    // Without the run labels the same shots cannot pin the body axes: calibrated in the
+    // sensors' own axes, with that limitation and its remedy stated (exit 0). No `--shots`:
+    // a file without times whose orientation jumps from row to row is recognised as shots.
     let without = write("free.csv", false);
     let out = Command::new(env!("CARGO_BIN_EXE_ecompass-cli"))
-        .args(["fit", "--shots", "--mag"])
+        .args(["fit", "--mag"])
         .arg(&without)
         .arg("-o")
         .arg(dir.join("free.json"))
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    assert!(!dir.join("free.json").exists());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("free.json")).unwrap()).unwrap();
+    let limitations = json["quality"]["limitations"].to_string();
+    assert!(
+        limitations.contains("no six positions and no roll runs")
+            && limitations.contains("roll runs to remove this"),
+        "{limitations}"
+    );
+    assert!(stdout.contains("shots"), "{stdout}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

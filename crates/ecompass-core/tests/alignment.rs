@@ -866,3 +866,99 @@ fn more_runs_than_the_capacity_is_an_error() {
     assert!(fit.angle_deg() < 1e-6);
     assert!(deg(fit.runs.median_heading_spread().unwrap()) < 1e-6);
 }
+
+/// Survey shots with no run (16 free orientations): no body-axis reference, which is a stated
+/// limitation, not a refusal. The per-sensor calibration is still checked against the truth:
+/// the heading error on the test poses once the one rotation between the sensors' frame and
+/// the body (what the runs would have fixed) is removed.
+fn shots_without_runs<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) {
+    let mut accepted = 0;
+    for seed in [1u64, 2, 3, 4] {
+        let s = session::<T>(
+            seed,
+            device(seed, [0.0, 0.6, 0.8], 2.0),
+            Plan {
+                roll_runs: false,
+                level_turn: None,
+                free: true,
+                more_free: true,
+            },
+        );
+        let result = calibrate(&s);
+        assert!(result.alignment.is_err(), "{label} seed {seed}");
+        let limited = result
+            .verdict
+            .limitations()
+            .any(|p| matches!(p, ecompass_core::fit::session::Problem::BodyAxesUnknown));
+        assert!(limited, "{label} seed {seed}: limitation stated\n{result}");
+        if !result.verdict.accepted() {
+            continue;
+        }
+        accepted += 1;
+        // Remove the accelerometer's frame error (the body rotation no shot can show).
+        let ours = to_f64(&result.calibration);
+        let (ga, _) = frame_errors(&s.truth, &ours);
+        let aligned = Calibration::new(
+            ecompass_core::AccelCalibration::from_parts(
+                &(ga * ours.accel.matrix()),
+                &(ga * ours.accel.offset()),
+            ),
+            ecompass_core::MagCalibration::from_parts(
+                &(ga * ours.mag.matrix()),
+                &ours.mag.offset(),
+            ),
+        );
+        let e = test_pose_rms(&s.test_poses, &aligned);
+        println!(
+            "{label} seed {seed}: body frame off by {:.2}°, heading after removing it {e:.3}° RMS",
+            angle_deg(&ga)
+        );
+        // Measured 0.147-0.221° over these seeds (f64 and f32 alike); limit with a 2× margin.
+        assert!(e < 0.45, "{label} seed {seed}: {e:.3}°\n{result}");
+    }
+    // Measured: all four accepted.
+    assert_eq!(accepted, 4, "{label}: accepted {accepted} of 4");
+}
+
+#[test]
+fn shots_without_runs_are_calibrated_in_the_sensor_axes_f64() {
+    shots_without_runs::<f64>("f64");
+}
+
+#[test]
+fn shots_without_runs_are_calibrated_in_the_sensor_axes_f32() {
+    shots_without_runs::<f32>("f32");
+}
+
+/// A magnet near some of the free shots: the shot path judges the field residual like a
+/// session and refuses, naming it; the same shots undisturbed are accepted (above).
+#[test]
+fn shots_disturbed_by_a_magnet_are_refused_for_the_field() {
+    let mut s = session::<f64>(
+        1,
+        device(1, [0.0, 0.6, 0.8], 2.0),
+        Plan {
+            roll_runs: false,
+            level_turn: None,
+            free: true,
+            more_free: true,
+        },
+    );
+    // 15 % of the field added to four shots, each in its own direction (raw units ≈ field
+    // units here: the device's magnetometer counts).
+    let field = s.shots[0].mag.norm();
+    for (k, shot) in s.shots.iter_mut().enumerate().skip(2).step_by(4) {
+        let dir = Vector3::new(1.0, (k as f64).sin(), (k as f64).cos()).normalize();
+        shot.mag += dir * (0.15 * field);
+    }
+    let result = calibrate(&s);
+    assert!(!result.verdict.accepted(), "{result}");
+    let named = result.verdict.refusals().any(|p| {
+        matches!(
+            p,
+            ecompass_core::fit::session::Problem::FieldResidual { .. }
+                | ecompass_core::fit::session::Problem::Outliers { .. }
+        )
+    });
+    assert!(named, "{result}");
+}

@@ -159,9 +159,11 @@
 //! ```
 
 use crate::fit::accel::{AccelCalibrator, AccelError, AccelFit, AccelOptions};
+use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{self, EllipsoidFit, EllipsoidModel, FitError, FitOptions};
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
 use crate::fit::procrustes::{rotation_angle, Procrustes};
+use crate::fit::session::{self, Acceptance, Problem, Quality, Verdict};
 use crate::{c, degrees, radians, AccelCalibration, Calibration, MagCalibration, Real};
 use core::fmt;
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3};
@@ -1757,7 +1759,7 @@ impl<T, const N: usize> Shots<T> for [Shot<T>; N] {
 pub struct ShotCalibrationOptions<T> {
     /// Accelerometer sphere fit.
     pub accel: AccelOptions<T>,
-    /// Magnetometer ellipsoid fit.
+    /// Magnetometer ellipsoid fit (default: σ floored at 0.5 % of the field).
     pub ellipsoid: FitOptions<T>,
     /// Smallest conditioning ratio for the full (9-parameter) ellipsoid; below it the model is
     /// chosen by [`ellipsoid::fit_auto`] (default 0.005).
@@ -1766,19 +1768,28 @@ pub struct ShotCalibrationOptions<T> {
     pub misalignment: misalignment::Options<T>,
     /// Run alignment.
     pub align: AlignOptions<T>,
+    /// Acceptance thresholds, as for a session.
+    pub acceptance: Acceptance<T>,
 }
 
 impl<T: Real> Default for ShotCalibrationOptions<T> {
     fn default() -> Self {
         ShotCalibrationOptions {
             accel: AccelOptions::default(),
-            ellipsoid: FitOptions::default(),
+            // A few dozen shot means leave the robust σ estimated from 16-50 residuals after
+            // 9 parameters shrunk far below the real error: 0.5 % of the field is the floor
+            // (a spike or a magnet moves |M| by several per cent).
+            ellipsoid: FitOptions {
+                min_sigma: c(0.005),
+                ..FitOptions::default()
+            },
             min_full_ratio: c(0.005),
             misalignment: misalignment::Options {
                 min_samples: 12,
                 ..misalignment::Options::default()
             },
             align: AlignOptions::default(),
+            acceptance: Acceptance::default(),
         }
     }
 }
@@ -1823,6 +1834,10 @@ pub struct ShotCalibration<T> {
     pub alignment: Result<RunAlignment<T>, AlignError<T>>,
     /// Shots used.
     pub shots: usize,
+    /// The quality figures, as for a session.
+    pub quality: Quality<T>,
+    /// Accepted or refused, by the same rules as a session ([`session`](crate::fit::session)).
+    pub verdict: Verdict<T>,
 }
 
 impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for ShotCalibration<T> {
@@ -1846,9 +1861,29 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for ShotCalibration<T>
             Err(e) => writeln!(f, "  misalignment not determined: {e}")?,
         }
         match &self.alignment {
-            Ok(a) => write!(f, "{a}"),
-            Err(e) => writeln!(f, "run alignment not applied: {e}"),
+            Ok(a) => write!(f, "{a}")?,
+            Err(e) => writeln!(f, "run alignment not applied: {e}")?,
         }
+        let q = &self.quality;
+        writeln!(
+            f,
+            "dip {:.2}°, spread {:.2}° RMS; coverage of field directions {:.0} %",
+            crate::degrees(q.dip),
+            crate::degrees(q.dip_spread),
+            q.coverage * c(100.0)
+        )?;
+        if self.verdict.accepted() {
+            writeln!(f, "verdict: ACCEPTED")?;
+        } else {
+            writeln!(f, "verdict: REFUSED")?;
+            for p in self.verdict.refusals() {
+                writeln!(f, "  - {p}")?;
+            }
+        }
+        for p in self.verdict.limitations() {
+            writeln!(f, "  limitation: {p}")?;
+        }
+        Ok(())
     }
 }
 
@@ -1982,6 +2017,61 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
     if !calibration.is_valid() {
         return Err(ShotError::InvalidResult);
     }
+    // 5. Quality and verdict, by the session's rules.
+    let (mut coverage, mut w_sum, mut s_sum, mut s2_sum) =
+        (Coverage::new(), T::zero(), T::zero(), T::zero());
+    let tolerance = c(misalignment::DEFAULT_GRAVITY_TOLERANCE);
+    shots.for_each_shot(|shot| {
+        let a = accel_cal.apply(&shot.accel);
+        let m = mag_cal.apply(&shot.mag);
+        coverage.add(&m);
+        let w = misalignment::gravity_weight(&a, tolerance);
+        let denominator = a.norm() * m.norm();
+        if w > T::zero() && denominator > T::zero() {
+            let d = (a.dot(&m) / denominator)
+                .max(-T::one())
+                .min(T::one())
+                .asin();
+            if d.is_finite() {
+                w_sum += w;
+                s_sum += w * d;
+                s2_sum += w * d * d;
+            }
+        }
+    });
+    let dip_spread = if w_sum > T::zero() {
+        let mean = s_sum / w_sum;
+        (s2_sum / w_sum - mean * mean).max(T::zero()).sqrt()
+    } else {
+        T::zero()
+    };
+    let quality = Quality {
+        field,
+        field_rms: mag.rms,
+        dip,
+        dip_spread,
+        coverage: coverage.fraction(),
+        heading_uncertainty: session::heading_uncertainty(&mag, &misalignment, None, dip),
+        mag_used: mag.used,
+        mag_rejected: mag.rejected,
+    };
+    let mut verdict = session::judge(
+        &quality,
+        mag.model,
+        &misalignment,
+        None,
+        &options.acceptance,
+    );
+    let has_runs = {
+        let mut any = false;
+        shots.for_each_shot(|shot| any |= shot.run.is_some());
+        any
+    };
+    match (&alignment, has_runs) {
+        (Ok(_), _) => {}
+        (Err(_), false) => Verdict::push(&mut verdict.limitations, Problem::BodyAxesUnknown),
+        (Err(_), true) => Verdict::push(&mut verdict.refusals, Problem::RunsUnusable),
+    }
     Ok(ShotCalibration {
         calibration,
         unaligned,
@@ -1990,5 +2080,7 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
         misalignment,
         alignment,
         shots: count,
+        quality,
+        verdict,
     })
 }

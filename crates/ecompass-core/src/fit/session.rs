@@ -20,7 +20,9 @@
 
 use crate::fit::accel::{AccelCalibrator, AccelError, AccelFit, AccelOptions, Blocks, Labelling};
 use crate::fit::coverage::Coverage;
-use crate::fit::ellipsoid::{self, AutoFit, EllipsoidModel, FitError, FitOptions, MagOf};
+use crate::fit::ellipsoid::{
+    self, AutoFit, EllipsoidFit, EllipsoidModel, FitError, FitOptions, MagOf,
+};
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError, Pairs};
 use crate::fit::still::{StillConfig, StillDetector, StillReport};
 use crate::fit::{Position, Sample, Samples};
@@ -301,6 +303,11 @@ pub enum Problem<T> {
     MisalignmentUnknown,
     /// The accelerometer's rotation to the body is not calibrated (no labelled positions).
     AccelRotationUnknown,
+    /// No six positions and no runs: the calibration is in the sensors' own (mapped) axes,
+    /// which may be tilted from the body's by however the board sits in its case.
+    BodyAxesUnknown,
+    /// Runs were recorded but could not align the body axes (the reason is in the report).
+    RunsUnusable,
     /// No sample had a usable accelerometer reading (a magnetometer-only log): hard and soft
     /// iron only; neither the misalignment nor the dip (nor its disturbance check) is known.
     NoGravity,
@@ -357,7 +364,17 @@ impl<T: Real + fmt::Display> fmt::Display for Problem<T> {
                 "the misalignment between magnetometer and accelerometer could not be determined",
             ),
             Problem::AccelRotationUnknown => f.write_str(
-                "no labelled positions: the accelerometer's rotation to the body is not calibrated",
+                "no labelled positions: the accelerometer's rotation to the body is not calibrated \
+                 (record the six positions or roll runs to remove this)",
+            ),
+            Problem::BodyAxesUnknown => f.write_str(
+                "no six positions and no roll runs: calibrated in the sensors' own axes; a tilt \
+                 of the board in its case is not corrected (record the six positions or roll runs \
+                 to remove this)",
+            ),
+            Problem::RunsUnusable => f.write_str(
+                "the runs could not align the body axes (see the run report): repeat them, \
+                 turning about one body axis each",
             ),
             Problem::NoGravity => f.write_str(
                 "no accelerometer readings: hard and soft iron only; the misalignment to the \
@@ -381,9 +398,9 @@ pub const MAX_PROBLEMS: usize = 8;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Verdict<T> {
     /// Problems that make the calibration untrustworthy.
-    refusals: [Option<Problem<T>>; MAX_PROBLEMS],
+    pub(crate) refusals: [Option<Problem<T>>; MAX_PROBLEMS],
     /// Limitations a user should know about.
-    limitations: [Option<Problem<T>>; MAX_PROBLEMS],
+    pub(crate) limitations: [Option<Problem<T>>; MAX_PROBLEMS],
 }
 
 impl<T: Copy> Verdict<T> {
@@ -394,7 +411,7 @@ impl<T: Copy> Verdict<T> {
         }
     }
 
-    fn push(list: &mut [Option<Problem<T>>; MAX_PROBLEMS], problem: Problem<T>) {
+    pub(crate) fn push(list: &mut [Option<Problem<T>>; MAX_PROBLEMS], problem: Problem<T>) {
         if let Some(slot) = list.iter_mut().find(|s| s.is_none()) {
             *slot = Some(problem);
         }
@@ -610,7 +627,8 @@ where
     samples.for_each(|s| {
         coverage.add(&mag_cal.apply(&s.mag));
     });
-    let heading_uncertainty = heading_uncertainty(&auto, &misalignment, accel_fit.as_ref(), dip);
+    let heading_uncertainty =
+        heading_uncertainty(&auto.fit, &misalignment, accel_fit.as_ref(), dip);
     let quality = Quality {
         field,
         field_rms: auto.fit.rms,
@@ -623,7 +641,7 @@ where
     };
     let mut verdict = judge(
         &quality,
-        &auto,
+        auto.fit.model,
         &misalignment,
         accel_fit.as_ref(),
         &options.acceptance,
@@ -836,17 +854,17 @@ fn dip_white_noise<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Option<T> {
 
 /// The calibration's own heading uncertainty (1σ, radians): an error of the calibrated field
 /// direction of angle ε moves the heading by about ε/cos δ; a tilt error τ by about τ·tan δ.
-fn heading_uncertainty<T: Real>(
-    auto: &AutoFit<T>,
+pub(crate) fn heading_uncertainty<T: Real>(
+    mag: &EllipsoidFit<T>,
     misalignment: &Result<Misalignment<T>, MisalignmentError<T>>,
     accel: Option<&AccelFit<T>>,
     dip: T,
 ) -> T {
     let cos_dip = dip.cos().abs().max(c(0.05));
     let tan_dip = dip.sin().abs() / cos_dip;
-    let conditioning = auto.fit.conditioning;
+    let conditioning = mag.conditioning;
     // Centre and matrix standard deviations, relative to the radius: direction errors.
-    let radius = auto.fit.ellipsoid.field_scale();
+    let radius = mag.ellipsoid.field_scale();
     let centre = if radius > T::zero() {
         conditioning.centre_std.norm() / radius
     } else {
@@ -874,9 +892,9 @@ fn heading_uncertainty<T: Real>(
     }
 }
 
-fn judge<T: Real>(
+pub(crate) fn judge<T: Real>(
     quality: &Quality<T>,
-    auto: &AutoFit<T>,
+    model: EllipsoidModel,
     misalignment: &Result<Misalignment<T>, MisalignmentError<T>>,
     accel: Option<&AccelFit<T>>,
     acceptance: &Acceptance<T>,
@@ -894,7 +912,7 @@ fn judge<T: Real>(
     }
     // A circle fit leaves the field's component along the plane normal undetermined, so its
     // dip means nothing; the planar limitation says so instead.
-    let planar = auto.fit.model == EllipsoidModel::Circle;
+    let planar = model == EllipsoidModel::Circle;
     if !planar && !(quality.dip_spread <= acceptance.max_dip_spread) {
         refuse(
             &mut verdict,
@@ -934,7 +952,7 @@ fn judge<T: Real>(
             limit(&mut verdict, Problem::AccelRotationUnknown);
         }
     }
-    match auto.fit.model {
+    match model {
         EllipsoidModel::Full => {}
         EllipsoidModel::Circle => limit(&mut verdict, Problem::Planar),
         model => limit(&mut verdict, Problem::ReducedModel(model)),
