@@ -206,12 +206,12 @@ fn check_model(model: &crate::location::FieldModel) -> Result<(), String> {
 }
 
 impl AxesRecord {
-    /// The (accelerometer, magnetometer) maps: the accelerometer's may be mirrored, the
-    /// magnetometer's must be a rotation.
+    /// The (accelerometer, magnetometer) maps; either may be mirrored (a magnetometer die
+    /// left-handed relative to the accelerometer needs a mirrored map).
     pub fn maps(&self) -> Result<(AxisMap, AxisMap), String> {
         let accel = AxisMap::parse_mirrored(&self.accel)
             .map_err(|e| format!("axes.accel {} is not an axis map: {e}", quoted(&self.accel)))?;
-        let mag = AxisMap::parse(&self.mag)
+        let mag = AxisMap::parse_mirrored(&self.mag)
             .map_err(|e| format!("axes.mag {} is not an axis map: {e}", quoted(&self.mag)))?;
         Ok((accel, mag))
     }

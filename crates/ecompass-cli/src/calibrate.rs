@@ -624,6 +624,7 @@ pub fn run_with(
         model,
         accept_mismatch: args.location.accept_field_mismatch,
         shots: false,
+        auto_axes: false,
     };
     let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
     let mut file = outcome.file.clone();

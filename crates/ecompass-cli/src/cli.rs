@@ -67,7 +67,8 @@ pub(crate) struct InputArgs {
     /// Accelerometer axis map (overrides --axes; may be mirrored, e.g. `-x+y+z`).
     #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
     accel_axes: Option<String>,
-    /// Magnetometer axis map (overrides --axes).
+    /// Magnetometer axis map (overrides --axes; may be mirrored: the fit's dip says which is
+    /// right, and `fit` names the map that makes it constant).
     #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
     mag_axes: Option<String>,
     /// Multiply accelerometer columns by this factor to get g.
@@ -116,13 +117,11 @@ impl InputArgs {
             None => both,
         };
         let mag = match &self.mag_axes {
-            Some(text) => parse(text, false, "--mag-axes")?,
+            // Mirrored maps too: a magnetometer die whose frame is left-handed relative to
+            // the accelerometer's needs one; the dip consistency of the fit decides.
+            Some(text) => parse(text, true, "--mag-axes")?,
             None => both,
         };
-        if !mag.is_right_handed() {
-            return Err(cli_err!("magnetometer axis map {mag} is mirrored")
-                .hint("a magnetometer map must be a rotation; only the accelerometer's gravity-positive map is mirrored"));
-        }
         Ok((accel, mag))
     }
 }
@@ -213,6 +212,10 @@ struct FitArgs {
     /// with a `run` column).
     #[arg(long)]
     shots: bool,
+    /// When the dip is inconsistent and exactly one other magnetometer axis map makes it
+    /// constant (a wrong sign or swap, mirrored maps included), refit with that map.
+    #[arg(long)]
+    auto_axes: bool,
     #[command(flatten)]
     input_args: InputArgs,
     #[command(flatten)]
@@ -317,6 +320,7 @@ fn run_fit(args: &FitArgs) -> CliResult<()> {
         model: args.location.model()?,
         accept_mismatch: args.location.accept_field_mismatch,
         shots: args.shots,
+        auto_axes: args.auto_axes,
     };
     let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
     if args.json {

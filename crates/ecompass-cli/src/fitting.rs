@@ -32,6 +32,9 @@ pub struct FitSettings {
     /// Treat every row of the magnetometer file as one static shot (survey style), not as a
     /// continuous recording.
     pub shots: bool,
+    /// When the dip is inconsistent and exactly one other magnetometer axis map makes it
+    /// constant, refit with that map instead of only naming it.
+    pub auto_axes: bool,
 }
 
 /// Rows with fewer than this many samples and a `run` column are taken as static shots.
@@ -118,6 +121,81 @@ pub fn rate_of(recording: &Recording) -> f64 {
 /// Fits the calibration: the accelerometer from `accel` (or `settings.accel_given`), the
 /// magnetometer (and the misalignment, from its accelerometer columns) from `mag`.
 pub fn fit(
+    accel: Option<&Recording>,
+    mag: &Recording,
+    settings: &FitSettings,
+) -> CliResult<FitOutcome> {
+    let mut result = fit_with_axes(accel, mag, settings)?;
+    if result.accepted {
+        return Ok(result);
+    }
+    let Some(found) = result
+        .report
+        .as_ref()
+        .and_then(|r| axis_suggestion(r, mag, settings))
+    else {
+        return Ok(result);
+    };
+    let map = settings.axes.1.then(found.map);
+    let found_text = format!(
+        "the dip is constant to {:.2}° RMS with the magnetometer axis map {map} (now {}): \
+         the axis map is likely wrong",
+        found.spread.to_degrees(),
+        settings.axes.1
+    );
+    if settings.auto_axes {
+        let mut again = settings.clone();
+        again.axes.1 = map;
+        again.auto_axes = false;
+        let mut refit = fit_with_axes(accel, mag, &again)?;
+        refit.text = format!(
+            "--auto-axes: {found_text}; refitted with --mag-axes={map}\n{}",
+            refit.text
+        );
+        return Ok(refit);
+    }
+    result.text.push_str(&format!(
+        "{found_text}: rerun with --mag-axes={map} (or --auto-axes)\n"
+    ));
+    if let Some(q) = result.file.quality.as_mut() {
+        q["suggested_mag_axes"] = json!(map.to_string());
+    }
+    Ok(result)
+}
+
+/// The one magnetometer map (relative to the current) that makes the dip constant, when the
+/// session was refused for an inconsistent dip or disagreeing axes: its spread within the
+/// acceptance limit, the next best at least three times as spread, and not the current map.
+fn axis_suggestion(
+    report: &Report<f64>,
+    mag: &Recording,
+    settings: &FitSettings,
+) -> Option<ecompass_core::fit::axis_search::AxisCandidate<f64>> {
+    use ecompass_core::fit::session::Problem;
+    let axes_suspect = report
+        .verdict
+        .refusals()
+        .any(|p| matches!(p, Problem::DipSpread { .. } | Problem::AxesDisagree { .. }));
+    if !axes_suspect {
+        return None;
+    }
+    let samples: Vec<Sample<f64>> = to_samples(&mag.rows, settings.axes)
+        .into_iter()
+        .map(|(s, _)| s)
+        .collect();
+    let unit = report.mag.fit.ellipsoid.mag_calibration();
+    let [best, second] = ecompass_core::fit::axis_search::rank_mag_axes(
+        samples.as_slice(),
+        &report.calibration.accel,
+        &unit,
+    )?;
+    let limit = Options::<f64>::default().acceptance.max_dip_spread;
+    (best.map != AxisMap::IDENTITY && best.spread <= limit && second.spread >= 3.0 * best.spread)
+        .then_some(best)
+}
+
+/// [`fit`] with the axis maps as given.
+fn fit_with_axes(
     accel: Option<&Recording>,
     mag: &Recording,
     settings: &FitSettings,

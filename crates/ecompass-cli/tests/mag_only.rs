@@ -51,6 +51,7 @@ fn a_magnetometer_only_tumble_is_calibrated_with_its_limitation_stated() {
         model: None,
         accept_mismatch: false,
         shots: false,
+        auto_axes: false,
     };
     let outcome = fit(None, &recording, &settings).unwrap();
     println!("{}", outcome.text);

@@ -28,6 +28,7 @@ fn settings() -> FitSettings {
         model: None,
         accept_mismatch: false,
         shots: false,
+        auto_axes: false,
     }
 }
 

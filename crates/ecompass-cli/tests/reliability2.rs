@@ -1059,9 +1059,9 @@ fn calibration_fields_are_validated_and_exports_take_no_text() {
     refuse(
         with(
             "axes",
-            serde_json::json!({"accel": "-x+y+z", "mag": "-x+y+z"}),
+            serde_json::json!({"accel": "-x+y+z", "mag": "+x+x+z"}),
         ),
-        "axes.mag \"-x+y+z\" is not an axis map: axis map is mirrored",
+        "axes.mag \"+x+x+z\" is not an axis map: axis map uses chip axis x twice",
     );
     refuse(
         with(

@@ -171,6 +171,39 @@ impl AxisMap {
         }
     }
 
+    /// `self` followed by `next`: `self.then(next).apply(v) == next.apply(&self.apply(v))`.
+    pub const fn then(self, next: AxisMap) -> AxisMap {
+        const fn pick(map: &AxisMap, next: &AxisMap, i: usize) -> (u8, bool) {
+            let j = next.source[i] as usize;
+            (map.source[j], next.negate[i] ^ map.negate[j])
+        }
+        let (a, na) = pick(&self, &next, 0);
+        let (b, nb) = pick(&self, &next, 1);
+        let (c, nc) = pick(&self, &next, 2);
+        AxisMap {
+            source: [a, b, c],
+            negate: [na, nb, nc],
+        }
+    }
+
+    /// All 48 signed permutations (24 rotations and 24 reflections), the identity first.
+    pub fn all() -> impl Iterator<Item = AxisMap> {
+        const PERMUTATIONS: [[u8; 3]; 6] = [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ];
+        PERMUTATIONS.into_iter().flat_map(|source| {
+            (0u8..8).map(move |signs| AxisMap {
+                source,
+                negate: [signs & 1 != 0, signs & 2 != 0, signs & 4 != 0],
+            })
+        })
+    }
+
     /// The inverse map (body axes back to chip axes).
     pub const fn inverse(self) -> Self {
         // Chip axis k comes back from the body axis that took it.

@@ -405,3 +405,91 @@ fn rasteiro_fitted_heading_follows_the_robot() {
     }
     assert_eq!(follows, 5);
 }
+
+/// Every sample of a BROAD trial (truth or not) as a session sample: body axes, g.
+fn broad_all(trial: &str) -> Vec<ecompass_core::fit::Sample<f64>> {
+    columns(
+        &format!("broad-tuberlin/{trial}.csv"),
+        &[
+            "t_s", "ax_mps2", "ay_mps2", "az_mps2", "mx_uT", "my_uT", "mz_uT",
+        ],
+    )
+    .iter()
+    .map(|r| ecompass_core::fit::Sample {
+        accel: Vector3::new(-r[1], r[2], r[3]) / G,
+        mag: Vector3::new(r[4], -r[5], -r[6]),
+    })
+    .collect()
+}
+
+/// The whole pipeline on a real recording with optical truth: a session calibrated from all
+/// samples of trial 03 (a slow rotation through 96 % of the field directions, the accelerometer
+/// given: factory-calibrated, in g) is accepted, and on trial 09's quasi-static samples it is no
+/// worse than the factory calibration. Before, the session was refused ("the dip angle varies
+/// by 2.55°", and "field nearly parallel to gravity" at a 68° dip: a dip fit that had drifted).
+/// The magnet trial 33 is then mostly refused by the calibration's own disturbance check.
+#[test]
+fn broad_session_fit_is_accepted_and_no_worse_than_the_factory() {
+    use ecompass_core::fit::session::{calibrate, AccelInput, Options};
+    let samples = broad_all("03_undisturbed_slow_rotation_C");
+    let report = calibrate(
+        AccelInput::<[ecompass_core::fit::Sample<f64>], f64>::Given(AccelCalibration::identity()),
+        samples.as_slice(),
+        &Options::for_rate(28.57),
+    )
+    .unwrap();
+    println!("{report}");
+    assert!(report.verdict.accepted(), "{report}");
+    let ours = Compass::new(report.calibration);
+    let trial09 = broad("09_undisturbed_fast_rotation_with_breaks_B");
+    let fitted = score(&trial09, &ours);
+    let factory = score(&trial09, &identity());
+    println!(
+        "BROAD 09 with the trial-03 session: {:.3}° RMS over {} samples ({} refused); factory \
+         {:.3}°",
+        fitted.rms, fitted.scored, fitted.refused, factory.rms
+    );
+    // Measured: 3.08° against the factory's 3.14° (a plain ellipsoid: 3.17°); limit: the
+    // factory figure plus 2 %.
+    assert!(fitted.rms <= factory.rms * 1.02, "{:.3}°", fitted.rms);
+    assert!(
+        fitted.refused * 100 <= fitted.scored,
+        "{} refused",
+        fitted.refused
+    );
+
+    // Trial 33 (magnet 2 cm away) through the same calibration, disturbance check on: of the
+    // samples reported ok, few are off by more than 10° (after the offset found on them).
+    let magnet = broad("33_disturbed_attached_magnet_2cm");
+    let mut ok = Vec::new();
+    let mut considered = 0;
+    for s in &magnet {
+        if s.gyro_dps >= 20.0 || (s.accel.norm() - 1.0).abs() >= 0.05 {
+            continue;
+        }
+        considered += 1;
+        if let Ok(att) = ours.update(&s.accel, &s.mag) {
+            ok.push(wrap_deg(att.heading_deg() - s.truth_deg));
+        }
+    }
+    let (sin, cos) = ok.iter().fold((0.0, 0.0), |(s, c), e: &f64| {
+        (s + e.to_radians().sin(), c + e.to_radians().cos())
+    });
+    let offset = f64::atan2(sin, cos).to_degrees();
+    let bad = ok
+        .iter()
+        .filter(|e| wrap_deg(*e - offset).abs() > 10.0)
+        .count();
+    let fraction = bad as f64 / considered as f64;
+    println!(
+        "BROAD 33: {} of {considered} quasi-static samples reported ok, {bad} of them off by > \
+         10° ({:.1} % of all)",
+        ok.len(),
+        fraction * 100.0
+    );
+    assert!(
+        fraction <= 0.05,
+        "{:.1} % off by > 10° reported ok",
+        fraction * 100.0
+    );
+}

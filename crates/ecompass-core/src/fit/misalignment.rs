@@ -413,6 +413,15 @@ pub enum MisalignmentError<T> {
         /// Mean cos² of the apparent dip.
         mean_cos2: T,
     },
+    /// The data's dip is well away from vertical, but the robust iterations drifted towards a
+    /// vertical field: they found a degenerate fit to part of the samples (typically motion
+    /// that tilts the accelerometer), so the misalignment is not determined.
+    Degenerate {
+        /// Mean cos² of the data's own dip (misalignment taken as none).
+        start_cos2: T,
+        /// Mean cos² where the iterations were stopped.
+        mean_cos2: T,
+    },
     /// The iterations did not converge within [`Options::max_iterations`].
     NotConverged {
         /// The size of the last step, radians.
@@ -441,6 +450,15 @@ impl<T: core::fmt::Display> core::fmt::Display for MisalignmentError<T> {
                 f,
                 "field nearly parallel to gravity (mean cos² dip {mean_cos2}): the dip \
                  constraint cannot determine the misalignment"
+            ),
+            Self::Degenerate {
+                start_cos2,
+                mean_cos2,
+            } => write!(
+                f,
+                "the dip fit drifted towards a vertical field (mean cos² dip {start_cos2:.3} in \
+                 the data, {mean_cos2:.4} in the fit): the data (likely motion) do not determine the \
+                 misalignment"
             ),
             Self::NotConverged { last_step } => write!(
                 f,
@@ -869,7 +887,7 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
     }
     // Start: the linear estimate or the identity, whichever fits better.
     let identity = Matrix3::identity();
-    let (cost_i, _) = lin.cost(&identity);
+    let (cost_i, s_i) = lin.cost(&identity);
     let (mut q, cost0, start) = match lin.estimate() {
         Some(r) => {
             let (cost_r, _) = lin.cost(&r);
@@ -897,6 +915,10 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
     let mut iterations = 0u32;
     let mut frozen = false;
     let mut polishing = false;
+    // The data's own mean cos² of the dip, as they come (Q = I): whether a vertical field found
+    // later is the data's or a fit gone astray.
+    let clamped = s_i.max(-T::one()).min(T::one());
+    let start_cos2: Option<T> = Some(T::one() - clamped * clamped).filter(|x| x.is_finite());
     let (pass, cond) = loop {
         let loss = match (options.loss, iterations) {
             (Loss::LeastSquares, _) => Loss::LeastSquares,
@@ -913,8 +935,16 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
             });
         };
         if cond.mean_cos2 < c(0.01) {
-            return Err(MisalignmentError::FieldNearVertical {
-                mean_cos2: cond.mean_cos2,
+            // With the data's own dip well away from vertical, it is the fit (or its linear
+            // start) that has gone wrong.
+            return Err(match start_cos2 {
+                Some(start_cos2) if start_cos2 >= c(0.02) => MisalignmentError::Degenerate {
+                    start_cos2,
+                    mean_cos2: cond.mean_cos2,
+                },
+                _ => MisalignmentError::FieldNearVertical {
+                    mean_cos2: cond.mean_cos2,
+                },
             });
         }
         if !(cond.observability >= options.min_observability) {

@@ -5,6 +5,7 @@
 //!
 //! - [`accel`]: the accelerometer, from the six positions of seed Table 1 (eq. 5-6) and refined
 //!   by the |A| = 1 g sphere constraint over static poses of unknown orientation.
+//! - [`axis_search`]: the magnetometer axis map that makes the dip constant (wrong signs).
 //! - [`still`]: finds the stationary stretches of a continuous recording.
 //! - [`ellipsoid`]: algebraic ellipsoid fit with a positive-definite result, then robust
 //!   geometric refinement (hard iron and symmetric soft iron).
@@ -17,6 +18,7 @@
 
 pub mod accel;
 pub mod alignment;
+pub mod axis_search;
 pub mod coverage;
 pub mod ellipsoid;
 pub mod misalignment;

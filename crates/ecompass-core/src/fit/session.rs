@@ -167,7 +167,10 @@ pub struct Acceptance<T> {
     /// Largest RMS of `|M|/field − 1` over the samples used (default 0.03, ArduPilot's 16 mG
     /// "fitness" on a 500 mG field is 0.032).
     pub max_field_rms: T,
-    /// Largest spread (RMS) of the dip over still samples, radians (default 2°).
+    /// Largest spread (RMS) of the dip over still samples, radians (default 3°). Real
+    /// hand-held recordings of factory-calibrated sensors scatter by 2-2.5° (BROAD's slow
+    /// rotation 2.3°, the ck-explorer tumble 2.3°); a wrong axis sign scatters by tens of
+    /// degrees and a magnet moved about by several.
     pub max_dip_spread: T,
     /// Largest estimated heading uncertainty from the calibration itself, radians (default 2°).
     pub max_heading_uncertainty: T,
@@ -188,7 +191,7 @@ impl<T: Real> Default for Acceptance<T> {
     fn default() -> Self {
         Acceptance {
             max_field_rms: c(0.03),
-            max_dip_spread: radians(c(2.0)),
+            max_dip_spread: radians(c(3.0)),
             max_heading_uncertainty: radians(c(2.0)),
             max_position_residual: c(0.06),
             max_rejected_fraction: c(0.1),
