@@ -6,9 +6,11 @@
 //!   "mag":   { "matrix": [[..],[..],[..]], "offset": [..] },   // M = matrix·(R − offset)
 //!   "field": 48.1, "field_unit": "uT", "dip_deg": 66.2, ... }
 //! ```
-//! Readers refuse an unknown `format`, wrong shapes, and non-finite or singular matrices.
+//! Readers refuse an unknown `format`, wrong shapes, non-finite or singular matrices, files
+//! over [`MAX_CALIBRATION_BYTES`], and any field that is not what it claims (axis maps that do
+//! not parse, dates that are not dates, free text with control characters).
 //! Writers replace the file atomically (temporary file, then rename) and keep the previous
-//! file as `NAME.bak`.
+//! file as `NAME.bak` (a hard link renamed into place: atomic too).
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};

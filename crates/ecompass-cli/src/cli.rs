@@ -265,8 +265,12 @@ where
     let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() { 2 } else { 0 };
+            return match e.print() {
+                // `--help > /dev/full`: the help was not shown.
+                Err(io) if io.kind() != std::io::ErrorKind::BrokenPipe && !e.use_stderr() => 1,
+                _ if e.use_stderr() => 2,
+                _ => 0,
+            };
         }
     };
     match dispatch(cli) {

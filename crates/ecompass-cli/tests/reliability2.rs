@@ -244,6 +244,12 @@ fn output_streams_closed_or_full() {
             o.stderr
         );
     }
+    // The help, too: not shown on a full disk (exit 1), quietly cut by a closed pipe.
+    let o = run_with(&["--help"], dev_full(), Stdio::piped());
+    assert_eq!(o.code, Some(1), "{o:#?}");
+    let o = with_closed_stdout(&["fit", "--help"]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(!o.stderr.contains("panicked"), "{}", o.stderr);
     assert_eq!(dir.names(), ["S.csv", "good.json"]);
 }
 
