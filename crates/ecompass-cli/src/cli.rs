@@ -363,8 +363,9 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
             let recording = read_samples(input, &args.input_args.read_options(true))?;
             if !recording.skipped.is_empty() {
                 crate::output::note(&format!(
-                    "note: {} rows could not be read; their status is {}",
+                    "note: {} rows could not be read ({}); their status is {}",
                     recording.skipped.len(),
+                    heading::lines_list(&recording.skipped),
                     heading::BAD_ROW
                 ));
             }

@@ -41,6 +41,18 @@ pub fn format_row(result: &Result<ecompass_core::Attitude<f64>, Invalid<f64>>) -
 /// sensor's saturation or overflow marker): the row keeps its place in the output.
 pub const BAD_ROW: &str = "bad_row";
 
+/// Line numbers for a message: `line 7`, `lines 3, 9, 12`, the first ten then `…`.
+pub fn lines_list(lines: &[u64]) -> String {
+    let shown: Vec<String> = lines.iter().take(10).map(u64::to_string).collect();
+    let more = if lines.len() > shown.len() {
+        ", …"
+    } else {
+        ""
+    };
+    let word = if lines.len() == 1 { "line" } else { "lines" };
+    format!("{word} {}{more}", shown.join(", "))
+}
+
 /// Writes the heading CSV for a recording (already in body axes, or mapped by `axes`): one
 /// output row per input row, in order; a row the reader skipped gets the status [`BAD_ROW`].
 pub fn write_headings<W: Write>(
