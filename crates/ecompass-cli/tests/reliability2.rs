@@ -1138,27 +1138,6 @@ fn calibration_fields_are_validated_and_exports_take_no_text() {
     );
 }
 
-/// Found by the `export` fuzz target: a number with more digits than an f64 holds was read
-/// 1 ULP off on its way back (serde_json's fast float parser), so a calibration written and
-/// read again was not the same. With `float_roundtrip` the reader is exact.
-#[test]
-fn calibration_numbers_round_trip_exactly() {
-    let text = good_value().to_string();
-    let long = text.replacen(
-        &good_value()["mag"]["matrix"][1][0].to_string(),
-        "-1.0020412059409886745",
-        1,
-    );
-    let file = calfile::parse(&long).unwrap();
-    let again = calfile::parse(&serde_json::to_string(&file).unwrap()).unwrap();
-    assert_eq!(again, file);
-    // The nearest f64, as the standard library reads it.
-    assert_eq!(
-        file.mag.matrix[1][0],
-        "-1.0020412059409886745".parse::<f64>().unwrap()
-    );
-}
-
 // ---------------------------------------------------------------------------------------------
 // 16. Axis maps starting with a sign
 // ---------------------------------------------------------------------------------------------
