@@ -1,6 +1,6 @@
 //! `record`: raw samples to CSV from the bus or the simulator.
 
-use crate::calfile::write_atomic;
+use crate::calfile::write_atomic_with;
 use crate::capture::Source;
 use crate::cli_err;
 use crate::error::CliResult;
@@ -89,9 +89,10 @@ pub fn run(args: &RecordArgs) -> CliResult<()> {
             }
         }
     }
-    let mut bytes = Vec::new();
-    write_samples(&mut bytes, &rows)?;
-    write_atomic(&args.output, &bytes, false)?;
+    // Streamed into the temporary file: no second copy of the recording in memory.
+    write_atomic_with(&args.output, false, |out| {
+        write_samples(out, &rows).map_err(|e| std::io::Error::other(e.message))
+    })?;
     crate::output::note(&format!(
         "wrote {} samples to {} ({} dropped to bus errors)",
         rows.len(),
