@@ -932,6 +932,33 @@ fn signals_remove_the_temporary_file() {
     }
 }
 
+#[test]
+fn signals_end_the_binary_with_130() {
+    // The binary installs the handler for every command: a long `record` ended by SIGTERM
+    // exits 130 (not killed by the signal) and leaves nothing.
+    let dir = Tmp::new("signal-binary");
+    let out = dir.path("r.csv");
+    let mut process = Command::new(BIN)
+        .args(["record", "--simulate", "--duration", "40000", "-o", s(&out)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until it is recording (its first line on stderr).
+    let mut stderr = std::io::BufReader::new(process.stderr.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut line).unwrap();
+    assert!(line.starts_with("recording 2000000 samples"), "{line}");
+    let kill = Command::new("kill")
+        .args(["-TERM", &process.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = process.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    assert!(dir.names().is_empty(), "{:?}", dir.names());
+}
+
 /// Writer `id`'s calibration number `k`: the field tells whose and which.
 fn numbered(id: u32, k: u32) -> CalibrationFile {
     let mut file = CalibrationFile::new(
