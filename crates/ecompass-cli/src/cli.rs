@@ -268,8 +268,12 @@ where
     let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) => {
-            let _ = e.print();
-            return if e.use_stderr() { 2 } else { 0 };
+            return match e.print() {
+                // `--help > /dev/full`: the help was not shown.
+                Err(io) if io.kind() != std::io::ErrorKind::BrokenPipe && !e.use_stderr() => 1,
+                _ if e.use_stderr() => 2,
+                _ => 0,
+            };
         }
     };
     match dispatch(cli) {
@@ -363,8 +367,9 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
             let recording = read_samples(input, &args.input_args.read_options(true))?;
             if !recording.skipped.is_empty() {
                 crate::output::note(&format!(
-                    "note: {} rows could not be read; their status is {}",
+                    "note: {} rows could not be read ({}); their status is {}",
                     recording.skipped.len(),
+                    heading::lines_list(&recording.skipped),
                     heading::BAD_ROW
                 ));
             }

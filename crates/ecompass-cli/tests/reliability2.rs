@@ -244,6 +244,12 @@ fn output_streams_closed_or_full() {
             o.stderr
         );
     }
+    // The help, too: not shown on a full disk (exit 1), quietly cut by a closed pipe.
+    let o = run_with(&["--help"], dev_full(), Stdio::piped());
+    assert_eq!(o.code, Some(1), "{o:#?}");
+    let o = with_closed_stdout(&["fit", "--help"]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(!o.stderr.contains("panicked"), "{}", o.stderr);
     assert_eq!(dir.names(), ["S.csv", "good.json"]);
 }
 
@@ -676,8 +682,9 @@ fn heading_skip_bad_rows_keeps_one_row_per_input_row() {
     ]);
     assert_eq!(o.code, Some(0), "{o:#?}");
     assert!(
-        o.stderr
-            .contains("note: 3 rows could not be read; their status is bad_row"),
+        o.stderr.contains(
+            "note: 3 rows could not be read (lines 11, 51, 101); their status is bad_row"
+        ),
         "{}",
         o.stderr
     );
@@ -936,6 +943,33 @@ fn signals_remove_the_temporary_file() {
         assert_eq!(std::fs::read(&out).unwrap(), EXISTING);
         drop(process.stdin.take());
     }
+}
+
+#[test]
+fn signals_end_the_binary_with_130() {
+    // The binary installs the handler for every command: a long `record` ended by SIGTERM
+    // exits 130 (not killed by the signal) and leaves nothing.
+    let dir = Tmp::new("signal-binary");
+    let out = dir.path("r.csv");
+    let mut process = Command::new(BIN)
+        .args(["record", "--simulate", "--duration", "40000", "-o", s(&out)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until it is recording (its first line on stderr).
+    let mut stderr = std::io::BufReader::new(process.stderr.take().unwrap());
+    let mut line = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut line).unwrap();
+    assert!(line.starts_with("recording 2000000 samples"), "{line}");
+    let kill = Command::new("kill")
+        .args(["-TERM", &process.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = process.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{status:?}");
+    assert!(dir.names().is_empty(), "{:?}", dir.names());
 }
 
 /// Writer `id`'s calibration number `k`: the field tells whose and which.
