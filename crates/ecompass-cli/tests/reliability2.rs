@@ -873,9 +873,11 @@ fn signals_remove_the_temporary_file() {
         let result = calfile::write_atomic_with(&child_arg(), true, |out| {
             out.write_all(b"{\"partial\": ")?;
             out.flush()?;
-            let mut line = String::new();
-            std::io::stdin().read_line(&mut line)?;
-            Ok(())
+            // Stall until the signal ends the process (a read of stdin could end early on an
+            // end of file under a loaded test run, and finish the write).
+            loop {
+                std::thread::sleep(Duration::from_millis(50));
+            }
         });
         panic!("the signal did not end the process: {result:?}");
     }
