@@ -173,13 +173,21 @@ impl AxisMap {
 
     /// `self` followed by `next`: `self.then(next).apply(v) == next.apply(&self.apply(v))`.
     pub const fn then(self, next: AxisMap) -> AxisMap {
-        const fn pick(map: &AxisMap, next: &AxisMap, i: usize) -> (u8, bool) {
-            let j = next.source[i] as usize;
-            (map.source[j], next.negate[i] ^ map.negate[j])
+        // Body axis i of `next` takes intermediate axis `j`, which `self` took from a chip axis.
+        const fn through(map: &AxisMap, j: u8, negate: bool) -> (u8, bool) {
+            let [s0, s1, s2] = map.source;
+            let [n0, n1, n2] = map.negate;
+            match j {
+                0 => (s0, negate ^ n0),
+                1 => (s1, negate ^ n1),
+                _ => (s2, negate ^ n2),
+            }
         }
-        let (a, na) = pick(&self, &next, 0);
-        let (b, nb) = pick(&self, &next, 1);
-        let (c, nc) = pick(&self, &next, 2);
+        let [j0, j1, j2] = next.source;
+        let [m0, m1, m2] = next.negate;
+        let (a, na) = through(&self, j0, m0);
+        let (b, nb) = through(&self, j1, m1);
+        let (c, nc) = through(&self, j2, m2);
         AxisMap {
             source: [a, b, c],
             negate: [na, nb, nc],

@@ -73,7 +73,7 @@ pub fn rank_mag_axes<T: Real, S: Samples<T> + ?Sized>(
     // The current map's dip sign is the hemisphere's (a wrong axis scatters the dip but
     // rarely flips its mean): of a map and its negation, which give the same spread with
     // opposite dips, the one with that sign is kept.
-    let hemisphere = candidates[0].dip >= T::zero();
+    let hemisphere = candidates.first().is_some_and(|c| c.dip >= T::zero());
     candidates.sort_unstable_by(|a, b| {
         a.spread
             .partial_cmp(&b.spread)
@@ -90,7 +90,7 @@ pub fn rank_mag_axes<T: Real, S: Samples<T> + ?Sized>(
             }
         }
     };
-    let best = signed(candidates[0]);
+    let best = signed(*candidates.first()?);
     let second = candidates
         .iter()
         .skip(1)
