@@ -126,6 +126,8 @@ pub fn fit(
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
     let mut result = fit_with_axes(accel, mag, settings)?;
+    in_microtesla(&mut result.file, mag);
+    refuse_implausible_field(&mut result, mag, settings);
     if result.accepted {
         return Ok(result);
     }
@@ -161,6 +163,106 @@ pub fn fit(
         q["suggested_mag_axes"] = json!(map.to_string());
     }
     Ok(result)
+}
+
+/// A file whose magnetometer unit is known is calibrated to µT: the calibration's output and
+/// its reference field are scaled from the file's unit, so the file's `"field_unit": "uT"`
+/// holds for both (a field read from gauss columns is stored as 47.55, not 0.4755).
+fn in_microtesla(file: &mut CalibrationFile, mag: &Recording) {
+    let Some(k) = mag
+        .scales
+        .mag_to_ut
+        .filter(|k| *k != 1.0 && k.is_finite() && *k > 0.0)
+    else {
+        return;
+    };
+    file.mag = MagCalibration::from_parts(&(file.mag.matrix() * k), &file.mag.offset());
+    file.field = file.field.map(|f| f * k);
+}
+
+/// Earth's field at the surface, µT: 22-67 µT anywhere (the World Magnetic Model's range),
+/// widened for local anomalies and indoor steel.
+const PLAUSIBLE_FIELD_UT: core::ops::RangeInclusive<f64> = 15.0..=100.0;
+
+/// The magnetometer units a file may mistakenly carry, as (name, column suffix, µT per unit).
+const FIELD_UNITS: [(&str, &str, f64); 4] = [
+    ("gauss", "gauss", 100.0),
+    ("milligauss", "mG", 0.1),
+    ("µT", "uT", 1.0),
+    ("nT", "nT", 1e-3),
+];
+
+/// A fitted field outside what Earth gives, in the unit the file states, is refused (unless
+/// `--accept-field-mismatch`), naming the unit the numbers look like.
+fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: &FitSettings) {
+    let (Some(field), Some("uT")) = (result.file.field, result.file.field_unit.as_deref()) else {
+        return;
+    };
+    if PLAUSIBLE_FIELD_UT.contains(&field) {
+        return;
+    }
+    // The numbers as they are in the file: which unit would make them Earth's field?
+    // `field` is in µT already (see `in_microtesla`); the numbers in the file are this much.
+    let value = field / mag.scales.mag_to_ut.unwrap_or(1.0);
+    let likely = FIELD_UNITS
+        .iter()
+        .find(|(_, _, k)| (22.0..=67.0).contains(&(value * k)))
+        .map_or(String::new(), |(name, suffix, k)| {
+            format!(
+                "; the numbers look like {name} ({:.1} µT): label the columns mx_{suffix}, my_{suffix}, mz_{suffix}",
+                value * k
+            )
+        });
+    let text = format!(
+        "the field is {field:.4} µT in the unit the file states; Earth's field is 22-67 µT at the surface{likely}"
+    );
+    if settings.accept_mismatch {
+        result.text.push_str(&format!(
+            "warning: {text} (kept: --accept-field-mismatch)\n"
+        ));
+        return;
+    }
+    result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
+    result.accepted = false;
+    if let Some(q) = result.file.quality.as_mut() {
+        q["accepted"] = json!(false);
+        q["unit_refusal"] = json!(text);
+    }
+}
+
+/// With no accelerometer calibration, the magnetometer file's accelerometer columns are taken
+/// as calibrated, in g: a median |A| far from 1 g (raw counts, m/s² without a suffix) is an
+/// error naming the likely unit, unless `--accept-field-mismatch`.
+fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
+    let to_g = mag.scales.accel_to_g.unwrap_or(1.0);
+    let mut norms: Vec<f64> = mag
+        .rows
+        .iter()
+        .map(|r| Vector3::from(r.accel).norm() * to_g)
+        .filter(|n| n.is_finite())
+        .collect();
+    if norms.is_empty() || settings.accept_mismatch {
+        return Ok(());
+    }
+    norms.sort_by(f64::total_cmp);
+    let median = norms[norms.len() / 2];
+    if (0.8..=1.25).contains(&median) {
+        return Ok(());
+    }
+    let likely = if (9.0..=10.6).contains(&median) {
+        "m/s²: label the columns ax_mps2, ay_mps2, az_mps2"
+    } else if (800.0..=1250.0).contains(&median) {
+        "mg (or 1 mg/LSB counts): label the columns ax_mg, ay_mg, az_mg"
+    } else {
+        "raw counts: pass --accel-scale G_PER_COUNT, or fit the accelerometer with --accel FILE"
+    };
+    Err(cli_err!(
+        "the accelerometer columns read |A| = {median:.4} (median) taken as g, where a still \
+         device reads 1 g: they are not in g"
+    )
+    .hint(format!(
+        "the numbers look like {likely}; or --accept-field-mismatch to keep them"
+    )))
 }
 
 /// The one magnetometer map (relative to the current) that makes the dip constant, when the
@@ -220,8 +322,10 @@ fn fit_with_axes(
             accel_samples = to_samples(&recording.rows, settings.axes);
             AccelInput::Fit(accel_samples.as_slice())
         }
-        // No accelerometer fit: its readings are taken as calibrated, in the file's unit.
+        // No accelerometer fit: its readings are taken as calibrated, in the file's unit
+        // (shots fit it themselves, above).
         (None, None) => {
+            check_accel_unit(mag, settings)?;
             let to_g = mag.scales.accel_to_g.unwrap_or(1.0);
             AccelInput::Given(AccelCalibration::from_parts(
                 &(Matrix3::identity() * to_g),

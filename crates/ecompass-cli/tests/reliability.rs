@@ -107,7 +107,22 @@ fn refused(dir: &Tmp, args: &[&str], output: &Path, needles: &[&str]) -> Outcome
 /// `fit --mag FILE -o OUT` refused with `needles`.
 fn fit_refused(dir: &Tmp, csv: &Path, needles: &[&str]) -> Outcome {
     let out = dir.path("calibration.json");
-    refused(dir, &["fit", "--mag", s(csv), "-o", s(&out)], &out, needles)
+    // The rows' accelerometer is in 1 mg counts: scaled to g, so that the refusal tested is
+    // the file's, not the accelerometer unit check's.
+    refused(
+        dir,
+        &[
+            "fit",
+            "--mag",
+            s(csv),
+            "--accel-scale",
+            "0.001",
+            "-o",
+            s(&out),
+        ],
+        &out,
+        needles,
+    )
 }
 
 // ---------------------------------------------------------------------------------------------
