@@ -365,3 +365,58 @@ fn hand_jitter_alone_does_not_refuse_a_session() {
         assert!(spread < 1.5, "seed {seed}: {spread:.2}°");
     }
 }
+
+/// A slow hand-turned tumble logged at 3 samples per second, 300 paired samples, no six
+/// positions (the shape of a real recording that was refused in both modes before): the
+/// accelerometer's sphere fit takes the 2-sample quasi-static blocks, the rotation to the body
+/// stays unknown (a limitation, not a refusal), and a pause that happens to lie near an axis
+/// is not judged as a misplaced position (seed 2 was refused for that before).
+#[test]
+fn a_slow_tumble_at_three_samples_per_second_is_calibrated() {
+    let mut accepted = 0;
+    for seed in 1..=4 {
+        let mut scenario = Scenario::clean(seed);
+        scenario.dance.rate_hz = 3.0;
+        scenario.dance.duration_s = 100.0;
+        scenario.dance.angular_rate_rms = 0.3;
+        scenario.dance.guidance_rate = 0.4;
+        let data = scenario.generate();
+        let dance: Vec<(Sample<f64>, Option<Position>)> =
+            data.dance.iter().map(to_sample).collect();
+        assert_eq!(dance.len(), 300);
+        let report = calibrate(
+            AccelInput::Fit(dance.as_slice()),
+            dance.as_slice(),
+            &Options::for_rate(3.0),
+        )
+        .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let limited = report.verdict.limitations().any(|p| {
+            matches!(
+                p,
+                ecompass_core::fit::session::Problem::AccelRotationUnknown
+            )
+        });
+        assert!(limited, "seed {seed}:\n{report}");
+        if report.verdict.accepted() {
+            accepted += 1;
+            // No body reference: score with the accelerometer's rotation to the body removed
+            // (what six positions or runs would fix), through the true accelerometer.
+            let t = &data.truth;
+            let truth_accel = ecompass_core::AccelCalibration::new(t.accel_matrix, t.accel_offset);
+            let (e, _) = heading_error(
+                &data,
+                &Compass::new(ecompass_core::Calibration::new(
+                    truth_accel,
+                    report.calibration.mag,
+                )),
+            );
+            println!("3 Hz tumble seed {seed}: accepted, {e:.3}° RMS with the true accelerometer");
+            // Measured 0.27-1.50° over seeds 1-4 (300 samples leave the magnetometer's
+            // misalignment and soft iron noisier than a 50 Hz minute); limit worst + 33 %.
+            assert!(e < 2.0, "seed {seed}: {e:.3}°\n{report}");
+        } else {
+            println!("3 Hz tumble seed {seed}: refused\n{report}");
+        }
+    }
+    assert_eq!(accepted, 4, "accepted {accepted} of 4");
+}

@@ -523,8 +523,10 @@ impl fmt::Display for FitError {
                 write!(f, "too few valid points: {valid}, need at least {needed}")
             }
             FitError::Identical => f.write_str(
-                "all points are the same to within their noise: they trace no surface \
-                 (was the sensor turned?)",
+                "the points trace no surface: they are all the same to within their scatter \
+                 about any fitted surface (a sensor that was not turned, or turned through too \
+                 short an arc of directions for its noise and disturbances: turn it through \
+                 more orientations)",
             ),
             FitError::Collinear => f.write_str("the points lie on a line"),
             FitError::Planar => f.write_str(

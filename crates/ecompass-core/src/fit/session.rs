@@ -876,17 +876,19 @@ pub(crate) fn heading_uncertainty<T: Real>(
     let matrix = conditioning.matrix_std;
     let rotation = misalignment.map_or(T::zero(), |m| m.rotation_std);
     let direction2 = centre * centre + matrix * matrix + rotation * rotation;
-    let tilt = accel.map_or(T::zero(), |fit| {
-        let n = fit.positions().count();
-        if n == 0 {
-            return T::zero();
-        }
-        let sum2 = fit
-            .positions()
-            .fold(T::zero(), |acc, p| acc + p.residual.norm_squared());
-        // Residual RMS over the positions, shrunk by √n for the averaged fit.
-        (sum2 / c::<T>(n as f64)).sqrt() / c::<T>(n as f64).sqrt()
-    });
+    let tilt = accel
+        .filter(|fit| fit.method != crate::fit::accel::AccelMethod::SphereOnly)
+        .map_or(T::zero(), |fit| {
+            let n = fit.positions().count();
+            if n == 0 {
+                return T::zero();
+            }
+            let sum2 = fit
+                .positions()
+                .fold(T::zero(), |acc, p| acc + p.residual.norm_squared());
+            // Residual RMS over the positions, shrunk by √n for the averaged fit.
+            (sum2 / c::<T>(n as f64)).sqrt() / c::<T>(n as f64).sqrt()
+        });
     let estimate = (direction2 / (cos_dip * cos_dip) + tilt * tilt * tan_dip * tan_dip).sqrt();
     if estimate.is_finite() {
         estimate
@@ -939,7 +941,10 @@ pub(crate) fn judge<T: Real>(
             refuse(&mut verdict, Problem::Outliers { fraction });
         }
     }
-    if let Some(fit) = accel {
+    // A sphere-only accelerometer takes no direction from its labelled poses (one lone
+    // nearest-axis pause of a tumble is no placed position), so their residuals judge nothing.
+    let sphere_only = |fit: &AccelFit<T>| fit.method == crate::fit::accel::AccelMethod::SphereOnly;
+    if let Some(fit) = accel.filter(|f| !sphere_only(f)) {
         for p in fit.positions() {
             if !(p.residual.norm() <= acceptance.max_position_residual) {
                 refuse(
@@ -951,9 +956,9 @@ pub(crate) fn judge<T: Real>(
                 );
             }
         }
-        if fit.method == crate::fit::accel::AccelMethod::SphereOnly {
-            limit(&mut verdict, Problem::AccelRotationUnknown);
-        }
+    }
+    if accel.is_some_and(sphere_only) {
+        limit(&mut verdict, Problem::AccelRotationUnknown);
     }
     match model {
         EllipsoidModel::Full => {}
