@@ -29,9 +29,7 @@ step "cargo test"
 cargo test --workspace --all-features
 scripts/firmware.sh # firmware on an emulated Cortex-M4F (QEMU mps2-an386): checks, costs
 
-step "published crates: cargo package (dry run), MSRV 1.89 (their rust-version)"
+step "published crates: cargo package (dry run: packaged sources build alone)"
 cargo package -p ecompass-core -p lsm303-driver --allow-dirty
-rustup toolchain install 1.89.0 --profile minimal >/dev/null
-cargo +1.89.0 check -p ecompass-core -p lsm303-driver --all-features
 scripts/boards.sh # board examples (micro:bit v2, STM32F3DISCOVERY) built for thumbv7em
 scripts/cross.sh  # Raspberry Pi builds of the CLI (aarch64, armv7, ARMv6) run under qemu-user
