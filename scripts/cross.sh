@@ -187,7 +187,7 @@ for t in $TARGETS; do
     std=()
     if [ "${BUILD_STD[$t]}" = yes ]; then
         vars+=(RUSTC_BOOTSTRAP=1)
-        std=(-Zbuild-std)
+        std=(-Zbuild-std=std,panic_abort) # panic_abort for the release profile
     fi
     env "${vars[@]}" cargo build -q -p ecompass-cli --target "$t" --profile "$PROFILE" \
         "${std[@]}" "${PROFILE_ARGS[@]}"
