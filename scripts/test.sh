@@ -28,3 +28,8 @@ RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
 step "cargo test"
 cargo test --workspace --all-features
 scripts/firmware.sh # firmware on an emulated Cortex-M4F (QEMU mps2-an386): checks, costs
+
+step "published crates: cargo package (dry run: packaged sources build alone)"
+cargo package -p ecompass-core -p lsm303-driver --allow-dirty
+scripts/boards.sh # board examples (micro:bit v2, STM32F3DISCOVERY) built for thumbv7em
+scripts/cross.sh  # Raspberry Pi builds of the CLI (aarch64, armv7, ARMv6) run under qemu-user
