@@ -29,7 +29,7 @@
 //! - The device's axes are not faces you can lay flat and square (a pointer, a survey instrument,
 //!   a board in a curved enclosure, a robot): runs replace the six positions for the rotation.
 //! - Only static shots are possible, a few dozen of them: [`calibrate_shots`].
-//! - After any calibration ([`session::calibrate`](crate::fit::session::calibrate) included),
+//! - After any calibration ([`session::calibrate`] included),
 //!   when the heading of a pointing axis matters: apply both calibrations to the run samples,
 //!   call [`fit_runs`], and [`RunAlignment::apply`] the result to the calibration.
 //!
@@ -1836,7 +1836,7 @@ pub struct ShotCalibration<T> {
     pub shots: usize,
     /// The quality figures, as for a session.
     pub quality: Quality<T>,
-    /// Accepted or refused, by the same rules as a session ([`session`](crate::fit::session)).
+    /// Accepted or refused, by the same rules as a session ([`session`]).
     pub verdict: Verdict<T>,
 }
 
