@@ -1872,18 +1872,7 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for ShotCalibration<T>
             crate::degrees(q.dip_spread),
             q.coverage * c(100.0)
         )?;
-        if self.verdict.accepted() {
-            writeln!(f, "verdict: ACCEPTED")?;
-        } else {
-            writeln!(f, "verdict: REFUSED")?;
-            for p in self.verdict.refusals() {
-                writeln!(f, "  - {p}")?;
-            }
-        }
-        for p in self.verdict.limitations() {
-            writeln!(f, "  limitation: {p}")?;
-        }
-        Ok(())
+        write!(f, "{}", self.verdict)
     }
 }
 

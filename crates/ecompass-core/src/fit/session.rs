@@ -436,6 +436,25 @@ impl<T: Copy> Verdict<T> {
     }
 }
 
+impl<T: Real + fmt::Display> fmt::Display for Verdict<T> {
+    /// `verdict: ACCEPTED` or `verdict: REFUSED` with a line per refusal, then a line per
+    /// limitation.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.accepted() {
+            writeln!(f, "verdict: ACCEPTED")?;
+        } else {
+            writeln!(f, "verdict: REFUSED")?;
+            for p in self.refusals() {
+                writeln!(f, "  - {p}")?;
+            }
+        }
+        for p in self.limitations() {
+            writeln!(f, "  limitation: {p}")?;
+        }
+        Ok(())
+    }
+}
+
 /// The numbers a user needs to trust a calibration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quality<T> {
@@ -1043,17 +1062,6 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for Report<T> {
             "estimated heading uncertainty from the calibration {:.2}°",
             degrees(q.heading_uncertainty)
         )?;
-        if self.verdict.accepted() {
-            writeln!(f, "verdict: ACCEPTED")?;
-        } else {
-            writeln!(f, "verdict: REFUSED")?;
-            for p in self.verdict.refusals() {
-                writeln!(f, "  - {p}")?;
-            }
-        }
-        for p in self.verdict.limitations() {
-            writeln!(f, "  limitation: {p}")?;
-        }
-        Ok(())
+        write!(f, "{}", self.verdict)
     }
 }
