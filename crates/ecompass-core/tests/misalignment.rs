@@ -1,5 +1,5 @@
 //! The magnetometer-to-accelerometer misalignment from the constant dip, against synthetic truth
-//! written from DESIGN.md's equations (C = Rγ·Rρ·Rψ, A = C·(0, 0, 1), M = C·B(cos δ, 0, sin δ)),
+//! written from the README's conventions (C = Rγ·Rρ·Rψ, A = C·(0, 0, 1), M = C·B(cos δ, 0, sin δ)),
 //! independently of the crate.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 

@@ -242,7 +242,7 @@ fn heading_rms_deg(
     (sq / poses.len() as f64).sqrt()
 }
 
-/// The seed as printed on the simulator's clean scenario misses by degrees (METHODS.md: 2.4-3.1°
+/// The seed as printed on the simulator's clean scenario misses by degrees (a prototype measured 2.4-3.1°
 /// in a prototype); the misalignment from the dip brings it near the noise floor.
 #[test]
 fn simulator_baseline_and_what_the_misalignment_adds() {

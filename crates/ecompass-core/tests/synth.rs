@@ -1,4 +1,4 @@
-//! Test-side synthesis of sensor vectors from an attitude, written from DESIGN.md's equations
+//! Test-side synthesis of sensor vectors from an attitude, written from the README's conventions
 //! (C = Rγ·Rρ·Rψ, seed eq. 10-13) independently of the crate.
 #![allow(dead_code)]
 

@@ -8,12 +8,12 @@
 //! linear accelerations and pauses (full or partial coverage), static test poses with their true
 //! attitude, roll runs and level turns. Nothing here uses the calibration code's model.
 //!
-//! Conventions (DESIGN.md): body x forward, y right, z down; roll right side down positive, pitch
+//! Conventions (the README's table): body x forward, y right, z down; roll right side down positive, pitch
 //! nose up positive, heading clockwise from magnetic north in [0, 360); C = Rγ·Rρ·Rψ maps earth
 //! (NED) vectors into the body frame. Samples are raw counts in body axes with the accelerometer
 //! gravity-positive: a still device reads C·(0, 0, 1) g, with hand motion C·(g_down − a_lin).
 //!
-//! Scenario presets ([`Scenario`]), matching the project's accuracy targets (METHODS.md):
+//! Scenario presets ([`Scenario`]), matching the project's accuracy targets (the README's accuracy table):
 //!
 //! | preset | device | six positions | dance | test poses |
 //! |---|---|---|---|---|

@@ -270,7 +270,7 @@ impl SensorParams {
     }
 }
 
-/// The exact inverse of the physical model, in the project's calibration form (DESIGN.md):
+/// The exact inverse of the physical model, in the project's calibration form (README, conventions):
 /// `A_body = accel_matrix · R + accel_offset` (g, gravity-positive) and
 /// `M_body = mag_matrix · (R − mag_offset)` (field units, e.g. mG), with R the raw body-axis
 /// counts of a [`Sample`](crate::Sample). Matrices row-major. Exact up to noise, quantisation,

@@ -5,7 +5,7 @@ use crate::params::{SensorParams, TrueCalibration};
 use crate::rng::Rng;
 use core::f64::consts::PI;
 
-/// True attitude of the device, degrees (DESIGN.md conventions).
+/// True attitude of the device, degrees (the README's conventions).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TruePose {
     /// Roll γ, right side down positive, degrees in (−180, 180].

@@ -34,7 +34,7 @@ fn closed_form_dcm(g: f64, p: f64, h: f64) -> [[f64; 3]; 3] {
     ]
 }
 
-/// Heading by DESIGN.md's de-rotation (seed eq. 13/18), degrees in [0, 360).
+/// Heading by the README's de-rotation (seed eq. 13/18), degrees in [0, 360).
 fn heading_deg(a: [f64; 3], m: [f64; 3]) -> (f64, f64, f64) {
     let roll = a[1].atan2(a[2]);
     let pitch = (-a[0]).atan2(a[1] * roll.sin() + a[2] * roll.cos());
@@ -562,7 +562,7 @@ fn test_poses_have_their_true_attitude() {
         assert!((pi - p.truth.pitch_deg).abs() < 0.2);
         errs.push(angle_diff_deg(h, p.truth.heading_deg));
     }
-    // The noise floor of the true calibration (METHODS.md: 0.10-0.13°).
+    // The noise floor of the true calibration (a prototype measured 0.10-0.13°).
     let e = rms(&errs);
     assert!(e < 0.3, "heading RMS with the true calibration {e}");
 }
