@@ -221,6 +221,18 @@ fn main() {
                             );
                         }
                     }
+                    if let Some(inv) = unit.matrix().try_inverse() {
+                        if let Ok(r) = ecompass_core::fit::procrustes::nearest_rotation(
+                            &(truth_mag.matrix() * inv),
+                        ) {
+                            let m =
+                                MagCalibration::from_parts(&(r * unit.matrix()), &unit.offset());
+                            println!("    our ellipsoid + true rotation, true accel: {:.3}°, our accel: {:.3}°; our rotation is {:.3}° off",
+                                score(&data, Calibration::new(truth_accel, m)).0,
+                                score(&data, Calibration::new(report.calibration.accel, m)).0,
+                                ecompass_core::fit::procrustes::rotation_angle(&(report.calibration.mag.matrix() * inv * r.transpose())).to_degrees());
+                        }
+                    }
                     println!("{report}");
                 }
             }

@@ -1030,3 +1030,39 @@ fn real_floor_robot_is_unobservable() {
         );
     }
 }
+
+/// Hand jitter on every accelerometer sample (0.03 g per axis, white) with uneven coverage
+/// (tilts within ±35°, headings over half a turn): noise across `â` adds `σ²·(1 − x²)` to every
+/// squared residual, which a plain fit lowers by rotating towards a larger dip where the
+/// coverage is one-sided. The errors-in-variables correction removes that first-order bias.
+/// Measured over seeds 1-6: 0.060-0.200° with the correction, 0.75-0.94° without (the
+/// correction's `noise` set to zero); limit = worst with + 0.05°, well under the bias.
+#[test]
+fn white_accelerometer_jitter_does_not_bias_the_rotation() {
+    let jittery = Synth {
+        n: 20_000,
+        accel_noise: 0.03,
+        moving: 0.0,
+        ..REALISTIC
+    };
+    let mut worst = 0.0f64;
+    for seed in 1..=6u64 {
+        let mut rng = Rng(seed);
+        let q_true = axis_angle(&rng.unit(), 2f64.to_radians());
+        let data: Vec<_> = (0..jittery.n)
+            .map(|_| {
+                let att = (
+                    rng.range(-0.6, 0.6),
+                    rng.range(-0.6, 0.6),
+                    rng.range(0.0, PI),
+                );
+                sample_at(&mut rng, &jittery, &q_true, att, 66.0)
+            })
+            .collect();
+        let fit = fit64(&data);
+        let err = error_deg(&fit.rotation, &q_true);
+        println!("seed {seed}: jitter 0.03 g, rotation error {err:.4}°");
+        worst = worst.max(err);
+    }
+    assert!(worst < 0.25, "worst rotation error {worst:.4}°");
+}

@@ -311,11 +311,12 @@ fn diagnose_accel() {
 }
 
 /// A rotation that never pauses (white jitter on every sample, positions included, plus smooth
-/// hand accelerations): no still segment exists, so the accelerometer's sphere fit takes the
-/// quasi-static blocks of the rotation, and the six misplaced positions fix only its rotation.
-/// Measured over seeds 1-10 (`cargo bench -p ecompass-core --bench accuracy`): 0.68-2.39° RMS,
-/// median 1.04°, one of ten refused, where eq. 6 alone (the previous behaviour) gave 1.46-3.95°,
-/// median 2.27°. Seeds 1-6 here: limit = worst measured (2.39°) + 25 %.
+/// hand accelerations): no still segment exists, so the accelerometer's fit joins the
+/// quasi-static blocks of the rotation to the six misplaced positions, which then weigh by the
+/// scatter they show. Measured over seeds 1-10 (`cargo bench -p ecompass-core --bench
+/// accuracy`): 0.92-2.27° RMS, median 1.16°, none refused, where eq. 6 alone (the first
+/// behaviour) gave 1.46-3.95°, median 2.27°. Seeds 1-6 here: limit = worst measured (2.27°) +
+/// 25 %.
 #[test]
 fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
     let mut accepted = 0;
@@ -326,7 +327,11 @@ fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
         let accel = report.accel.expect("fitted accelerometer");
         assert_eq!(
             accel.method,
-            ecompass_core::fit::accel::AccelMethod::SphereProcrustes,
+            ecompass_core::fit::accel::AccelMethod::Joint,
+            "seed {seed}: the rotation's quasi-static blocks must join the positions\n{report}"
+        );
+        assert!(
+            accel.sphere.is_ok(),
             "seed {seed}: the sphere fit must find the rotation's quasi-static poses\n{report}"
         );
         assert_eq!(
@@ -339,17 +344,43 @@ fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
             let (e, _) = heading_error(&data, &Compass::new(report.calibration));
             println!("continuous placement seed {seed}: {e:.3}° RMS");
             errors.push(e);
-            assert!(e <= 3.0, "seed {seed}: {e:.3}° RMS\n{report}");
+            assert!(e <= 2.85, "seed {seed}: {e:.3}° RMS\n{report}");
         } else {
             println!("continuous placement seed {seed}: refused\n{report}");
         }
     }
-    // Measured: seed 5 refused (misalignment), the other five accepted.
-    assert_eq!(accepted, 5, "accepted {accepted} of 6");
+    // Measured: all six accepted (seed 5 was refused before the errors-in-variables
+    // correction of the dip fit).
+    assert_eq!(accepted, 6, "accepted {accepted} of 6");
     errors.sort_by(f64::total_cmp);
     let median = errors[errors.len() / 2];
-    assert!(median <= 1.5, "median {median:.3}° (measured 1.05°)");
+    assert!(median <= 1.45, "median {median:.3}° (measured 1.16°)");
     // The previous behaviour (eq. 6 alone) gave a median of 2.27° over seeds 1-10.
+}
+
+/// A rotation that never pauses, with exactly placed positions and 0.03 g of hand jitter on
+/// every sample: the positions and the rotation's quasi-static blocks in one accelerometer fit,
+/// and a dip fit corrected for the jitter's errors-in-variables bias. Measured over seeds 1-10
+/// (`cargo bench -p ecompass-core --bench accuracy -- 10 continuous`): 0.21-0.57° RMS, median
+/// 0.38°, none refused; before, 0.22-1.39°, median 0.85° (eq. 6 or the sphere fit, and the
+/// biased dip fit). Seeds 1-6 here: limit = worst measured + 25 %.
+#[test]
+fn continuous_rotation_with_exact_positions_is_accurate() {
+    let mut errors = Vec::new();
+    for seed in 1..=6 {
+        let (data, report) = run(&Scenario::continuous(seed, 0.03));
+        assert!(report.verdict.accepted(), "seed {seed} refused\n{report}");
+        let (e, _) = heading_error(&data, &Compass::new(report.calibration));
+        println!("continuous seed {seed}: {e:.3}° RMS");
+        assert!(e <= 0.72, "seed {seed}: {e:.3}° RMS\n{report}");
+        errors.push(e);
+    }
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    assert!(
+        median <= 0.5,
+        "median {median:.3}° (measured 0.38° over ten seeds)"
+    );
 }
 
 /// Hand jitter of 0.05 g on every sample spreads the per-sample dip by about 3°; the verdict

@@ -214,6 +214,11 @@ pub enum AccelMethod {
     SphereProcrustes,
     /// Sphere fit only: `P` symmetric, the sensor-to-body rotation is not calibrated.
     SphereOnly,
+    /// One weighted least squares over the labelled means (`P·R̄ᵢ + P0 ≈ gᵢ`, each weighing as
+    /// the inverse of its noise plus the placement scatter the means show) and the quasi-static
+    /// blocks (`|P·R + P0| = 1 g`): exact positions then count as in eq. 6, misplaced ones only
+    /// for the rotation ([`AccelCalibrator::fit_joint_with`]).
+    Joint,
 }
 
 impl fmt::Display for AccelMethod {
@@ -223,6 +228,9 @@ impl fmt::Display for AccelMethod {
             AccelMethod::SphereProcrustes => "|A| = 1 g sphere fit + Procrustes rotation",
             AccelMethod::SphereOnly => {
                 "|A| = 1 g sphere fit only (symmetric P: no rotation information)"
+            }
+            AccelMethod::Joint => {
+                "positions and |A| = 1 g blocks in one fit, weighted by the positions' scatter"
             }
         })
     }
@@ -473,6 +481,17 @@ impl<T: Real> DirectionSpread<T> {
             .unwrap_or_else(T::zero);
         (self.distinct, spread)
     }
+}
+
+/// Gradient of `u · (P·x + P0)` with respect to the 12 parameters (`P` row by row, then
+/// `P0`): `u ⊗ x` and `u`. With `u` a unit axis it is one component of a linear residual; with
+/// `u` the direction of `P·x + P0` it is the gradient of `|P·x + P0|`.
+fn joint_jacobian<T: Real>(u: &Vector3<T>, x: &Vector3<T>) -> SMatrix<T, 12, 1> {
+    SMatrix::from_iterator(
+        u.iter()
+            .flat_map(|ui| x.iter().map(move |xj| *ui * *xj))
+            .chain(u.iter().copied()),
+    )
 }
 
 /// The quasi-static poses of a recording that may never be still: its samples in consecutive
@@ -1064,6 +1083,130 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
                 Err(e) => Err(e),
             },
         }
+    }
+
+    /// Positions and quasi-static blocks in one weighted least squares ([`AccelMethod::Joint`]),
+    /// started from `start` (a sphere + Procrustes fit over the same data).
+    ///
+    /// The labelled means enter as `P·R̄ᵢ + P0 ≈ gᵢ` (three residuals each, linear), the blocks
+    /// and still poses as `|P·R + P0| = 1 g` (one residual each); the 12 parameters of `P` and
+    /// `P0` are found by Gauss-Newton. A mean weighs `1 / (σᵢ² + σₚ²)`: `σᵢ²` its own noise
+    /// (per component, of the mean), `σₚ²` the placement scatter, estimated from what eq. 6
+    /// leaves: `Σ|rᵢ|² / (3k − 12)` over the `k` means, less their noise. Exact positions thus
+    /// fix all twelve parameters as eq. 6 does, with the blocks' help; positions placed degrees
+    /// off weigh little against the blocks in the shape and still fix the rotation, which the
+    /// blocks cannot see. A block weighs `1 / (pose_floor² + rel_var)` (the variance of one of
+    /// its samples, not of its mean: consecutive blocks share a smooth hand acceleration, so
+    /// they are not independent), scaled down by the mean excess of its residuals at `start`
+    /// (hand accelerations the block's own variance does not see; measured: scaling up as well
+    /// to the blocks' residuals made the continuous scenarios worse), with Huber
+    /// down-weighting at [`AccelOptions::huber`]. `None` with fewer than five
+    /// labelled directions (no scatter to estimate), or when the normal matrix is singular.
+    pub fn fit_joint_with<S: Samples<T> + ?Sized>(
+        &self,
+        blocks: &Blocks<'_, S>,
+        start: &AccelFit<T>,
+    ) -> Option<AccelFit<T>> {
+        let k = self.slot_count;
+        if k < 5 {
+            return None;
+        }
+        let (p6, p06) = self.solve_eq6().ok()?;
+        let (mut ss, mut noise) = (T::zero(), T::zero());
+        for slot in self.slots() {
+            ss += (p6 * slot.stats.mean + p06 - slot.direction).norm_squared();
+            let n = c::<T>(slot.stats.n.max(1) as f64);
+            noise += (p6.map(|x| x * x) * slot.stats.var()).sum() / (c::<T>(3.0) * n);
+        }
+        let kf = c::<T>(k as f64);
+        let scatter = (ss / c::<T>((3 * k - 12) as f64) - noise / kf).max(T::zero());
+        // Normalised raw readings, as in eq. 6: x = (R − centre) / scale.
+        let centre = self.slots().fold(Vector3::zeros(), |a, s| a + s.stats.mean) / kf;
+        let scale = (self
+            .slots()
+            .map(|s| (s.stats.mean - centre).norm_squared())
+            .fold(T::zero(), |a, b| a + b)
+            / kf)
+            .sqrt();
+        if !(scale > T::zero() && scale.is_finite()) {
+            return None;
+        }
+        let opts = &self.options;
+        let floor = opts.pose_floor * opts.pose_floor;
+        let block_limit = opts.max_block_rel_std * opts.max_block_rel_std;
+        let start_cal = start.calibration;
+        let (mut excess, mut count) = (T::zero(), 0usize);
+        blocks.for_each_block(|b: &Welford<T>| {
+            let r = start_cal.apply(&b.mean).norm() - T::one();
+            if rel_var(b) <= block_limit && r.is_finite() {
+                excess += r * r / (floor + rel_var(b));
+                count += 1;
+            }
+        });
+        let block_scale = T::one() / (excess / c::<T>(count.max(1) as f64)).max(T::one());
+        let mut pn = start_cal.matrix() * scale;
+        let mut p0n = start_cal.offset() + start_cal.matrix() * centre;
+        for _ in 0..20 {
+            let mut h = SMatrix::<T, 12, 12>::zeros();
+            let mut g = SMatrix::<T, 12, 1>::zeros();
+            let mut add = |j: &SMatrix<T, 12, 1>, r: T, w: T| {
+                h += j * j.transpose() * w;
+                g += j * (r * w);
+            };
+            for slot in self.slots() {
+                let x = (slot.stats.mean - centre) / scale;
+                let n = c::<T>(slot.stats.n.max(1) as f64);
+                let var = (p6.map(|v| v * v) * slot.stats.var()).sum() / (c::<T>(3.0) * n);
+                let w = T::one() / (var + scatter + floor * c(1e-6));
+                let r = pn * x + p0n - slot.direction;
+                for (i, ri) in r.iter().enumerate() {
+                    let mut e = Vector3::zeros();
+                    if let Some(v) = e.get_mut(i) {
+                        *v = T::one();
+                    }
+                    add(&joint_jacobian(&e, &x), *ri, w);
+                }
+            }
+            let mut sphere = |mean: &Vector3<T>, w: T| {
+                let x = (mean - centre) / scale;
+                let v = pn * x + p0n;
+                let norm = v.norm();
+                if !(norm > T::zero()) {
+                    return;
+                }
+                let u = v / norm;
+                let r = norm - T::one();
+                let z = (r * r * w).sqrt();
+                let w = if z > opts.huber {
+                    w * opts.huber / z
+                } else {
+                    w
+                };
+                add(&joint_jacobian(&u, &x), r, w);
+            };
+            for p in self.used_poses() {
+                let n = c::<T>(p.n.max(1) as f64);
+                sphere(&p.mean, T::one() / (floor + rel_var(p) / n));
+            }
+            blocks.for_each_block(|b: &Welford<T>| {
+                if rel_var(b) <= block_limit {
+                    sphere(&b.mean, block_scale / (floor + rel_var(b)));
+                }
+            });
+            let step = h.cholesky()?.solve(&(-g));
+            if !step.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            pn += Matrix3::from_row_iterator(step.iter().take(9).copied());
+            p0n += Vector3::from_iterator(step.iter().skip(9).copied());
+            if step.norm() < c(1e-12) {
+                break;
+            }
+        }
+        let p = pn / scale;
+        let p0 = p0n - p * centre;
+        self.report(&p, &p0, AccelMethod::Joint, start.sphere, None)
+            .ok()
     }
 
     fn report(

@@ -734,6 +734,13 @@ struct Pass<T: Real> {
 }
 
 /// One pass at (`q`, `s`) over every `stride`-th visited pair.
+///
+/// `noise` is the variance `σ²` of the noise across the unit vectors (per component, both
+/// sensors together) for the errors-in-variables correction: noise across `â` or `Q m̂` adds
+/// `σ²·(1 − x²)` to the expected square of the residual (`x = â·Q m̂`), which a rotation could
+/// lower by raising `x` where the coverage is uneven, a bias of order `σ²·sin δ` over the
+/// observability (0.3-0.6° at 0.03 g of hand jitter). The pass minimises
+/// `Σ w·((x − s)² + σ²·x²)` instead, whose expectation is the noise-free cost plus a constant.
 fn gn_pass<T: Real, P: Pairs<T> + ?Sized>(
     pairs: &P,
     stride: usize,
@@ -741,6 +748,7 @@ fn gn_pass<T: Real, P: Pairs<T> + ?Sized>(
     s: T,
     sigma: T,
     loss: Loss<T>,
+    noise: T,
 ) -> Pass<T> {
     let mut acc = Sum::new(SVector::<T, GN_SUMS>::zeros());
     let mut hist = Histogram::new();
@@ -800,9 +808,9 @@ fn gn_pass<T: Real, P: Pairs<T> + ?Sized>(
             jz * j.z,
             -jz,
             wp,
-            jx * r,
-            jy * r,
-            jz * r,
+            jx * (r + noise * (r + s)),
+            jy * (r + noise * (r + s)),
+            jz * (r + noise * (r + s)),
             -wp * r,
             wp * r * r,
             w,
@@ -926,7 +934,11 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
             (l, _) => l,
         };
         let this_stride = if polishing { 1 } else { stride };
-        let pass = gn_pass(pairs, this_stride, &q, s, sigma, loss);
+        // σ² across the vectors from the robust residual scale: r ≈ n·(Q m̂) has variance
+        // σ²·cos² δ when the dip is constant.
+        let cos2 = (T::one() - s * s).max(c(0.01));
+        let noise = sigma * sigma / cos2;
+        let pass = gn_pass(pairs, this_stride, &q, s, sigma, loss, noise);
         iterations += 1;
         let Some(cond) = conditioning(&pass.h) else {
             return Err(MisalignmentError::TooFewSamples {
