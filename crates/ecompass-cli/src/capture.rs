@@ -51,19 +51,97 @@ impl<I2C, D> std::fmt::Debug for DriverSource<I2C, D> {
     }
 }
 
-/// Turns a driver error into a message for a person, with the hint a Pi user needs.
+/// The address of a device as `i2cdetect` shows it (lowercase hex).
+fn address(device: lsm303_driver::Device) -> &'static str {
+    match device {
+        lsm303_driver::Device::Accelerometer => "0x19",
+        lsm303_driver::Device::Magnetometer => "0x1e",
+    }
+}
+
+/// The `i2cdetect` command that scans `bus`: `i2cdetect -y 1` for `/dev/i2c-1`.
+fn i2cdetect(bus: &str) -> String {
+    match bus.strip_prefix("/dev/i2c-") {
+        Some(n) if !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => {
+            format!("`i2cdetect -y {n}`")
+        }
+        _ => "`i2cdetect -y N` (N of /dev/i2c-N)".to_string(),
+    }
+}
+
+/// What an identification register of the LSM303 is called, and which chip's value the
+/// driver expected in it.
+fn id_register(device: lsm303_driver::Device, register: u8) -> (&'static str, &'static str) {
+    use lsm303_driver::Device::{Accelerometer, Magnetometer};
+    match (device, register) {
+        (Accelerometer, 0x0F) => ("WHO_AM_I_A", "an LSM303AGR accelerometer"),
+        (Magnetometer, 0x4F) => ("WHO_AM_I_M", "an LSM303AGR magnetometer"),
+        (Magnetometer, 0x0A) => ("IRA_REG_M", "an LSM303DLHC magnetometer"),
+        (Magnetometer, 0x0B) => ("IRB_REG_M", "an LSM303DLHC magnetometer"),
+        (Magnetometer, 0x0C) => ("IRC_REG_M", "an LSM303DLHC magnetometer"),
+        _ => ("its identification register", "an LSM303"),
+    }
+}
+
+/// A byte read, or what the message shows for a failed read.
+fn byte(value: Option<u8>) -> String {
+    value.map_or("(unreadable)".into(), |v| format!("{v:#04x}"))
+}
+
+/// Turns a driver error into a message for a person, with the hint a Pi user needs. `bus` is
+/// what is read, e.g. `/dev/i2c-1`.
 pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
     e: &lsm303_driver::Error<E>,
     bus: &str,
 ) -> CliError {
     use lsm303_driver::Error;
+    let scan = i2cdetect(bus);
     match e {
-        Error::NotFound { device } => cli_err!("nothing answers at the {device} on {bus}").hint(
-            "check the wiring (SDA, SCL, 3.3 V, GND) and the address; `i2cdetect -y 1` should show 19 and 1e",
-        ),
-        Error::UnexpectedId { .. } | Error::UnknownDevice { .. } => {
-            cli_err!("the chip on {bus} is not an LSM303AGR or LSM303DLHC: {e}")
-                .hint("check which sensor the board carries, or force one with --chip")
+        Error::NotFound { device } => cli_err!(
+            "nothing answers at {} on {bus}: no LSM303 {}",
+            address(*device),
+            match device {
+                lsm303_driver::Device::Accelerometer => "accelerometer",
+                lsm303_driver::Device::Magnetometer => "magnetometer",
+            }
+        )
+        .hint(format!(
+            "check the wiring (SDA, SCL, 3.3 V, GND), the power and --bus; {scan} should show 19 and 1e"
+        )),
+        Error::UnexpectedId {
+            device,
+            register,
+            expected,
+            found,
+        } => {
+            let (name, chip) = id_register(*device, *register);
+            cli_err!(
+                "the chip at {} on {bus} answers {name}={found:#04x}, which is not {chip} ({expected:#04x})",
+                address(*device)
+            )
+            .hint(format!(
+                "another device answers at {}: this program reads the LSM303AGR and LSM303DLHC only; \
+                 check which sensor the board carries and that nothing else on the bus uses the address \
+                 ({scan} lists those in use)",
+                address(*device)
+            ))
+        }
+        Error::UnknownDevice {
+            who_am_i_m,
+            identification,
+        } => {
+            let ids = identification.map_or("(unreadable)".into(), |ids| {
+                ids.map(|b| format!("{b:#04x}")).join(" ")
+            });
+            cli_err!(
+                "the chip at 0x1e on {bus} is neither an LSM303AGR nor an LSM303DLHC magnetometer: \
+                 WHO_AM_I_M={} (LSM303AGR: 0x40), IRA/IRB/IRC_REG_M={ids} (LSM303DLHC: 0x48 0x34 0x33)",
+                byte(*who_am_i_m)
+            )
+            .hint(format!(
+                "another device answers at 0x1e: this program reads the LSM303AGR and LSM303DLHC only; \
+                 check which sensor the board carries ({scan} lists the addresses in use)"
+            ))
         }
         Error::Bus(b) => cli_err!("I2C error on {bus}: {:?} ({b:?})", b.kind())
             .hint("a loose wire or a too-fast bus: check the connections and pull-ups"),
