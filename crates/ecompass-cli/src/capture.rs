@@ -285,3 +285,56 @@ where
 
 /// A real device: the person reads the prompts.
 impl<I2C, D> crate::calibrate::Actor for DriverSource<I2C, D> {}
+
+#[cfg(test)]
+mod tests {
+    use super::driver_error;
+    use embedded_hal::i2c::ErrorKind;
+    use lsm303_driver::{Device, Error};
+
+    #[test]
+    fn messages_name_the_bus_and_its_i2cdetect() {
+        let missing: Error<ErrorKind> = Error::NotFound {
+            device: Device::Magnetometer,
+        };
+        let e = driver_error(&missing, "/dev/i2c-11");
+        assert_eq!(
+            e.message,
+            "nothing answers at 0x1e on /dev/i2c-11: no LSM303 magnetometer"
+        );
+        assert!(e
+            .hint
+            .unwrap()
+            .contains("`i2cdetect -y 11` should show 19 and 1e"));
+        // Not a /dev/i2c-N path: the command is shown generically.
+        let e = driver_error(&missing, "the test bus");
+        assert!(e
+            .hint
+            .unwrap()
+            .contains("`i2cdetect -y N` (N of /dev/i2c-N)"));
+    }
+
+    #[test]
+    fn unreadable_ids_and_dlhc_registers_are_shown() {
+        let unknown: Error<ErrorKind> = Error::UnknownDevice {
+            who_am_i_m: None,
+            identification: Some([0x48, 0x34, 0x00]),
+        };
+        assert_eq!(
+            driver_error(&unknown, "/dev/i2c-1").message,
+            "the chip at 0x1e on /dev/i2c-1 is neither an LSM303AGR nor an LSM303DLHC magnetometer: \
+             WHO_AM_I_M=(unreadable) (LSM303AGR: 0x40), IRA/IRB/IRC_REG_M=0x48 0x34 0x00 \
+             (LSM303DLHC: 0x48 0x34 0x33)"
+        );
+        let wrong: Error<ErrorKind> = Error::UnexpectedId {
+            device: Device::Magnetometer,
+            register: 0x0C,
+            expected: 0x33,
+            found: 0x00,
+        };
+        assert_eq!(
+            driver_error(&wrong, "/dev/i2c-1").message,
+            "the chip at 0x1e on /dev/i2c-1 answers IRC_REG_M=0x00, which is not an LSM303DLHC magnetometer (0x33)"
+        );
+    }
+}
