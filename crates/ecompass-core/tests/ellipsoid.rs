@@ -1076,3 +1076,96 @@ fn print_timing_300k() {
         );
     }
 }
+
+// ----------------------------------------------------------------------------------------------
+// No surface: a short arc is named as one, with its measured extent; a noise cloud is not
+// ----------------------------------------------------------------------------------------------
+
+/// A level turn through `arc_deg` about z of a field of 45 (dip 60°), centre (20, −10, 5), `n`
+/// points in order: white noise of σ `noise` per axis and a slow disturbance (three sinusoids
+/// of a few cycles per turn, `disturbance` each axis: steel nearby, a swaying hand).
+fn short_arc(
+    rng: &mut Rng,
+    arc_deg: f64,
+    noise: f64,
+    disturbance: f64,
+    n: usize,
+) -> Vec<Vector3<f64>> {
+    let centre = Vector3::new(20.0, -10.0, 5.0);
+    let dip = 60f64.to_radians();
+    let phases: Vec<f64> = (0..3)
+        .map(|_| rng.range(0.0, std::f64::consts::TAU))
+        .collect();
+    (0..n)
+        .map(|k| {
+            let s = k as f64 / (n - 1) as f64;
+            let h = (s - 0.5) * arc_deg.to_radians();
+            let field = Vector3::new(dip.cos() * h.cos(), dip.cos() * h.sin(), dip.sin()) * 45.0;
+            let slow = Vector3::from_fn(|i, _| {
+                disturbance * (std::f64::consts::TAU * (2.0 + i as f64) * s + phases[i]).sin()
+            });
+            let white = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise;
+            centre + field + slow + white
+        })
+        .collect()
+}
+
+#[test]
+fn a_short_arc_is_named_with_its_extent_and_a_still_cloud_stays_identical() {
+    let opts = FitOptions::<f64>::default();
+    let mut rng = Rng(41);
+    // A 40° turn (a chord of 15.4) with white noise σ 0.2 and a slow disturbance of 2 per
+    // axis: no surface fits through the disturbance, but the points reach far beyond their
+    // noise.
+    let arc = short_arc(&mut rng, 40.0, 0.2, 2.0, 2000);
+    let err = fit_auto(arc.as_slice(), &opts).unwrap_err();
+    println!("40° arc: {err:?}: {err}");
+    let FitError::ShortArc {
+        arc_deg,
+        coverage_percent,
+    } = err
+    else {
+        panic!("a 40° arc gave {err:?}");
+    };
+    // The arc is seen from the failed fit's sphere centre, not the true one: measured 47°,
+    // 4 % (seed 41; 57-60° for other phases of the disturbance); limits 30-75° and at most
+    // 10 % (a third of the sphere is 33 %).
+    assert!((30..=75).contains(&arc_deg), "{arc_deg}°");
+    assert!(coverage_percent <= 10, "{coverage_percent} %");
+    let text = err.to_string();
+    assert!(
+        text.contains(&format!(
+            "cover only a {arc_deg}° arc ({coverage_percent} % of the sphere)"
+        )) && text.contains("turn the sensor through all orientations")
+            && !text.contains("all the same"),
+        "{text}"
+    );
+
+    // The same turn with white noise alone (σ 1, no disturbance): half the chord is 7.7 σ,
+    // short of the 15 σ an arc must reach (`SHORT_ARC_SPAN`), the old message. A still sensor: a noise cloud of
+    // 20 000 points (σ 1 per axis) about one reading, and the same with 0.25 % of spikes (too
+    // few to make an arc): the old message.
+    let noisy = short_arc(&mut rng, 40.0, 1.0, 0.0, 2000);
+    assert_eq!(
+        fit_auto(noisy.as_slice(), &opts).unwrap_err(),
+        FitError::Identical
+    );
+    let still: Vec<Vector3<f64>> = (0..20_000)
+        .map(|_| {
+            Vector3::new(
+                30.0 + rng.normal(),
+                -5.0 + rng.normal(),
+                40.0 + rng.normal(),
+            )
+        })
+        .collect();
+    let err = fit_auto(still.as_slice(), &opts).unwrap_err();
+    assert_eq!(err, FitError::Identical, "{err}");
+    assert!(err.to_string().contains("all the same"), "{err}");
+    let mut spiked = still.clone();
+    for p in spiked.iter_mut().step_by(200).take(50) {
+        *p += Vector3::new(40.0, 0.0, 0.0);
+    }
+    let err = fit_auto(spiked.as_slice(), &opts).unwrap_err();
+    assert_eq!(err, FitError::Identical, "{err}");
+}

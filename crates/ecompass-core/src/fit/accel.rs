@@ -946,12 +946,12 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             Ok(r) => r,
             Err(e) => {
                 return Err(match e {
-                    FitError::TooFewPoints { .. } | FitError::Identical => {
-                        SphereUnavailable::TooFewPoses {
-                            distinct,
-                            needed: opts.min_distinct,
-                        }
-                    }
+                    FitError::TooFewPoints { .. }
+                    | FitError::Identical
+                    | FitError::ShortArc { .. } => SphereUnavailable::TooFewPoses {
+                        distinct,
+                        needed: opts.min_distinct,
+                    },
                     FitError::Collinear | FitError::Planar => SphereUnavailable::PoorSpread {
                         spread,
                         needed: opts.min_spread,

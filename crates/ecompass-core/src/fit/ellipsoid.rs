@@ -26,7 +26,7 @@
 //! pub struct EllipsoidFit<T> { ellipsoid, model, rms, sigma, used, rejected, skipped,
 //!                              iterations, converged, conditioning, coverage, undetermined }
 //! pub struct Conditioning<T> { ratio, centre_std, matrix_std }
-//! pub enum FitError { TooFewPoints{..}, Identical, Collinear, Planar, NotAnEllipsoid, Singular }
+//! pub enum FitError { TooFewPoints{..}, Identical, ShortArc{..}, Collinear, Planar, NotAnEllipsoid, Singular }
 //! pub fn fit<T: Real, P: Points<T> + ?Sized>(points: &P, model: EllipsoidModel,
 //!                                            options: &FitOptions<T>) -> Result<EllipsoidFit<T>, FitError>
 //! pub fn fit_algebraic<T, P>(points: &P, model: EllipsoidModel) -> Result<Ellipsoid<T>, FitError>
@@ -500,6 +500,17 @@ pub enum FitError {
     /// from their mean is below [`MIN_SPAN`] residual σ, as in a still recording: they trace no
     /// surface).
     Identical,
+    /// The points trace no surface, as for [`FitError::Identical`], but they reach far beyond
+    /// their noise ([`SHORT_ARC_MIN_FRACTION`] of them at least [`SHORT_ARC_SPAN`] times it,
+    /// the noise measured between consecutive points): they lie along a short arc of
+    /// directions, too short for a surface to be fitted through their disturbances.
+    ShortArc {
+        /// Angular extent of the points' directions from the (untrustworthy) fitted centre,
+        /// whole degrees (0-180).
+        arc_deg: u16,
+        /// Share of the sphere's coverage cells those directions fall in, whole percent.
+        coverage_percent: u8,
+    },
     /// The points lie on a line.
     Collinear,
     /// The points lie in a plane: a 3-D model cannot determine the centre along its normal
@@ -513,8 +524,20 @@ pub enum FitError {
 
 /// Smallest spread of the points (rms distance from their mean) in units of the residual σ
 /// (as a distance from the surface, in input units) for a fit to count as tracing a surface;
-/// below it, [`FitError::Identical`].
+/// below it, [`FitError::Identical`] (or [`FitError::ShortArc`]).
 pub const MIN_SPAN: f64 = 6.0;
+
+/// Distance from the points' mean, in units of their noise (σ per axis, from consecutive
+/// points), that [`SHORT_ARC_MIN_FRACTION`] of the points must exceed for a fit that traces no
+/// surface to be a [`FitError::ShortArc`] rather than [`FitError::Identical`]. A Gaussian noise
+/// cloud puts none of its points beyond 7 σ; the real still recordings in `tests/data`
+/// (LSM303DLHC, glitches and all) reach 10 σ at most; BROAD trial 09's quasi-static samples
+/// (a short arc) put 1.1 % beyond 15 σ.
+pub const SHORT_ARC_SPAN: f64 = 15.0;
+
+/// Share of the points that must lie [`SHORT_ARC_SPAN`] noise σ or more from their mean for a
+/// [`FitError::ShortArc`]: a few spikes in a still recording make no arc.
+pub const SHORT_ARC_MIN_FRACTION: f64 = 0.005;
 
 impl fmt::Display for FitError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -528,6 +551,15 @@ impl fmt::Display for FitError {
                  short an arc of directions for its noise and disturbances: turn it through \
                  more orientations)",
             ),
+            FitError::ShortArc {
+                arc_deg,
+                coverage_percent,
+            } => write!(
+                f,
+                "the points trace no surface: their directions cover only a {arc_deg}° arc \
+                 ({coverage_percent} % of the sphere), too short for their scatter about any \
+                 fitted surface: turn the sensor through all orientations"
+            ),
             FitError::Collinear => f.write_str("the points lie on a line"),
             FitError::Planar => f.write_str(
                 "the points lie in a plane: the offset along its normal cannot be determined",
@@ -537,6 +569,98 @@ impl fmt::Display for FitError {
                 f.write_str("the fit is singular: the data do not determine the parameters")
             }
         }
+    }
+}
+
+/// Why points trace no surface: [`FitError::ShortArc`] when at least
+/// [`SHORT_ARC_MIN_FRACTION`] of them lie [`SHORT_ARC_SPAN`] times their noise or more from
+/// their mean, else [`FitError::Identical`]. The noise is taken from consecutive points (σ per
+/// axis = rms step / √6, steps above three times the rms left out, twice, so that the gaps of a
+/// selection or a few spikes do not count): a still sensor's cloud stays within a few σ, a turn
+/// reaches far beyond, and only the scatter about any surface (slow disturbances, errors that
+/// change with the direction) stopped the fit. The arc is the angular diameter of the
+/// directions `W(x − c)` of the failed fit (the direction farthest from their mean, then the
+/// largest angle from it); `coverage` is its coverage fraction. `points` in their order; in the
+/// rough `frame` their mean is 0.
+fn no_surface<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    frame: &Frame<T>,
+    ellipsoid: &Ellipsoid<T>,
+    coverage: T,
+) -> FitError {
+    // Mean squared step between consecutive valid points, steps above `clip` left out.
+    let steps = |clip: T| {
+        let (mut previous, mut sum, mut n) = (None::<Vector3<T>>, T::zero(), 0usize);
+        points.for_each(|x, w| {
+            if !valid_point(&x, w) {
+                return;
+            }
+            let y = frame.map(&x);
+            if let Some(p) = previous {
+                let d2 = (y - p).norm_squared();
+                if d2 <= clip {
+                    sum += d2;
+                    n += 1;
+                }
+            }
+            previous = Some(y);
+        });
+        (n > 0).then(|| sum / c::<T>(n as f64))
+    };
+    let mut step2 = steps(T::max_value().unwrap_or(c(1e300)));
+    for _ in 0..2 {
+        step2 = step2.and_then(|m| steps(m * c(9.0)).or(Some(m)));
+    }
+    let Some(reach) = step2
+        .map(|m| (m / c(6.0)).sqrt() * c(SHORT_ARC_SPAN))
+        .filter(|r| r.is_finite())
+    else {
+        return FitError::Identical;
+    };
+    let (mut valid, mut far) = (0usize, 0usize);
+    points.for_each(|x, w| {
+        if valid_point(&x, w) {
+            valid += 1;
+            if frame.map(&x).norm() > reach {
+                far += 1;
+            }
+        }
+    });
+    if (far as f64) < SHORT_ARC_MIN_FRACTION * valid as f64 || far < 3 {
+        return FitError::Identical;
+    }
+    let unit = |x: &Vector3<T>| {
+        let d = ellipsoid.apply(x);
+        let n = d.norm();
+        (n.is_finite() && n > T::zero()).then(|| d / n)
+    };
+    let mut mean = Vector3::zeros();
+    points.for_each(|x, w| {
+        if let Some(u) = unit(&x).filter(|_| valid_point(&x, w)) {
+            mean += u;
+        }
+    });
+    if !(mean.norm() > T::zero()) {
+        return FitError::Identical;
+    }
+    let farthest_from = |from: &Vector3<T>| {
+        let (mut best, mut cos) = (*from, T::one());
+        points.for_each(|x, w| {
+            if let Some(u) = unit(&x).filter(|_| valid_point(&x, w)) {
+                let k = u.dot(from);
+                if k < cos {
+                    (best, cos) = (u, k);
+                }
+            }
+        });
+        (best, cos.max(-T::one()).acos())
+    };
+    let (edge, _) = farthest_from(&mean.normalize());
+    let (_, arc) = farthest_from(&edge);
+    let to_f64 = |v: T| v.to_subset().filter(|v: &f64| v.is_finite()).unwrap_or(0.0);
+    FitError::ShortArc {
+        arc_deg: to_f64(arc).to_degrees().round().clamp(0.0, 180.0) as u16,
+        coverage_percent: (to_f64(coverage) * 100.0).round().clamp(0.0, 100.0) as u8,
     }
 }
 
@@ -1660,7 +1784,8 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
     // the rough frame the points' rms distance from their mean is 1.
     let mean_grad2 = pass.sum_grad2 / c::<T>(pass.used as f64);
     if final_sigma * c(MIN_SPAN) > mean_grad2.sqrt() {
-        return Err(FitError::Identical);
+        let coverage = pass.coverage.fraction();
+        return Err(no_surface(points, frame, &ellipsoid, coverage));
     }
     let cov = state.projected.covariance() * (final_sigma * final_sigma);
     let diag = cov.diagonal().map(|v| v.max(T::zero()).sqrt());
@@ -1907,6 +2032,16 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
         }
     }
     let full = fit_prepared(points, &prepared, EllipsoidModel::Full, options);
+    if let Err(FitError::ShortArc { .. }) = full {
+        // The arc as seen from a sphere's centre: four parameters place it better than the
+        // full model's nine on a short arc.
+        return Err(
+            match fit_prepared(points, &prepared, EllipsoidModel::Sphere, options) {
+                Err(e @ FitError::ShortArc { .. }) => e,
+                _ => full.err().unwrap_or(FitError::Identical),
+            },
+        );
+    }
     if let Err(e @ (FitError::Identical | FitError::TooFewPoints { .. })) = full {
         return Err(e);
     }
