@@ -42,7 +42,11 @@ Exits non-zero, writing nothing, when the data cannot give a trustworthy calibra
     #[command(
         after_help = "Example:\n  ecompass-cli heading -c calibration.json --input samples.csv > headings.csv\n\n\
 Output columns: roll_deg,pitch_deg,heading_deg,status (status is `ok` or a reason such as\n\
-`acceleration`, `near_vertical`, `field_strength`, `dip`, `no_horizontal_field`)."
+`acceleration`, `near_vertical`, `field_strength`, `dip`, `no_horizontal_field`).\n\
+With --skip-bad-rows every unreadable row keeps its place, empty, with the status\n\
+`bad_row:not_a_number` (text or an empty cell), `bad_row:not_finite` (NaN, inf, 1e999),\n\
+`bad_row:too_few_columns`, `bad_row:too_many_columns`, `bad_row:saturated` (a raw count at\n\
+the sensor's full scale or overflow marker) or `bad_row:bad_position` (a label not 1-6)."
     )]
     Heading(HeadingArgs),
     /// Plots of a calibration against its data: projections, |M|, coverage, residuals (SVG).
@@ -77,7 +81,9 @@ pub(crate) struct InputArgs {
     /// Multiply magnetometer columns by this factor to get µT.
     #[arg(long, value_name = "FACTOR")]
     mag_scale: Option<f64>,
-    /// Skip rows with empty, NaN or infinite values instead of refusing the file.
+    /// Skip unreadable rows (a cell that is not a finite number, a wrong field count, a
+    /// saturated count, a bad position label) instead of refusing the file; `heading` keeps
+    /// their place with the status `bad_row:REASON`.
     #[arg(long)]
     skip_bad_rows: bool,
 }
@@ -366,11 +372,12 @@ fn run_heading(args: &HeadingArgs) -> CliResult<()> {
             let axes = heading::input_axes(&file, args.input_args.explicit_axes()?)?;
             let recording = read_samples(input, &args.input_args.read_options(true))?;
             if !recording.skipped.is_empty() {
+                let lines: Vec<u64> = recording.skipped.iter().map(|r| r.line).collect();
                 crate::output::note(&format!(
-                    "note: {} rows could not be read ({}); their status is {}",
-                    recording.skipped.len(),
-                    heading::lines_list(&recording.skipped),
-                    heading::BAD_ROW
+                    "note: {} rows could not be read ({}); their status names why: {}",
+                    lines.len(),
+                    heading::lines_list(&lines),
+                    heading::bad_row_statuses(&recording.skipped)
                 ));
             }
             heading::write_headings(&mut out, &compass, &recording, axes)

@@ -3,7 +3,7 @@
 use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::samples::Recording;
+use crate::samples::{BadRow, Recording, SkippedRow};
 use ecompass_core::{AxisMap, Compass, Invalid, Vector3};
 use std::io::Write;
 
@@ -37,9 +37,27 @@ pub fn format_row(result: &Result<ecompass_core::Attitude<f64>, Invalid<f64>>) -
     }
 }
 
-/// The status of a row `--skip-bad-rows` skipped (a value that is not a finite number, or a
-/// sensor's saturation or overflow marker): the row keeps its place in the output.
+/// The prefix of the status of a row `--skip-bad-rows` skipped: the row keeps its place in
+/// the output, its status `bad_row:REASON` (see [`bad_row_status`]).
 pub const BAD_ROW: &str = "bad_row";
+
+/// The status of a skipped row: `bad_row:not_a_number` (text or an empty cell),
+/// `bad_row:not_finite` (NaN, infinity, an overflow such as `1e999`), `bad_row:too_few_columns`,
+/// `bad_row:too_many_columns` (fields against the header), `bad_row:saturated` (a raw count at
+/// the sensor's full scale or overflow marker), `bad_row:bad_position` (a label not 1-6).
+pub fn bad_row_status(reason: BadRow) -> String {
+    format!("{BAD_ROW}:{}", reason.code())
+}
+
+/// The distinct statuses of skipped rows, in the order of [`BadRow::ALL`], joined by `, `.
+pub fn bad_row_statuses(skipped: &[SkippedRow]) -> String {
+    BadRow::ALL
+        .iter()
+        .filter(|r| skipped.iter().any(|s| s.reason == **r))
+        .map(|r| bad_row_status(*r))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
 
 /// Line numbers for a message: `line 7`, `lines 3, 9, 12`, the first ten then `…`.
 pub fn lines_list(lines: &[u64]) -> String {
@@ -54,7 +72,8 @@ pub fn lines_list(lines: &[u64]) -> String {
 }
 
 /// Writes the heading CSV for a recording (already in body axes, or mapped by `axes`): one
-/// output row per input row, in order; a row the reader skipped gets the status [`BAD_ROW`].
+/// output row per input row, in order; a row the reader skipped gets the status
+/// [`bad_row_status`] of its reason.
 pub fn write_headings<W: Write>(
     out: &mut W,
     compass: &Compass<f64>,
@@ -65,8 +84,8 @@ pub fn write_headings<W: Write>(
     writeln!(out, "roll_deg,pitch_deg,heading_deg,status").map_err(io)?;
     let mut skipped = recording.skipped.iter().copied().peekable();
     for row in &recording.rows {
-        while skipped.next_if(|&line| line < row.line).is_some() {
-            writeln!(out, ",,,{BAD_ROW}").map_err(io)?;
+        while let Some(bad) = skipped.next_if(|bad| bad.line < row.line) {
+            writeln!(out, ",,,{}", bad_row_status(bad.reason)).map_err(io)?;
         }
         let Some(mag) = row.mag else {
             return Err(cli_err!("line {}: no magnetometer values", row.line));
@@ -75,8 +94,8 @@ pub fn write_headings<W: Write>(
         let m = axes.1.apply(&Vector3::from(mag));
         writeln!(out, "{}", format_row(&compass.update(&a, &m))).map_err(io)?;
     }
-    for _ in skipped {
-        writeln!(out, ",,,{BAD_ROW}").map_err(io)?;
+    for bad in skipped {
+        writeln!(out, ",,,{}", bad_row_status(bad.reason)).map_err(io)?;
     }
     out.flush().map_err(io)
 }

@@ -59,8 +59,59 @@ pub struct Recording {
     pub rows: Vec<Row>,
     /// Units of the columns (already applied when an explicit scale was given).
     pub scales: Scales,
-    /// Rows skipped because a value was not finite (only with `skip_bad_rows`).
-    pub skipped: Vec<u64>,
+    /// Rows skipped as unreadable, in file order, with the reason (only with `skip_bad_rows`).
+    pub skipped: Vec<SkippedRow>,
+}
+
+/// A row `skip_bad_rows` left out: its line in the file and why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SkippedRow {
+    /// Line number in the file (the header is line 1).
+    pub line: u64,
+    /// Why the row could not be read.
+    pub reason: BadRow,
+}
+
+/// Why a row could not be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BadRow {
+    /// A cell that is not a number (text, or empty).
+    NotANumber,
+    /// A cell that is NaN or infinite (or overflows, such as `1e999`, or does times a scale).
+    NotFinite,
+    /// Fewer fields than the header has columns.
+    TooFewColumns,
+    /// More fields than the header has columns.
+    TooManyColumns,
+    /// A raw count at a sensor's full scale or its overflow marker (32767, −32768, −4096).
+    Saturated,
+    /// A `position` label that is not 1-6.
+    BadPosition,
+}
+
+impl BadRow {
+    /// Every reason, in the order documented.
+    pub const ALL: [BadRow; 6] = [
+        BadRow::NotANumber,
+        BadRow::NotFinite,
+        BadRow::TooFewColumns,
+        BadRow::TooManyColumns,
+        BadRow::Saturated,
+        BadRow::BadPosition,
+    ];
+
+    /// The reason as a word for an output column: `not_a_number`, `not_finite`,
+    /// `too_few_columns`, `too_many_columns`, `saturated`, `bad_position`.
+    pub fn code(self) -> &'static str {
+        match self {
+            BadRow::NotANumber => "not_a_number",
+            BadRow::NotFinite => "not_finite",
+            BadRow::TooFewColumns => "too_few_columns",
+            BadRow::TooManyColumns => "too_many_columns",
+            BadRow::Saturated => "saturated",
+            BadRow::BadPosition => "bad_position",
+        }
+    }
 }
 
 impl Recording {
@@ -81,7 +132,8 @@ pub struct ReadOptions {
     pub mag_scale: Option<f64>,
     /// Require the magnetometer columns.
     pub require_mag: bool,
-    /// Skip rows with empty, NaN or infinite values instead of refusing the file.
+    /// Skip unreadable rows (recorded in [`Recording::skipped`] with their reason) instead of
+    /// refusing the file.
     pub skip_bad_rows: bool,
 }
 
@@ -238,7 +290,8 @@ pub fn read_samples_limited<R: Read>(
     };
     let mut csv = csv::ReaderBuilder::new()
         .has_headers(true)
-        .flexible(false)
+        // Field counts are checked per row, so that --skip-bad-rows can skip a ragged one.
+        .flexible(true)
         .trim(csv::Trim::All)
         .from_reader(reader);
     let headers: Vec<String> = csv
@@ -360,19 +413,38 @@ pub fn read_samples_limited<R: Read>(
             .hint("a calibration needs minutes of data: split or decimate the file"));
         }
         let cell = |col: usize| record.get(col).unwrap_or("");
-        let number = |col: usize, label: &str| -> CliResult<f64> {
+        let number = |col: usize, label: &str| -> Result<f64, (BadRow, CliError)> {
             let text = cell(col);
             let value: f64 = text.parse().map_err(|_| {
-                cli_err!("{name} line {line}, column {label}: {text:?} is not a number")
+                (
+                    BadRow::NotANumber,
+                    cli_err!("{name} line {line}, column {label}: {text:?} is not a number"),
+                )
             })?;
             if !value.is_finite() {
-                return Err(cli_err!(
-                    "{name} line {line}, column {label}: {text} is not finite"
+                return Err((
+                    BadRow::NotFinite,
+                    cli_err!("{name} line {line}, column {label}: {text} is not finite"),
                 ));
             }
             Ok(value)
         };
-        let parsed = (|| -> CliResult<Row> {
+        let parsed = (|| -> Result<Row, (BadRow, CliError)> {
+            if record.len() != headers.len() {
+                let reason = if record.len() < headers.len() {
+                    BadRow::TooFewColumns
+                } else {
+                    BadRow::TooManyColumns
+                };
+                return Err((
+                    reason,
+                    cli_err!(
+                        "{name} line {line}: {} fields where the header has {}",
+                        record.len(),
+                        headers.len()
+                    ),
+                ));
+            }
             let mut values = [0.0; 6];
             for ((value, column), axis) in values.iter_mut().zip(&columns).zip(AXES) {
                 if let Some((col, unit)) = column {
@@ -380,37 +452,45 @@ pub fn read_samples_limited<R: Read>(
                     // Raw counts (no physical unit) can carry a sensor's marker values.
                     if unit.is_none() {
                         if let Some(reason) = marker_value(*value, axis.starts_with('m')) {
-                            return Err(cli_err!(
-                                "{name} line {line}, column {axis}: {} is {reason}",
-                                cell(*col)
+                            return Err((
+                                BadRow::Saturated,
+                                cli_err!(
+                                    "{name} line {line}, column {axis}: {} is {reason}",
+                                    cell(*col)
+                                ),
                             ));
                         }
                     }
                 }
             }
             let [ax, ay, az, mx, my, mz] = values;
-            let scale3 = |v: [f64; 3], f: f64, first: usize| -> CliResult<[f64; 3]> {
-                let scaled = v.map(|x| x * f);
-                match scaled.iter().position(|x| !x.is_finite()) {
-                    // A finite reading times a huge --accel-scale/--mag-scale overflows.
-                    Some(k) => Err(cli_err!(
-                        "{name} line {line}, column {}: {} times the scale {} is not finite",
-                        AXES.get(first + k).unwrap_or(&"?"),
-                        short(v.get(k).copied().unwrap_or(f64::NAN)),
-                        short(f)
-                    )),
-                    None => Ok(scaled),
-                }
-            };
+            let scale3 =
+                |v: [f64; 3], f: f64, first: usize| -> Result<[f64; 3], (BadRow, CliError)> {
+                    let scaled = v.map(|x| x * f);
+                    match scaled.iter().position(|x| !x.is_finite()) {
+                        // A finite reading times a huge --accel-scale/--mag-scale overflows.
+                        Some(k) => Err((
+                            BadRow::NotFinite,
+                            cli_err!(
+                            "{name} line {line}, column {}: {} times the scale {} is not finite",
+                            AXES.get(first + k).unwrap_or(&"?"),
+                            short(v.get(k).copied().unwrap_or(f64::NAN)),
+                            short(f)
+                        ),
+                        )),
+                        None => Ok(scaled),
+                    }
+                };
             let position = match position_col.map(cell) {
                 None | Some("") => None,
                 Some(text) => match text.parse::<u8>() {
                     Ok(p @ 1..=6) => Some(p),
-                    _ => {
-                        return Err(cli_err!(
+                    _ => return Err((
+                        BadRow::BadPosition,
+                        cli_err!(
                             "{name} line {line}, column position: {text:?} is not a position 1-6"
-                        ))
-                    }
+                        ),
+                    )),
                 },
             };
             Ok(Row {
@@ -437,8 +517,8 @@ pub fn read_samples_limited<R: Read>(
         })();
         match parsed {
             Ok(row) => rows.push(row),
-            Err(_) if options.skip_bad_rows => skipped.push(line),
-            Err(e) => {
+            Err((reason, _)) if options.skip_bad_rows => skipped.push(SkippedRow { line, reason }),
+            Err((_, e)) => {
                 return Err(
                     e.hint("fix or remove the row, or pass --skip-bad-rows to skip such rows")
                 )
@@ -592,7 +672,13 @@ mod tests {
         )
         .unwrap();
         assert_eq!(r.rows.len(), 2);
-        assert_eq!(r.skipped, vec![3]);
+        assert_eq!(
+            r.skipped,
+            vec![SkippedRow {
+                line: 3,
+                reason: BadRow::NotFinite
+            }]
+        );
     }
 
     #[test]

@@ -7,7 +7,9 @@
 //! byte-identical (no temporary file left behind either).
 
 use ecompass_cli::calfile::{self, CalibrationFile};
-use ecompass_cli::samples::{read_samples_from, read_samples_limited, ReadOptions, MAX_ROWS};
+use ecompass_cli::samples::{
+    read_samples_from, read_samples_limited, BadRow, ReadOptions, SkippedRow, MAX_ROWS,
+};
 use ecompass_core::{Compass, Vector3};
 use ecompass_sim::{angle_diff_deg, circular_mean_deg, rms, MagnetEvent, Scenario, ScenarioData};
 use std::io::{BufRead, BufReader, Read, Write};
@@ -415,7 +417,13 @@ fn csv_skip_bad_rows_keeps_the_good_ones() {
     };
     let r = read_samples_from(text.as_bytes(), "s.csv", &options).unwrap();
     assert_eq!(r.rows.len(), 2);
-    assert_eq!(r.skipped, vec![3]);
+    assert_eq!(
+        r.skipped,
+        vec![SkippedRow {
+            line: 3,
+            reason: BadRow::NotFinite
+        }]
+    );
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -663,12 +663,30 @@ fn heading_skip_bad_rows_keeps_one_row_per_input_row() {
     let text = std::fs::read_to_string(&samples).unwrap();
     let mut lines: Vec<String> = text.lines().take(101).map(str::to_string).collect();
     let clean = dir.write("clean.csv", lines.join("\n") + "\n");
-    // File lines 11, 51 and 101 (output rows 10, 50, 100 after the header) made bad three ways.
-    for (index, bad) in [(10, "abc"), (50, "NaN"), (100, "")] {
+    // File lines 11, 31, 51, 71 and 101 (output rows 10, 30, 50, 70, 100 after the header)
+    // made bad each its own way: text, NaN, a missing field, an extra field, an empty cell.
+    let header_fields = lines[0].split(',').count();
+    let bad: [(usize, &str); 5] = [
+        (10, "not_a_number"),
+        (30, "not_finite"),
+        (50, "too_few_columns"),
+        (70, "too_many_columns"),
+        (100, "not_a_number"),
+    ];
+    for (index, reason) in bad {
         let mut cells: Vec<&str> = lines[index].split(',').collect();
-        cells[4] = bad;
+        match reason {
+            "not_finite" => cells[4] = "NaN",
+            "too_few_columns" => {
+                cells.pop();
+            }
+            "too_many_columns" => cells.push("7"),
+            _ if index == 10 => cells[4] = "abc",
+            _ => cells[4] = "",
+        }
         lines[index] = cells.join(",");
     }
+    assert_eq!(lines[50].split(',').count(), header_fields - 1);
     let dirty = dir.write("dirty.csv", lines.join("\n") + "\n");
     let good = cli(&["heading", "-c", s(&cal), "--input", s(&clean)]);
     assert_eq!(good.code, Some(0), "{good:#?}");
@@ -683,7 +701,9 @@ fn heading_skip_bad_rows_keeps_one_row_per_input_row() {
     assert_eq!(o.code, Some(0), "{o:#?}");
     assert!(
         o.stderr.contains(
-            "note: 3 rows could not be read (lines 11, 51, 101); their status is bad_row"
+            "note: 5 rows could not be read (lines 11, 31, 51, 71, 101); their status names why: \
+             bad_row:not_a_number, bad_row:not_finite, bad_row:too_few_columns, \
+             bad_row:too_many_columns"
         ),
         "{}",
         o.stderr
@@ -692,12 +712,45 @@ fn heading_skip_bad_rows_keeps_one_row_per_input_row() {
     let want: Vec<&str> = good.stdout.lines().collect();
     assert_eq!(got.len(), 101, "a header and one row per input row");
     for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-        if [10, 50, 100].contains(&k) {
-            assert_eq!(*g, ",,,bad_row", "output row {k}");
-        } else {
-            assert_eq!(g, w, "output row {k}");
+        match bad.iter().find(|(index, _)| *index == k) {
+            Some((_, reason)) => assert_eq!(*g, format!(",,,bad_row:{reason}"), "output row {k}"),
+            None => assert_eq!(g, w, "output row {k}"),
         }
     }
+    // A saturated raw count and a bad position label (the simulated session's columns are raw
+    // counts with a position column).
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let position = header.iter().position(|h| *h == "position").unwrap();
+    let mut more: Vec<String> = text.lines().take(6).map(str::to_string).collect();
+    let mut cells: Vec<String> = more[2].split(',').map(str::to_string).collect();
+    cells[5] = "32767".into();
+    more[2] = cells.join(",");
+    let mut cells: Vec<String> = more[4].split(',').map(str::to_string).collect();
+    cells[position] = "7".into();
+    more[4] = cells.join(",");
+    let marked = dir.write("marked.csv", more.join("\n") + "\n");
+    let o = cli(&[
+        "heading",
+        "-c",
+        s(&cal),
+        "--input",
+        s(&marked),
+        "--skip-bad-rows",
+    ]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    let statuses: Vec<&str> = o
+        .stdout
+        .lines()
+        .skip(1)
+        .map(|l| l.rsplit(',').next().unwrap())
+        .collect();
+    assert_eq!(statuses.len(), 5, "{}", o.stdout);
+    assert_eq!(statuses[1], "bad_row:saturated", "{}", o.stdout);
+    assert_eq!(statuses[3], "bad_row:bad_position", "{}", o.stdout);
+    assert!(
+        statuses.iter().all(|s| !s.is_empty() && *s != "bad_row"),
+        "{statuses:?}"
+    );
     // Without --skip-bad-rows the file is refused, naming the row.
     let o = cli(&["heading", "-c", s(&cal), "--input", s(&dirty)]);
     assert_eq!(o.code, Some(1));
@@ -708,6 +761,20 @@ fn heading_skip_bad_rows_keeps_one_row_per_input_row() {
         o.stderr
     );
     assert_eq!(o.stdout, "");
+    // A ragged row is still refused without it, as before.
+    let mut ragged: Vec<&str> = text.lines().take(50).collect();
+    ragged.push(&lines[50]);
+    let ragged = dir.write("ragged.csv", ragged.join("\n") + "\n");
+    let o = cli(&["heading", "-c", s(&cal), "--input", s(&ragged)]);
+    assert_eq!(o.code, Some(1));
+    assert!(
+        o.stderr.contains(&format!(
+            "line 51: {} fields where the header has {header_fields}",
+            header_fields - 1
+        )),
+        "{}",
+        o.stderr
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
