@@ -86,6 +86,13 @@ pub struct FitOutcome {
     pub accepted: bool,
     /// The comparison with the World Magnetic Model, when a location was given.
     pub comparison: Option<crate::location::Comparison>,
+    /// When the verdict refused the dip spread or the axes' disagreement: the fitted
+    /// accelerometer and the unit-sphere magnetometer calibration the axis search scores the
+    /// other magnetometer maps with (sessions and shots alike).
+    pub axes_suspect: Option<(AccelCalibration<f64>, MagCalibration<f64>)>,
+    /// Whether the accelerometer was fitted from the data (shots, or an `--accel` file), so
+    /// that its offset is a measurement that can be judged.
+    pub accel_fitted: bool,
 }
 
 /// Rows as core samples in body axes, with their Table 1 labels.
@@ -127,14 +134,15 @@ pub fn fit(
 ) -> CliResult<FitOutcome> {
     let mut result = fit_with_axes(accel, mag, settings)?;
     in_microtesla(&mut result.file, mag);
+    refuse_implausible_accel_offset(&mut result, settings);
     refuse_implausible_field(&mut result, mag, settings);
     if result.accepted {
         return Ok(result);
     }
     let Some(found) = result
-        .report
+        .axes_suspect
         .as_ref()
-        .and_then(|r| axis_suggestion(r, mag, settings))
+        .and_then(|(a, m)| axis_suggestion(a, m, mag, settings))
     else {
         return Ok(result);
     };
@@ -230,6 +238,44 @@ fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: 
     }
 }
 
+/// Largest zero-g offset, g, a fitted accelerometer may need: MEMS accelerometers' datasheets
+/// give at most about ±0.15 g (LSM303AGR ±90 mg, MPU-6050 ±80 mg, ADXL345 ±150 mg on z); a
+/// magnetometer's hard iron, as a fraction of the field, is often larger (0.2-1.5 in the
+/// simulator's devices, 1.3 in `tests/data/ck-explorer`).
+pub const MAX_ACCEL_OFFSET_G: f64 = 0.25;
+
+/// A fitted accelerometer whose offset is beyond [`MAX_ACCEL_OFFSET_G`] is refused (unless
+/// `--accept-field-mismatch`): no accelerometer is that far off, and the likeliest cause is a
+/// magnetometer read as the accelerometer (the columns swapped), which the dip cannot tell, as
+/// it is the same angle either way round.
+fn refuse_implausible_accel_offset(result: &mut FitOutcome, settings: &FitSettings) {
+    if !result.accel_fitted {
+        return;
+    }
+    let offset = result.file.accel.offset().norm();
+    if !offset.is_finite() || offset <= MAX_ACCEL_OFFSET_G {
+        return;
+    }
+    let text = format!(
+        "the accelerometer needs an offset of {offset:.3} g to read 1 g, where an \
+         accelerometer's zero-g offset is at most about 0.15 g (limit {MAX_ACCEL_OFFSET_G} g): \
+         are the accelerometer and magnetometer columns swapped? (a magnetometer's hard iron \
+         is often this large)"
+    );
+    if settings.accept_mismatch {
+        result.text.push_str(&format!(
+            "warning: {text} (kept: --accept-field-mismatch)\n"
+        ));
+        return;
+    }
+    result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
+    result.accepted = false;
+    if let Some(q) = result.file.quality.as_mut() {
+        q["accepted"] = json!(false);
+        q["accel_refusal"] = json!(text);
+    }
+}
+
 /// With no accelerometer calibration, the magnetometer file's accelerometer columns are taken
 /// as calibrated, in g: a median |A| far from 1 g (raw counts, m/s² without a suffix) is an
 /// error naming the likely unit, unless `--accept-field-mismatch`.
@@ -249,7 +295,22 @@ fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
     if (0.8..=1.25).contains(&median) {
         return Ok(());
     }
-    let likely = if (9.0..=10.6).contains(&median) {
+    // The magnetometer columns' median |M| in g, were they the accelerometer's.
+    let mut mag_norms: Vec<f64> = mag
+        .rows
+        .iter()
+        .filter_map(|r| r.mag)
+        .map(|m| Vector3::from(m).norm() * mag.scales.mag_to_ut.unwrap_or(1.0))
+        .filter(|n| n.is_finite())
+        .collect();
+    mag_norms.sort_by(f64::total_cmp);
+    let mag_median = mag_norms.get(mag_norms.len() / 2).copied();
+    let swapped =
+        (15.0..=100.0).contains(&median) && mag_median.is_some_and(|m| (0.8..=1.25).contains(&m));
+    let likely = if swapped {
+        "the field (µT) while the magnetometer columns read about 1: the accelerometer and \
+         magnetometer columns are swapped: rename them"
+    } else if (9.0..=10.6).contains(&median) {
         "m/s²: label the columns ax_mps2, ay_mps2, az_mps2"
     } else if (800.0..=1250.0).contains(&median) {
         "mg (or 1 mg/LSB counts): label the columns ax_mg, ay_mg, az_mg"
@@ -269,31 +330,29 @@ fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
 /// session was refused for an inconsistent dip or disagreeing axes: its spread within the
 /// acceptance limit, the next best at least three times as spread, and not the current map.
 fn axis_suggestion(
-    report: &Report<f64>,
+    accel: &AccelCalibration<f64>,
+    unit: &MagCalibration<f64>,
     mag: &Recording,
     settings: &FitSettings,
 ) -> Option<ecompass_core::fit::axis_search::AxisCandidate<f64>> {
-    use ecompass_core::fit::session::Problem;
-    let axes_suspect = report
-        .verdict
-        .refusals()
-        .any(|p| matches!(p, Problem::DipSpread { .. } | Problem::AxesDisagree { .. }));
-    if !axes_suspect {
-        return None;
-    }
     let samples: Vec<Sample<f64>> = to_samples(&mag.rows, settings.axes)
         .into_iter()
         .map(|(s, _)| s)
         .collect();
-    let unit = report.mag.fit.ellipsoid.mag_calibration();
-    let [best, second] = ecompass_core::fit::axis_search::rank_mag_axes(
-        samples.as_slice(),
-        &report.calibration.accel,
-        &unit,
-    )?;
+    let [best, second] =
+        ecompass_core::fit::axis_search::rank_mag_axes(samples.as_slice(), accel, unit)?;
     let limit = Options::<f64>::default().acceptance.max_dip_spread;
     (best.map != AxisMap::IDENTITY && best.spread <= limit && second.spread >= 3.0 * best.spread)
         .then_some(best)
+}
+
+/// Whether a verdict's refusals point at a wrong axis map: the dip spread, or the axes'
+/// disagreement.
+fn axes_suspect<'a>(
+    mut refusals: impl Iterator<Item = &'a ecompass_core::fit::session::Problem<f64>>,
+) -> bool {
+    use ecompass_core::fit::session::Problem;
+    refusals.any(|p| matches!(p, Problem::DipSpread { .. } | Problem::AxesDisagree { .. }))
 }
 
 /// [`fit`] with the axis maps as given.
@@ -333,6 +392,7 @@ fn fit_with_axes(
             ))
         }
     };
+    let accel_fitted = matches!(input, AccelInput::Fit(_));
     let report = calibrate(input, mag_samples.as_slice(), &options).map_err(|e| {
         let error = cli_err!("no calibration could be computed: {e}");
         if mag.rows.len() < 1000 {
@@ -342,6 +402,7 @@ fn fit_with_axes(
         }
     })?;
     let mut result = outcome(report, mag, settings);
+    result.accel_fitted = accel_fitted;
     if has_runs {
         align_runs(&mut result, &mag_samples, &runs);
     }
@@ -438,6 +499,11 @@ fn fit_shots(
     runs: &[Option<Run>],
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
+    // The accelerometer is fitted from the shots, so raw counts are fine; but columns that
+    // state a unit (or were scaled to g) must read about 1 g, as for a session.
+    if mag.scales.accel_to_g.is_some() {
+        check_accel_unit(mag, settings)?;
+    }
     let shots: Vec<Shot<f64>> = to_samples(&mag.rows, settings.axes)
         .iter()
         .zip(runs)
@@ -491,12 +557,20 @@ fn fit_shots(
         "run_alignment": result.alignment.is_ok(),
         "report": text,
     }));
+    let suspect = axes_suspect(result.verdict.refusals()).then(|| {
+        (
+            result.calibration.accel,
+            result.mag.ellipsoid.mag_calibration(),
+        )
+    });
     Ok(FitOutcome {
         file,
         report: None,
         text,
         accepted,
         comparison: None,
+        axes_suspect: suspect,
+        accel_fitted: true,
     })
 }
 
@@ -594,12 +668,20 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
             accepted = false;
         }
     }
+    let suspect = axes_suspect(report.verdict.refusals()).then(|| {
+        (
+            report.calibration.accel,
+            report.mag.fit.ellipsoid.mag_calibration(),
+        )
+    });
     FitOutcome {
         accepted,
         file,
         report: Some(report),
         text,
         comparison,
+        axes_suspect: suspect,
+        accel_fitted: false,
     }
 }
 

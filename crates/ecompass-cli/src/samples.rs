@@ -485,12 +485,14 @@ pub fn read_samples_limited<R: Read>(
                 None | Some("") => None,
                 Some(text) => match text.parse::<u8>() {
                     Ok(p @ 1..=6) => Some(p),
-                    _ => return Err((
-                        BadRow::BadPosition,
-                        cli_err!(
+                    _ => {
+                        return Err((
+                            BadRow::BadPosition,
+                            cli_err!(
                             "{name} line {line}, column position: {text:?} is not a position 1-6"
                         ),
-                    )),
+                        ))
+                    }
                 },
             };
             Ok(Row {

@@ -208,3 +208,222 @@ fn a_short_arc_refusal_names_the_arc_not_identical_points() {
         &["magnetometer: the points trace no surface: they are all the same to within their scatter"],
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// 7. Survey shots with swapped columns
+// ---------------------------------------------------------------------------------------------
+
+use ecompass_sim::{Rng, SensorParams, ShotOptions, Simulator, TruePose};
+
+/// 24 static shots (shot means of 100 samples at 50 Hz with hand tremor) of a simulated
+/// LSM303AGR-like device, in raw counts: two roll runs of eight and eight free orientations.
+/// `hard_iron_mg` sets the magnetometer's hard iron (the device's own draw when `None`).
+/// Rows: (accel counts, mag counts, run).
+fn shots(seed: u64, hard_iron_mg: Option<[f64; 3]>) -> Vec<([f64; 3], [f64; 3], &'static str)> {
+    let mut params = SensorParams::lsm303agr_like(&mut Rng::new(seed));
+    if let Some(h) = hard_iron_mg {
+        params.mag.hard_iron = h;
+    }
+    let mut sim = Simulator::new(params, seed);
+    let opts = ShotOptions {
+        samples: 100,
+        rate_hz: 50.0,
+        tremor: Some(ecompass_sim::Tremor::hand()),
+    };
+    let mean = |samples: &[ecompass_sim::Sample], f: fn(&ecompass_sim::Sample) -> [i16; 3]| {
+        let n = samples.len() as f64;
+        samples.iter().fold([0.0; 3], |acc, s| {
+            let v = f(s);
+            [0, 1, 2].map(|i| acc[i] + f64::from(v[i]) / n)
+        })
+    };
+    let mut out = Vec::new();
+    for (poses, run) in [
+        (sim.roll_run(8, 25.0, 40.0, &opts), "a"),
+        (sim.roll_run(8, -35.0, 230.0, &opts), "b"),
+    ] {
+        out.extend(poses.iter().map(|p| {
+            (
+                mean(&p.samples, |s| s.accel),
+                mean(&p.samples, |s| s.mag),
+                run,
+            )
+        }));
+    }
+    let free = [
+        (0.0, 60.0, 10.0),
+        (150.0, -50.0, 100.0),
+        (-100.0, 15.0, 200.0),
+        (80.0, -20.0, 300.0),
+        (180.0, 10.0, 45.0),
+        (-45.0, -70.0, 135.0),
+        (120.0, 40.0, 250.0),
+        (-160.0, -30.0, 330.0),
+    ]
+    .map(|(r, p, h)| TruePose::new(r, p, h));
+    out.extend(sim.static_poses(&free, &opts).iter().map(|p| {
+        (
+            mean(&p.samples, |s| s.accel),
+            mean(&p.samples, |s| s.mag),
+            "",
+        )
+    }));
+    out
+}
+
+/// A shot CSV: `header` names the six columns (in the order accel, mag of the data), the
+/// values scaled by `accel_scale` and `mag_scale`, then `run`.
+fn shot_csv(
+    rows: &[([f64; 3], [f64; 3], &str)],
+    header: &str,
+    accel_scale: f64,
+    mag_scale: f64,
+) -> String {
+    let mut csv = format!("{header},run\n");
+    for (a, m, run) in rows {
+        let a = a.map(|x| x * accel_scale);
+        let m = m.map(|x| x * mag_scale);
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{run}\n",
+            a[0], a[1], a[2], m[0], m[1], m[2]
+        ));
+    }
+    csv
+}
+
+/// The number after `prefix` in `text`, up to the next space.
+fn number_after(text: &str, prefix: &str) -> f64 {
+    let rest = text
+        .split(prefix)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no {prefix:?} in {text}"));
+    rest.split(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn shots_with_swapped_columns_are_refused() {
+    let dir = Tmp::new("shots-swapped");
+    // Seed 11's device: hard iron 0.56 of the field (the simulator draws 100-300 mG against
+    // 480 mG).
+    let rows = shots(11, None);
+    // Raw counts: 1 mg and 1.5 mG (0.15 µT) per count.
+    let (to_g, to_ut) = (0.001, 0.15);
+
+    // The right columns, raw and with units: accepted (the checks below refuse only swaps).
+    for (name, header, sa, sm) in [
+        ("good.csv", "ax,ay,az,mx,my,mz", 1.0, 1.0),
+        (
+            "good-units.csv",
+            "ax_g,ay_g,az_g,mx_uT,my_uT,mz_uT",
+            to_g,
+            to_ut,
+        ),
+    ] {
+        let csv = dir.write(name, shot_csv(&rows, header, sa, sm));
+        let out = dir.path("accepted.json");
+        let o = cli(&["fit", "--mag", s(&csv), "-o", s(&out)]);
+        assert_eq!(o.code, Some(0), "{name}: {o:#?}");
+        assert!(o.stdout.contains("24 shots"), "{}", o.stdout);
+        std::fs::remove_file(&out).unwrap();
+    }
+
+    // (a) Accelerometer and magnetometer headers swapped, raw counts (no unit to tell them
+    // apart, and the dip is the same angle either way round): the "accelerometer" needs the
+    // magnetometer's hard iron as its offset. Recognised as shots, and with --shots.
+    let swapped = dir.write(
+        "swapped.csv",
+        shot_csv(&rows, "mx,my,mz,ax,ay,az", 1.0, 1.0),
+    );
+    for extra in [&[][..], &["--shots"][..]] {
+        let o = fit_refused(
+            &dir,
+            &swapped,
+            extra,
+            &[
+                "verdict: REFUSED: the accelerometer needs an offset of ",
+                "are the accelerometer and magnetometer columns swapped?",
+                "the data do not give a trustworthy calibration; nothing was written",
+            ],
+        );
+        // Measured 0.559 g (the right columns: 0.056 g); limits 0.45-0.7 g.
+        let offset = number_after(&o.stdout, "needs an offset of ");
+        assert!((0.45..=0.7).contains(&offset), "{offset} g");
+    }
+    // Kept, with a warning, by --accept-field-mismatch.
+    let out = dir.path("kept.json");
+    let o = cli(&[
+        "fit",
+        "--mag",
+        s(&swapped),
+        "--accept-field-mismatch",
+        "-o",
+        s(&out),
+    ]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(
+        o.stdout
+            .contains("warning: the accelerometer needs an offset"),
+        "{}",
+        o.stdout
+    );
+    std::fs::remove_file(&out).unwrap();
+
+    // (a) Swapped with their unit suffixes: the accelerometer columns, stated in g, read the
+    // field; the unit check the session path makes applies to shots too.
+    let swapped_units = dir.write(
+        "swapped-units.csv",
+        shot_csv(&rows, "mx_uT,my_uT,mz_uT,ax_g,ay_g,az_g", to_g, to_ut),
+    );
+    let o = fit_refused(
+        &dir,
+        &swapped_units,
+        &[],
+        &[
+            "the accelerometer columns read |A| = ",
+            "taken as g, where a still device reads 1 g: they are not in g",
+            "the accelerometer and magnetometer columns are swapped: rename them",
+        ],
+    );
+    // Measured 52.00 (the field, µT).
+    let norm = number_after(&o.stderr, "read |A| = ");
+    assert!((45.0..=60.0).contains(&norm), "{norm}");
+
+    // (b) mx and my swapped (a mirrored magnetometer): the misalignment limit refuses it in
+    // the shot path as in a session, and the axis search names the map that fixes it.
+    let mirrored = dir.write(
+        "mirrored.csv",
+        shot_csv(&rows, "ax,ay,az,my,mx,mz", 1.0, 1.0),
+    );
+    let o = fit_refused(
+        &dir,
+        &mirrored,
+        &[],
+        &[
+            "the magnetometer's axes are 179° from the accelerometer's: mislabelled positions \
+             or a wrong axis map (--axes, --accel-axes, --mag-axes), not a mounting error",
+            "the data do not give a trustworthy calibration; nothing was written",
+        ],
+    );
+    assert!(
+        o.stdout
+            .contains("rerun with --mag-axes=+y+x+z (or --auto-axes)"),
+        "{}",
+        o.stdout
+    );
+    // --auto-axes refits with it: accepted, the misalignment back to the device's 2°.
+    let out = dir.path("auto.json");
+    let o = cli(&["fit", "--mag", s(&mirrored), "--auto-axes", "-o", s(&out)]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(
+        o.stdout.contains("refitted with --mag-axes=+y+x+z"),
+        "{}",
+        o.stdout
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let misalignment = json["quality"]["misalignment_deg"].as_f64().unwrap();
+    // Measured 2.13° (the right columns give the same); the device's is 2°.
+    assert!((1.5..=2.5).contains(&misalignment), "{misalignment}°");
+    eprintln!("auto-axes misalignment {misalignment:.3}°");
+    assert_eq!(json["axes"]["mag"], "+y+x+z");
+}
