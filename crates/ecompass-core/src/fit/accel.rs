@@ -946,9 +946,14 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             Ok(r) => r,
             Err(e) => {
                 return Err(match e {
-                    FitError::TooFewPoints { .. }
-                    | FitError::Identical
-                    | FitError::ShortArc { .. } => SphereUnavailable::TooFewPoses {
+                    FitError::TooFewPoints { .. } | FitError::Identical => {
+                        SphereUnavailable::TooFewPoses {
+                            distinct,
+                            needed: opts.min_distinct,
+                        }
+                    }
+                    // Poses along a short arc: too few distinct directions, as above.
+                    FitError::ShortArc { .. } => SphereUnavailable::TooFewPoses {
                         distinct,
                         needed: opts.min_distinct,
                     },
