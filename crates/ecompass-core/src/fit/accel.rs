@@ -971,6 +971,11 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
                             needed: opts.min_distinct,
                         }
                     }
+                    // Poses along a short arc: too few distinct directions, as above.
+                    FitError::ShortArc { .. } => SphereUnavailable::TooFewPoses {
+                        distinct,
+                        needed: opts.min_distinct,
+                    },
                     FitError::Collinear | FitError::Planar => SphereUnavailable::PoorSpread {
                         spread,
                         needed: opts.min_spread,
