@@ -12,16 +12,35 @@
 //! Procrustes alignment of the position means to the faces), the best any method can do with
 //! positions placed off.
 //!
+//! Three rows for other recording shapes follow, each on the clean scenario's device:
+//! - `shots`: 24 static survey shots at uniformly random orientations (no runs, no six
+//!   positions) through `calibrate_shots`. Without a body-axis reference that calibration is in
+//!   the sensors' own frame, so it is scored, as the alignment tests score it, after removing
+//!   the rotation between its accelerometer frame and the true one (the "other" column gives
+//!   that rotation's size); the seed method needs the six positions and does not apply.
+//! - `mag-only`: the rotation with the accelerometer columns absent (NaN) and the
+//!   accelerometer calibration given as the truth, so the misalignment is not estimated; the
+//!   "other" column gives the |M| spread over the rotation (% RMS about the mean).
+//! - `flipped-axis`: the clean session recorded with the magnetometer's y (odd seeds) or z
+//!   (even seeds) sign flipped, test poses included; `rank_mag_axes` on our first fit, then
+//!   the session refitted and the test poses read with the map found. The seed method
+//!   calibrates the flipped recording as it is.
+//!
 //! Score: RMS over the 36 test poses (|roll|, |pitch| ≤ 35°) of the error of the per-pose mean
 //! heading; every method is scored by the same plain compass (no disturbance check), so spikes
 //! in the harsh test poses count against all three alike.
 
-use ecompass_core::fit::procrustes::Procrustes;
+use ecompass_core::fit::alignment::{calibrate_shots, Shot, ShotCalibrationOptions};
+use ecompass_core::fit::axis_search::rank_mag_axes;
+use ecompass_core::fit::procrustes::{nearest_rotation, rotation_angle, Procrustes};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
-use ecompass_core::fit::session::{calibrate, AccelInput, Options};
+use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
 use ecompass_core::fit::{Position, Sample};
-use ecompass_core::{AccelCalibration, Calibration, Compass, MagCalibration, Vector3};
-use ecompass_sim::{angle_diff_deg, circular_mean_deg, rms, Scenario, ScenarioData};
+use ecompass_core::{AccelCalibration, AxisMap, Calibration, Compass, MagCalibration, Vector3};
+use ecompass_sim::{
+    angle_diff_deg, circular_mean_deg, rms, Rng, Scenario, ScenarioData, ShotOptions, TestPose,
+    TestPoseOptions, Tremor, TrueCalibration, TruePose,
+};
 use std::time::Instant;
 
 fn to_sample(s: &ecompass_sim::Sample) -> (Sample<f64>, Option<Position>) {
@@ -35,13 +54,12 @@ fn to_sample(s: &ecompass_sim::Sample) -> (Sample<f64>, Option<Position>) {
 }
 
 /// (RMS, max) of the per-pose mean heading error, degrees.
-fn score(data: &ScenarioData, calibration: Calibration<f64>) -> (f64, f64) {
+fn score(poses: &[TestPose], calibration: Calibration<f64>) -> (f64, f64) {
     let compass = Compass::new(Calibration {
         reference: None,
         ..calibration
     });
-    let errors: Vec<f64> = data
-        .test_poses
+    let errors: Vec<f64> = poses
         .iter()
         .map(|pose| {
             let h: Vec<f64> = pose
@@ -68,12 +86,67 @@ fn score(data: &ScenarioData, calibration: Calibration<f64>) -> (f64, f64) {
     )
 }
 
+/// One printed row: the per-seed scores of each method (`None` in `floor` or `seed_method`:
+/// the column does not apply to this recording shape).
 struct Row {
+    label: String,
     truth: Vec<(f64, f64)>,
-    floor: Vec<(f64, f64)>,
-    seed_method: Vec<Option<(f64, f64)>>,
+    floor: Option<Vec<(f64, f64)>>,
+    seed_method: Option<Vec<Option<(f64, f64)>>>,
     ours: Vec<Option<(f64, f64)>>,
     refused: usize,
+    other: String,
+}
+
+impl Row {
+    fn new(label: &str) -> Self {
+        Row {
+            label: label.into(),
+            truth: Vec::new(),
+            floor: None,
+            seed_method: None,
+            ours: Vec::new(),
+            refused: 0,
+            other: "—".into(),
+        }
+    }
+
+    /// Records our result of one seed: scored when accepted, else a refusal.
+    fn push_ours(&mut self, accepted: Option<(f64, f64)>) {
+        if accepted.is_none() {
+            self.refused += 1;
+        }
+        self.ours.push(accepted);
+    }
+
+    fn print(&self, seeds: u64) {
+        let some = |v: &[(f64, f64)]| v.iter().map(|x| Some(*x)).collect::<Vec<_>>();
+        let (floor, worst_ratio) = match &self.floor {
+            Some(floor) => (
+                summary(&some(floor)),
+                format!(
+                    "{:.2}",
+                    self.ours
+                        .iter()
+                        .zip(floor)
+                        .filter_map(|(o, f)| o.map(|o| o.0 / f.0))
+                        .fold(0.0f64, f64::max)
+                ),
+            ),
+            None => ("—".into(), "—".into()),
+        };
+        println!(
+            "| {} | {} | {floor} | {} | {} | {worst_ratio} | {} of {seeds} | {} |",
+            self.label,
+            summary(&some(&self.truth)),
+            self.seed_method
+                .as_ref()
+                .map_or("n/a (needs the six positions)".into(), |v| summary(v)),
+            summary(&self.ours),
+            self.refused,
+            self.other
+        );
+    }
 }
 
 fn summary(values: &[Option<(f64, f64)>]) -> String {
@@ -91,6 +164,10 @@ fn summary(values: &[Option<(f64, f64)>]) -> String {
         rmss[rmss.len() / 2],
         max
     )
+}
+
+fn verbose() -> bool {
+    std::env::var_os("ACCURACY_VERBOSE").is_some()
 }
 
 /// The true calibration rotated onto the body axes that the six placed faces define: the
@@ -125,13 +202,402 @@ fn scenario(name: &str, seed: u64) -> Scenario {
     }
 }
 
-const SCENARIOS: [&str; 6] = [
+/// The simulator's true parameters as a calibration.
+fn truth_of(t: &TrueCalibration) -> Calibration<f64> {
+    Calibration::new(
+        AccelCalibration::new(t.accel_matrix, t.accel_offset),
+        MagCalibration::new(t.mag_matrix, t.mag_offset),
+    )
+}
+
+/// The positions and the rotation of a session, as the fits take them.
+fn session_samples(data: &ScenarioData) -> Vec<(Sample<f64>, Option<Position>)> {
+    data.positions
+        .iter()
+        .chain(data.dance.iter())
+        .map(to_sample)
+        .collect()
+}
+
+/// The seed's method as printed (eq. 6 + a plain ellipsoid), scored on `data`'s test poses.
+fn seed_method(
+    data: &ScenarioData,
+    samples: &[(Sample<f64>, Option<Position>)],
+) -> Option<(f64, f64)> {
+    let accel = accel_eq6(samples.iter().filter_map(|(s, p)| p.map(|p| (p, s.accel))));
+    let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
+    let mag = mag_plain_ellipsoid(plain.as_slice(), 1.0);
+    match (accel, mag) {
+        (Ok(a), Ok(m)) => Some(score(&data.test_poses, Calibration::new(a, m))),
+        _ => None,
+    }
+}
+
+/// `ACCURACY_VERBOSE`: where the error of our session calibration comes from.
+fn diagnostics(data: &ScenarioData, report: &Report<f64>, plain: &[Sample<f64>], seed: u64) {
+    let truth = truth_of(&data.truth);
+    let poses = &data.test_poses;
+    let ours_accel = score(poses, Calibration::new(report.calibration.accel, truth.mag)).0;
+    let ours_mag = score(poses, Calibration::new(truth.accel, report.calibration.mag)).0;
+    println!(
+        "  seed {seed}: our accel + true mag {ours_accel:.3}°, true accel + our mag {ours_mag:.3}°"
+    );
+    let unit = report.mag.fit.ellipsoid.mag_calibration();
+    let scale = report.mag.fit.ellipsoid.field_scale();
+    for (what, accel) in [("our", report.calibration.accel), ("true", truth.accel)] {
+        let pairs = ecompass_core::fit::misalignment::Corrected::new(plain, accel, unit);
+        if let Ok(m) =
+            ecompass_core::fit::misalignment::fit_misalignment(&pairs, &Default::default())
+        {
+            let mag = m.mag_calibration(&unit, scale);
+            println!(
+                "    plain dip fit with {what} accel: {:.3}° (angle {:.2}°)",
+                score(poses, Calibration::new(accel, mag)).0,
+                m.angle_deg()
+            );
+        }
+    }
+    if let Some(inv) = unit.matrix().try_inverse() {
+        if let Ok(r) = nearest_rotation(&(truth.mag.matrix() * inv)) {
+            let m = MagCalibration::from_parts(&(r * unit.matrix()), &unit.offset());
+            println!(
+                "    our ellipsoid + true rotation, true accel: {:.3}°, our accel: {:.3}°; our rotation is {:.3}° off",
+                score(poses, Calibration::new(truth.accel, m)).0,
+                score(poses, Calibration::new(report.calibration.accel, m)).0,
+                rotation_angle(&(report.calibration.mag.matrix() * inv * r.transpose())).to_degrees()
+            );
+        }
+    }
+    println!("{report}");
+}
+
+/// A session scenario: positions and rotation, every method.
+fn session_row(name: &str, seeds: u64) -> Row {
+    let mut row = Row::new(name);
+    let (mut floors, mut seed_scores) = (Vec::new(), Vec::new());
+    for seed in 1..=seeds {
+        let data = scenario(name, seed).generate();
+        let truth = score(&data.test_poses, truth_of(&data.truth));
+        let floor = score(&data.test_poses, six_face_floor(&data));
+        row.truth.push(truth);
+        floors.push(floor);
+        let samples = session_samples(&data);
+        seed_scores.push(seed_method(&data, &samples));
+        let result = calibrate(
+            AccelInput::Fit(samples.as_slice()),
+            samples.as_slice(),
+            &Options::default(),
+        );
+        if verbose() {
+            if let Ok(report) = &result {
+                let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
+                diagnostics(&data, report, &plain, seed);
+            }
+        }
+        let ours = result
+            .ok()
+            .filter(|r| r.verdict.accepted())
+            .map(|r| score(&data.test_poses, r.calibration));
+        row.push_ours(ours);
+        if verbose() {
+            println!(
+                "  {name} seed {seed}: truth {:.3}°, floor {:.3}°, ours {}",
+                truth.0,
+                floor.0,
+                ours.map_or("refused".to_string(), |v| format!("{:.3}°", v.0))
+            );
+        }
+    }
+    row.floor = Some(floors);
+    row.seed_method = Some(seed_scores);
+    row
+}
+
+/// Survey shots: 2 s at 50 Hz held by a steady hand (as in the alignment tests).
+fn shot_options() -> ShotOptions {
+    ShotOptions {
+        samples: 100,
+        rate_hz: 50.0,
+        tremor: Some(Tremor::hand()),
+    }
+}
+
+/// A static shot: the mean readings of a pose, and the accelerometer's per-axis spread.
+fn to_shot(pose: &TestPose) -> Shot<f64> {
+    let n = pose.samples.len() as f64;
+    let mean = |f: fn(&ecompass_sim::Sample) -> [i16; 3]| {
+        pose.samples.iter().fold(Vector3::zeros(), |acc, s| {
+            acc + Vector3::from(f(s).map(f64::from))
+        }) / n
+    };
+    let accel = mean(|s| s.accel);
+    let var = pose.samples.iter().fold(Vector3::zeros(), |acc, s| {
+        let d = Vector3::from(s.accel.map(f64::from)) - accel;
+        acc + d.component_mul(&d)
+    }) / n;
+    Shot {
+        accel,
+        accel_std: var.map(f64::sqrt),
+        mag: mean(|s| s.mag),
+        count: pose.samples.len(),
+        run: None,
+    }
+}
+
+/// `calibration` turned by the rotation that best maps its accelerometer frame onto the true
+/// one: the body rotation that shots without runs cannot show, removed (as the alignment tests
+/// score them). Also returns that rotation's angle, degrees.
+fn frame_removed(
+    truth: &Calibration<f64>,
+    calibration: &Calibration<f64>,
+) -> Option<(Calibration<f64>, f64)> {
+    let inv = calibration.accel.matrix().try_inverse()?;
+    let g = nearest_rotation(&(truth.accel.matrix() * inv)).ok()?;
+    let turned = Calibration::new(
+        AccelCalibration::from_parts(
+            &(g * calibration.accel.matrix()),
+            &(g * calibration.accel.offset()),
+        ),
+        MagCalibration::from_parts(&(g * calibration.mag.matrix()), &calibration.mag.offset()),
+    );
+    Some((turned, rotation_angle(&g).to_degrees()))
+}
+
+/// Number of static shots in the shots row.
+const SHOTS: usize = 24;
+
+/// The clean scenario's device, 24 static shots at uniformly random orientations (no runs,
+/// no six positions), calibrated by `calibrate_shots`; scored after removing the body rotation.
+fn shots_row(seeds: u64) -> Row {
+    let mut row = Row::new(&format!(
+        "shots: {SHOTS} at random orientations, no runs (heading error after removing the body rotation)"
+    ));
+    let mut frame_errors = Vec::new();
+    for seed in 1..=seeds {
+        let mut sim = Scenario::clean(seed).simulator();
+        let mut rng = Rng::new(seed ^ 0x5_4075);
+        let poses: Vec<TruePose> = (0..SHOTS)
+            .map(|_| {
+                TruePose::new(
+                    rng.uniform_range(-180.0, 180.0),
+                    rng.uniform_range(-1.0, 1.0).asin().to_degrees(),
+                    rng.uniform_range(0.0, 360.0),
+                )
+            })
+            .collect();
+        let shots: Vec<Shot<f64>> = sim
+            .static_poses(&poses, &shot_options())
+            .iter()
+            .map(to_shot)
+            .collect();
+        let test_poses = sim.test_poses(&TestPoseOptions::default());
+        let truth = truth_of(&sim.truth());
+        row.truth.push(score(&test_poses, truth));
+        let result = calibrate_shots(shots.as_slice(), &ShotCalibrationOptions::default());
+        let ours = match &result {
+            Ok(r) if r.verdict.accepted() => frame_removed(&truth, &r.calibration),
+            _ => None,
+        };
+        if let Some((_, angle)) = ours {
+            frame_errors.push(angle);
+        }
+        let ours = ours.map(|(calibration, _)| score(&test_poses, calibration));
+        row.push_ours(ours);
+        if verbose() {
+            match &result {
+                Ok(r) => println!("{r}"),
+                Err(e) => println!("  shots seed {seed}: {e}"),
+            }
+            println!(
+                "  shots seed {seed}: truth {:.3}°, ours {}",
+                row.truth.last().map_or(f64::NAN, |v| v.0),
+                ours.map_or("refused".to_string(), |v| format!("{:.3}°", v.0))
+            );
+        }
+    }
+    frame_errors.sort_by(f64::total_cmp);
+    if let (Some(lo), Some(hi)) = (frame_errors.first(), frame_errors.last()) {
+        row.other = format!(
+            "body rotation removed: {lo:.2}-{hi:.2}° (median {:.2}°)",
+            frame_errors[frame_errors.len() / 2]
+        );
+    }
+    row
+}
+
+/// RMS of `|M|/mean − 1` over `samples` after `mag`, per cent.
+fn field_spread(samples: &[Sample<f64>], mag: &MagCalibration<f64>) -> f64 {
+    let norms: Vec<f64> = samples.iter().map(|s| mag.apply(&s.mag).norm()).collect();
+    let mean = norms.iter().sum::<f64>() / norms.len() as f64;
+    let ratios: Vec<f64> = norms.iter().map(|n| n / mean - 1.0).collect();
+    rms(&ratios) * 100.0
+}
+
+/// "min-max (median)" of `values`.
+fn range(values: &mut [f64], digits: usize) -> String {
+    values.sort_by(f64::total_cmp);
+    match (values.first(), values.last()) {
+        (Some(lo), Some(hi)) => format!(
+            "{lo:.digits$}-{hi:.digits$} (median {:.digits$})",
+            values[values.len() / 2]
+        ),
+        _ => "—".into(),
+    }
+}
+
+/// The clean scenario's rotation with its accelerometer columns absent (NaN), the
+/// accelerometer calibration given as the truth: hard and soft iron only, no misalignment.
+fn mag_only_row(seeds: u64) -> Row {
+    let mut row = Row::new(
+        "magnetometer only: the clean rotation without accelerometer columns, accelerometer given as the truth, misalignment not estimated (seed method: its plain ellipsoid)",
+    );
+    let mut seed_scores = Vec::new();
+    let (mut truth_spread, mut seed_spread, mut our_spread) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 1..=seeds {
+        let data = Scenario::clean(seed).generate();
+        let truth = truth_of(&data.truth);
+        let samples: Vec<Sample<f64>> = data
+            .dance
+            .iter()
+            .map(|s| Sample {
+                accel: Vector3::repeat(f64::NAN),
+                ..to_sample(s).0
+            })
+            .collect();
+        row.truth.push(score(&data.test_poses, truth));
+        truth_spread.push(field_spread(&samples, &truth.mag));
+        // The seed's magnetometer half (its accelerometer half needs the positions).
+        let plain = mag_plain_ellipsoid(samples.as_slice(), 1.0).ok();
+        seed_scores.push(plain.map(|m| score(&data.test_poses, Calibration::new(truth.accel, m))));
+        if let Some(m) = plain {
+            seed_spread.push(field_spread(&samples, &m));
+        }
+        let result = calibrate(
+            AccelInput::<[Sample<f64>], f64>::Given(truth.accel),
+            samples.as_slice(),
+            &Options::default(),
+        );
+        let ours = result.ok().filter(|r| r.verdict.accepted());
+        if let Some(r) = &ours {
+            our_spread.push(field_spread(&samples, &r.calibration.mag));
+            if verbose() {
+                println!("{r}");
+            }
+        }
+        row.push_ours(ours.map(|r| score(&data.test_poses, r.calibration)));
+    }
+    row.seed_method = Some(seed_scores);
+    row.other = format!(
+        "\\|M\\| spread, % RMS: true {}, seed {}, ecompass {}",
+        range(&mut truth_spread, 2),
+        range(&mut seed_spread, 2),
+        range(&mut our_spread, 2)
+    );
+    row
+}
+
+/// `data` as recorded by a magnetometer read through `map`.
+fn mag_mapped(data: &ScenarioData, map: AxisMap) -> ScenarioData {
+    let remap = |samples: &[ecompass_sim::Sample]| -> Vec<ecompass_sim::Sample> {
+        samples
+            .iter()
+            .map(|s| ecompass_sim::Sample {
+                mag: map.apply_array(&s.mag),
+                ..*s
+            })
+            .collect()
+    };
+    ScenarioData {
+        positions: remap(&data.positions),
+        dance: remap(&data.dance),
+        test_poses: data
+            .test_poses
+            .iter()
+            .map(|p| TestPose {
+                truth: p.truth,
+                samples: remap(&p.samples),
+            })
+            .collect(),
+        truth: data.truth.clone(),
+    }
+}
+
+/// The clean scenario recorded with the magnetometer's y (odd seeds) or z (even seeds) sign
+/// flipped, test poses included: the axis search on our first fit, then the session refitted
+/// with the map found (and the test poses read through it).
+fn flipped_row(seeds: u64) -> Row {
+    let mut row = Row::new(
+        "clean, magnetometer y (odd seeds) or z (even seeds) flipped: axis search, then refit with the map found",
+    );
+    let (mut floors, mut seed_scores) = (Vec::new(), Vec::new());
+    let (mut first_refused, mut right) = (0, 0);
+    for seed in 1..=seeds {
+        let data = Scenario::clean(seed).generate();
+        row.truth
+            .push(score(&data.test_poses, truth_of(&data.truth)));
+        floors.push(score(&data.test_poses, six_face_floor(&data)));
+        let flip = if seed % 2 == 1 { "+x-y+z" } else { "+x+y-z" };
+        let flip = AxisMap::parse_mirrored(flip).expect("a signed permutation");
+        let recorded = mag_mapped(&data, flip);
+        let samples = session_samples(&recorded);
+        // The seed's method has no axis search: it calibrates the data as recorded.
+        seed_scores.push(seed_method(&recorded, &samples));
+        let first = calibrate(
+            AccelInput::Fit(samples.as_slice()),
+            samples.as_slice(),
+            &Options::default(),
+        );
+        let found = first.ok().and_then(|report| {
+            if !report.verdict.accepted() {
+                first_refused += 1;
+            }
+            let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
+            let unit = report.mag.fit.ellipsoid.mag_calibration();
+            rank_mag_axes(plain.as_slice(), &report.calibration.accel, &unit)
+        });
+        let ours = found.and_then(|[best, _]| {
+            if flip.then(best.map) == AxisMap::IDENTITY {
+                right += 1;
+            }
+            let fixed = mag_mapped(&recorded, best.map);
+            let samples = session_samples(&fixed);
+            calibrate(
+                AccelInput::Fit(samples.as_slice()),
+                samples.as_slice(),
+                &Options::default(),
+            )
+            .ok()
+            .filter(|r| r.verdict.accepted())
+            .map(|r| score(&fixed.test_poses, r.calibration))
+        });
+        row.push_ours(ours);
+        if verbose() {
+            println!(
+                "  flipped {flip} seed {seed}: map found {}, ours {}",
+                found.map_or("none".to_string(), |[best, _]| best.map.to_string()),
+                ours.map_or("refused".to_string(), |v| format!("{:.3}°", v.0))
+            );
+        }
+    }
+    row.floor = Some(floors);
+    row.seed_method = Some(seed_scores);
+    row.other = format!(
+        "right map found {right} of {seeds}; the flipped recording refused {first_refused} of {seeds} before the search"
+    );
+    row
+}
+
+/// Row names on the command line: the session scenarios, then the other recording shapes.
+const SCENARIOS: [&str; 9] = [
     "clean",
     "placement",
     "harsh",
     "continuous",
     "continuous-jitter",
     "continuous-placement",
+    "shots",
+    "mag-only",
+    "flipped-axis",
 ];
 
 fn main() {
@@ -148,130 +614,17 @@ fn main() {
         chosen
     };
     println!("Heading error over {seeds} seeds per scenario (RMS of per-pose mean error, range over seeds):\n");
-    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused | other |");
+    println!("|---|---|---|---|---|---|---|---|");
     let started = Instant::now();
     for name in names {
-        let mut row = Row {
-            truth: Vec::new(),
-            floor: Vec::new(),
-            seed_method: Vec::new(),
-            ours: Vec::new(),
-            refused: 0,
+        let row = match name {
+            "shots" => shots_row(seeds),
+            "mag-only" => mag_only_row(seeds),
+            "flipped-axis" => flipped_row(seeds),
+            session => session_row(session, seeds),
         };
-        for seed in 1..=seeds {
-            let data = scenario(name, seed).generate();
-            let t = &data.truth;
-            row.truth.push(score(
-                &data,
-                Calibration::new(
-                    AccelCalibration::new(t.accel_matrix, t.accel_offset),
-                    MagCalibration::new(t.mag_matrix, t.mag_offset),
-                ),
-            ));
-            row.floor.push(score(&data, six_face_floor(&data)));
-            let samples: Vec<(Sample<f64>, Option<Position>)> = data
-                .positions
-                .iter()
-                .chain(data.dance.iter())
-                .map(to_sample)
-                .collect();
-            // (b) The seed's method as printed.
-            let accel = accel_eq6(samples.iter().filter_map(|(s, p)| p.map(|p| (p, s.accel))));
-            let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
-            let mag = mag_plain_ellipsoid(plain.as_slice(), 1.0);
-            row.seed_method.push(match (accel, mag) {
-                (Ok(a), Ok(m)) => Some(score(&data, Calibration::new(a, m))),
-                _ => None,
-            });
-            // (c) Ours.
-            let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
-            let result = calibrate(
-                AccelInput::Fit(samples.as_slice()),
-                samples.as_slice(),
-                &Options::default(),
-            );
-            if std::env::var_os("ACCURACY_VERBOSE").is_some() {
-                if let Ok(report) = &result {
-                    let truth_accel = AccelCalibration::new(t.accel_matrix, t.accel_offset);
-                    let truth_mag = MagCalibration::new(t.mag_matrix, t.mag_offset);
-                    let ours_accel =
-                        score(&data, Calibration::new(report.calibration.accel, truth_mag)).0;
-                    let ours_mag =
-                        score(&data, Calibration::new(truth_accel, report.calibration.mag)).0;
-                    println!("  seed {seed}: our accel + true mag {ours_accel:.3}°, true accel + our mag {ours_mag:.3}°");
-                    let unit = report.mag.fit.ellipsoid.mag_calibration();
-                    let scale = report.mag.fit.ellipsoid.field_scale();
-                    for (what, accel) in [("our", report.calibration.accel), ("true", truth_accel)]
-                    {
-                        let pairs = ecompass_core::fit::misalignment::Corrected::new(
-                            plain.as_slice(),
-                            accel,
-                            unit,
-                        );
-                        if let Ok(m) = ecompass_core::fit::misalignment::fit_misalignment(
-                            &pairs,
-                            &Default::default(),
-                        ) {
-                            let mag = m.mag_calibration(&unit, scale);
-                            println!(
-                                "    plain dip fit with {what} accel: {:.3}° (angle {:.2}°)",
-                                score(&data, Calibration::new(accel, mag)).0,
-                                m.angle_deg()
-                            );
-                        }
-                    }
-                    if let Some(inv) = unit.matrix().try_inverse() {
-                        if let Ok(r) = ecompass_core::fit::procrustes::nearest_rotation(
-                            &(truth_mag.matrix() * inv),
-                        ) {
-                            let m =
-                                MagCalibration::from_parts(&(r * unit.matrix()), &unit.offset());
-                            println!("    our ellipsoid + true rotation, true accel: {:.3}°, our accel: {:.3}°; our rotation is {:.3}° off",
-                                score(&data, Calibration::new(truth_accel, m)).0,
-                                score(&data, Calibration::new(report.calibration.accel, m)).0,
-                                ecompass_core::fit::procrustes::rotation_angle(&(report.calibration.mag.matrix() * inv * r.transpose())).to_degrees());
-                        }
-                    }
-                    println!("{report}");
-                }
-            }
-            match result {
-                Ok(report) if report.verdict.accepted() => {
-                    row.ours.push(Some(score(&data, report.calibration)))
-                }
-                _ => {
-                    row.refused += 1;
-                    row.ours.push(None);
-                }
-            }
-            if std::env::var_os("ACCURACY_VERBOSE").is_some() {
-                println!(
-                    "  {name} seed {seed}: truth {:.3}°, floor {:.3}°, ours {}",
-                    row.truth.last().map_or(f64::NAN, |v| v.0),
-                    row.floor.last().map_or(f64::NAN, |v| v.0),
-                    row.ours
-                        .last()
-                        .and_then(|v| *v)
-                        .map_or("refused".to_string(), |v| format!("{:.3}°", v.0))
-                );
-            }
-        }
-        let some = |v: &[(f64, f64)]| v.iter().map(|x| Some(*x)).collect::<Vec<_>>();
-        let worst_ratio = row
-            .ours
-            .iter()
-            .zip(&row.floor)
-            .filter_map(|(o, f)| o.map(|o| o.0 / f.0))
-            .fold(0.0f64, f64::max);
-        println!(
-            "| {name} | {} | {} | {} | {} | {worst_ratio:.2} | {} of {seeds} |",
-            summary(&some(&row.truth)),
-            summary(&some(&row.floor)),
-            summary(&row.seed_method),
-            summary(&row.ours),
-            row.refused
-        );
+        row.print(seeds);
     }
     println!("\n({:.1} s)", started.elapsed().as_secs_f64());
 }
