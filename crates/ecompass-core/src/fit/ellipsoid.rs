@@ -659,8 +659,9 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
     let (_, arc) = farthest_from(&edge);
     let to_f64 = |v: T| v.to_subset().filter(|v: &f64| v.is_finite()).unwrap_or(0.0);
     FitError::ShortArc {
-        arc_deg: to_f64(arc).to_degrees().round().clamp(0.0, 180.0) as u16,
-        coverage_percent: (to_f64(coverage) * 100.0).round().clamp(0.0, 100.0) as u8,
+        // Rounded to the nearest (no_std has no `f64::round`; both are non-negative).
+        arc_deg: (to_f64(arc).to_degrees() + 0.5).clamp(0.0, 180.0) as u16,
+        coverage_percent: (to_f64(coverage) * 100.0 + 0.5).clamp(0.0, 100.0) as u8,
     }
 }
 
