@@ -1,6 +1,7 @@
 //! Accelerometer calibration `A = P·R + P0` (seed eq. 4) from stationary readings.
 //!
-//! Three methods, chosen by [`AccelCalibrator::fit`] from the data it holds:
+//! Three methods, chosen by [`AccelCalibrator::fit`] from the data it holds, and a fourth for
+//! rotations that are never still:
 //!
 //! 1. **Six-position least squares** (seed eq. 5-6, [`AccelMethod::SixPosition`]): with the
 //!    mean raw reading `R̄ᵢ` of every position of known gravity direction `gᵢ` (the six of
@@ -17,6 +18,10 @@
 //! 3. **Sphere only** ([`AccelMethod::SphereOnly`]): no labelled position; `P = S` symmetric.
 //!    Scale, cross-axis coupling and offset are calibrated but the sensor-to-body rotation is
 //!    not (it is taken as the one that makes `P` symmetric): say so to the user.
+//! 4. **Joint** ([`AccelMethod::Joint`], [`AccelCalibrator::fit_joint_with`]): the labelled
+//!    means and a recording's quasi-static blocks ([`Blocks`]) in one weighted least squares,
+//!    each mean weighing by its noise plus the placement scatter the means show against eq. 6;
+//!    used by the session pipeline when the rotation gives no still poses.
 //!
 //! The sphere fit is used only with at least [`AccelOptions::min_distinct`] distinct
 //! directions (poses more than [`AccelOptions::distinct_angle`] apart) whose covariance has

@@ -859,11 +859,16 @@ fn block_ms<T: Real, S: Samples<T> + ?Sized>(
 /// - with at least three still segments, eq. 6 is kept when it predicts their |A| = 1 g about as
 ///   well as the sphere fit that was fitted to them (within a factor of
 ///   [`EQ6_POSE_RMS_RATIO`], or below [`EQ6_POSE_RMS_FLOOR`] g);
-/// - otherwise (a rotation that is never still), on its quasi-static blocks, whose jitter makes
-///   both errors large but alike: eq. 6 is kept when its mean square exceeds the sphere fit's by
-///   less than [`EQ6_BLOCK_EXCESS`]², or than four times the share of the noise that the
-///   sphere's nine parameters absorb (9/n of its mean square): the jitter cancels in the
-///   difference; a scale or skew error of a few per cent from misplaced positions does not.
+/// - otherwise (a rotation that is never still) there is no choice to make: the positions and
+///   the rotation's quasi-static blocks go into one fit
+///   ([`AccelCalibrator::fit_joint_with`]), the positions weighted by the placement scatter
+///   they show, so exact ones count as in eq. 6 and misplaced ones mostly for the rotation;
+/// - and where that fit cannot run (fewer than five positions, a singular system), on the
+///   blocks, whose jitter makes both errors large but alike: eq. 6 is kept when its mean square
+///   exceeds the sphere fit's by less than [`EQ6_BLOCK_EXCESS`]², or than four times the share
+///   of the noise that the sphere's nine parameters absorb (9/n of its mean square): the jitter
+///   cancels in the difference; a scale or skew error of a few per cent from misplaced
+///   positions does not.
 fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
     calibrator: &AccelCalibrator<T, N>,
     fit: AccelFit<T>,
