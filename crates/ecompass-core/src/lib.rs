@@ -16,6 +16,10 @@
 //!   (with eq. 17 corrected) and in a trig-free vector form; declination to true heading.
 //! - [`compass`]: [`Compass`], which takes raw readings, applies the calibration and returns the
 //!   attitude or a typed reason why no trustworthy heading exists ([`Invalid`]).
+//! - [`fit`]: the calibration fits (six positions, |A| = 1 g sphere, ellipsoid, misalignment
+//!   from the dip, roll runs and shots) and [`fit::session::calibrate`], a whole calibration
+//!   with its quality figures and verdict; fixed memory, bounded passes over a replayable
+//!   sample set, so the firmware runs the same code as the host.
 //!
 //! ## Conventions
 //! | quantity | convention |

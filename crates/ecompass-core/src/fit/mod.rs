@@ -4,7 +4,8 @@
 //! a slice.
 //!
 //! - [`accel`]: the accelerometer, from the six positions of seed Table 1 (eq. 5-6) and refined
-//!   by the |A| = 1 g sphere constraint over static poses of unknown orientation.
+//!   by the |A| = 1 g sphere constraint over static poses of unknown orientation (or, for a
+//!   rotation that is never still, jointly with its quasi-static blocks).
 //! - [`axis_search`]: the magnetometer axis map that makes the dip constant (wrong signs).
 //! - [`still`]: finds the stationary stretches of a continuous recording.
 //! - [`ellipsoid`]: algebraic ellipsoid fit with a positive-definite result, then robust
