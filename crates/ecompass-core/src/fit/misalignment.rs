@@ -720,6 +720,10 @@ impl<T: Real> Histogram<T> {
 /// weight, outlier weight.
 const GN_SUMS: usize = 17;
 
+/// Largest noise variance across the unit vectors that the errors-in-variables correction of
+/// [`gn_pass`] assumes (per component).
+const MAX_NOISE_VAR: f64 = 0.01;
+
 /// Result of one Gauss-Newton pass.
 struct Pass<T: Real> {
     h: Matrix4<T>,
@@ -936,8 +940,10 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
         let this_stride = if polishing { 1 } else { stride };
         // σ² across the vectors from the robust residual scale: r ≈ n·(Q m̂) has variance
         // σ²·cos² δ when the dip is constant.
+        // Capped at σ = 0.1 rad per component (twice a 0.05 g hand jitter): a larger scale is model
+        // error, as from a poor start, not noise to correct for.
         let cos2 = (T::one() - s * s).max(c(0.01));
-        let noise = sigma * sigma / cos2;
+        let noise = (sigma * sigma / cos2).min(c(MAX_NOISE_VAR));
         let pass = gn_pass(pairs, this_stride, &q, s, sigma, loss, noise);
         iterations += 1;
         let Some(cond) = conditioning(&pass.h) else {
