@@ -5,70 +5,13 @@
 //! Refusals are checked as in `reliability.rs`: exit 1, the message, no file created in the
 //! folder and an existing output byte-identical.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-const BIN: &str = env!("CARGO_BIN_EXE_ecompass-cli");
+mod common;
+use common::{cli, s, Outcome, Tmp};
 
 /// What an existing output holds before a refused run; it must hold it after.
 const EXISTING: &[u8] = b"{\"format\": \"an older file, kept byte for byte\"}\n";
-
-/// A temporary folder, removed on drop.
-struct Tmp(PathBuf);
-
-impl Tmp {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("ecompass-rel3-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Tmp(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    fn write(&self, name: &str, bytes: impl AsRef<[u8]>) -> PathBuf {
-        let path = self.path(name);
-        std::fs::write(&path, bytes).unwrap();
-        path
-    }
-
-    fn names(&self) -> Vec<String> {
-        let mut names: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        names.sort();
-        names
-    }
-}
-
-impl Drop for Tmp {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-#[derive(Debug)]
-struct Outcome {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
-fn cli(args: &[&str]) -> Outcome {
-    let out = Command::new(BIN).args(args).output().unwrap();
-    Outcome {
-        code: out.status.code(),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// `fit --mag CSV [extra] -o OUT` with OUT holding [`EXISTING`]: exit 1, each of `needles` in
 /// the output (stderr for an error, stdout for a refused verdict), OUT byte-identical, nothing
