@@ -30,7 +30,7 @@
 //! heading; every method is scored by the same plain compass (no disturbance check), so spikes
 //! in the harsh test poses count against all three alike.
 
-use ecompass_core::fit::alignment::{calibrate_shots, Shot, ShotCalibrationOptions};
+use ecompass_core::fit::session::{calibrate_shots, Shot, ShotOptions as ShotFitOptions};
 use ecompass_core::fit::axis_search::rank_mag_axes;
 use ecompass_core::fit::procrustes::{nearest_rotation, rotation_angle, Procrustes};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
@@ -393,7 +393,7 @@ fn shots_row(seeds: u64) -> Row {
         let test_poses = sim.test_poses(&TestPoseOptions::default());
         let truth = truth_of(&sim.truth());
         row.truth.push(score(&test_poses, truth));
-        let result = calibrate_shots(shots.as_slice(), &ShotCalibrationOptions::default());
+        let result = calibrate_shots(shots.as_slice(), &ShotFitOptions::default());
         let ours = match &result {
             Ok(r) if r.verdict.accepted() => frame_removed(&truth, &r.calibration),
             _ => None,

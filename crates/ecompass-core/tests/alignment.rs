@@ -8,9 +8,10 @@
 )]
 
 use ecompass_core::fit::alignment::{
-    calibrate_shots, fit_runs, AlignError, AlignOptions, Determined, ResidualMisalignment, Run,
-    RunKind, RunRefusal, RunSample, Shot, ShotCalibration, ShotCalibrationOptions,
+    fit_runs, AlignError, AlignOptions, Determined, ResidualMisalignment, Run, RunKind, RunRefusal,
+    RunSample,
 };
+use ecompass_core::fit::session::{calibrate_shots, Report, Shot, ShotOptions as ShotFitOptions};
 use ecompass_core::{Calibration, Compass, Matrix3, Real, Vector3};
 use ecompass_sim::{
     angle_diff_deg, circular_mean_deg, rms, Rng, SensorParams, ShotOptions, Simulator, TestPose,
@@ -283,8 +284,8 @@ fn frame_errors(truth: &Calibration<f64>, ours: &Calibration<f64>) -> (Matrix3<f
 
 fn calibrate<T: Real + std::fmt::Display + std::fmt::LowerExp>(
     s: &Session<T>,
-) -> ShotCalibration<T> {
-    let result = calibrate_shots(s.shots.as_slice(), &ShotCalibrationOptions::default())
+) -> Report<T> {
+    let result = calibrate_shots(s.shots.as_slice(), &ShotFitOptions::default())
         .unwrap_or_else(|e| panic!("{e}"));
     eprintln!("{result}");
     result
@@ -308,7 +309,7 @@ fn survey_target<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) 
         );
         assert_eq!(s.shots.len(), 24);
         let result = calibrate(&s);
-        let alignment = result.alignment.as_ref().expect("alignment");
+        let alignment = result.runs.as_ref().expect("runs").as_ref().expect("alignment");
         assert_eq!(alignment.determined, Determined::BodyX);
         assert_eq!(alignment.runs.used(), 2);
         let ours = to_f64(&result.calibration);
@@ -381,7 +382,7 @@ fn full_rotation<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) 
             },
         );
         let result = calibrate(&s);
-        let alignment = result.alignment.as_ref().expect("alignment");
+        let alignment = result.runs.as_ref().expect("runs").as_ref().expect("alignment");
         assert_eq!(alignment.determined, Determined::Full);
         assert_eq!(alignment.runs.used(), 3);
         let level = alignment.runs.get(LEVEL.id).unwrap();
@@ -433,7 +434,7 @@ fn level_only<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) {
             },
         );
         let result = calibrate(&s);
-        let alignment = result.alignment.as_ref().expect("alignment");
+        let alignment = result.runs.as_ref().expect("runs").as_ref().expect("alignment");
         assert_eq!(alignment.determined, Determined::BodyZ);
         // What a level device reads: the raw reading of gravity along true body z, calibrated.
         let truth_p = s.truth.accel.matrix();
@@ -885,7 +886,7 @@ fn shots_without_runs<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &
             },
         );
         let result = calibrate(&s);
-        assert!(result.alignment.is_err(), "{label} seed {seed}");
+        assert!(result.runs.as_ref().is_some_and(Result::is_err), "{label} seed {seed}");
         let limited = result
             .verdict
             .limitations()

@@ -424,7 +424,7 @@ fn a_slow_tumble_at_three_samples_per_second_is_calibrated() {
         let limited = report.verdict.limitations().any(|p| {
             matches!(
                 p,
-                ecompass_core::fit::session::Problem::AccelRotationUnknown
+                ecompass_core::fit::session::Problem::BodyAxesUnknown
             )
         });
         assert!(limited, "seed {seed}:\n{report}");

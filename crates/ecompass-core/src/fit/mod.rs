@@ -13,9 +13,10 @@
 //! - [`misalignment`]: the rotation between magnetometer and accelerometer from the constant dip.
 //! - [`coverage`]: how much of the sphere of directions the samples cover.
 //! - [`procrustes`]: the rotation that best maps one set of directions onto another.
-//! - [`session`]: a whole calibration (all of the above), its quality and its verdict.
-//! - [`alignment`]: the body axes from rotation runs (rolls about body x, level turns), and a
-//!   whole calibration from a few dozen static shots (survey instruments).
+//! - [`session`]: the calibration pipeline: a whole calibration (all of the above) from a
+//!   session, static shots or a magnetometer-only log, with its quality figures.
+//! - [`verdict`]: the acceptance thresholds and the one verdict every input shape gets.
+//! - [`alignment`]: the body axes from rotation runs (rolls about body x, level turns).
 
 pub mod accel;
 pub mod alignment;
@@ -27,6 +28,7 @@ pub mod procrustes;
 pub mod seed;
 pub mod session;
 pub mod still;
+pub mod verdict;
 
 use crate::Real;
 use nalgebra::Vector3;

@@ -1,0 +1,222 @@
+//! The accelerometer step of a session: eq. 6 on the labelled positions, the |A| = 1 g sphere
+//! over the still poses of the rotation (or its quasi-static blocks when it never pauses), and
+//! the choice between them.
+
+use super::{AccelInput, All, CalibrateError, Labelled, Options, Unlabelled};
+use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labelling};
+use crate::fit::still::{self, StillConfig, StillReport};
+use crate::fit::Samples;
+use crate::{c, AccelCalibration, Real};
+
+/// What the accelerometer step gives: the calibration, the fit (`None` when given) and what the
+/// still detector found.
+pub(super) type AccelStep<T> = (
+    AccelCalibration<T>,
+    Option<AccelFit<T>>,
+    Option<StillReport>,
+);
+
+/// The accelerometer calibration of a session: given, or fitted from the labelled positions
+/// (or, without labels, the still segments nearest a Table 1 position) and the still moments of
+/// the rotation in `mag_data` as poses of unknown orientation.
+pub(super) fn fit_accelerometer<T, A, M>(
+    accel_input: AccelInput<'_, A, T>,
+    mag_data: &M,
+    options: &Options<T>,
+) -> Result<AccelStep<T>, CalibrateError<T>>
+where
+    T: Real,
+    A: Labelled<T> + ?Sized,
+    M: Labelled<T> + ?Sized,
+{
+    let data = match accel_input {
+        AccelInput::Given(cal) => return Ok((cal, None, None)),
+        AccelInput::Fit(data) => data,
+    };
+    let mut calibrator: AccelCalibrator<T> = AccelCalibrator::with_options(options.accel);
+    let mut labelled = 0usize;
+    let mut first_error = None;
+    data.for_each_labelled(|s, label| {
+        if let Some(position) = label {
+            labelled += 1;
+            if let Err(e) = calibrator.add(position, &s.accel) {
+                first_error.get_or_insert(e);
+            }
+        }
+    });
+    if let Some(e) = first_error {
+        return Err(CalibrateError::Accel(e));
+    }
+    let mut still = if labelled == 0 {
+        Some(calibrator.add_segments(
+            &All(data),
+            &options.still,
+            Labelling::Nearest {
+                max_angle: options.position_angle,
+            },
+        ))
+    } else {
+        None
+    };
+    // The still moments of the rotation, as poses of unknown orientation.
+    let poses = calibrator.add_segments(&Unlabelled(mag_data), &options.still, Labelling::Poses);
+    if let Some(report) = still.as_mut() {
+        report.unknown += poses.unknown;
+        report.segments += poses.segments;
+        report.too_short += poses.too_short;
+    } else {
+        still = Some(poses);
+    }
+    let rotation = Unlabelled(mag_data);
+    let blocks = Blocks {
+        samples: &rotation,
+        len: (options.still.window / 5).max(2),
+    };
+    // Still poses first; a rotation that never pauses leaves the sphere fit without enough of
+    // them, and its quasi-static blocks stand in.
+    let mut fit = calibrator.fit().map_err(CalibrateError::Accel)?;
+    if fit.sphere.is_err() {
+        if let Ok(with_blocks) = calibrator.fit_with(Some(&blocks)) {
+            if with_blocks.sphere.is_ok() {
+                fit = with_blocks;
+            }
+        }
+    }
+    let fit = prefer_exact_positions(&calibrator, fit, &blocks, &options.still);
+    Ok((fit.calibration, Some(fit), still))
+}
+
+/// `calibration` scaled so the mean |A| over the still segments of `samples` is 1 g (unchanged
+/// when there are none, or when the mean is within 1 % of 1 g already).
+pub(super) fn unit_scale<T: Real, S: Samples<T> + ?Sized>(
+    calibration: &AccelCalibration<T>,
+    samples: &S,
+    still: &StillConfig<T>,
+) -> AccelCalibration<T> {
+    let (mut sum, mut n) = (T::zero(), 0usize);
+    still::detect(samples, still, |event| {
+        if let still::Event::Segment(segment) = event {
+            let g = calibration.apply(&segment.accel).norm();
+            if g.is_finite() {
+                sum += g;
+                n += 1;
+            }
+        }
+    });
+    if n == 0 {
+        return *calibration;
+    }
+    let mean = sum / c::<T>(n as f64);
+    if !(mean > T::zero() && mean.is_finite()) || (mean - T::one()).abs() < c(0.01) {
+        return *calibration;
+    }
+    let k = mean.recip();
+    AccelCalibration::from_parts(&(calibration.matrix() * k), &(calibration.offset() * k))
+}
+
+/// RMS of `|A| − 1` (g) over the still segments of `samples` under `calibration`, and the
+/// number of segments.
+fn pose_rms<T: Real, S: Samples<T> + ?Sized>(
+    samples: &S,
+    calibration: &AccelCalibration<T>,
+    still: &StillConfig<T>,
+) -> (T, usize) {
+    let (mut sum2, mut n) = (T::zero(), 0usize);
+    still::detect(samples, still, |event| {
+        if let still::Event::Segment(segment) = event {
+            let e = calibration.apply(&segment.accel).norm() - T::one();
+            if e.is_finite() {
+                sum2 += e * e;
+                n += 1;
+            }
+        }
+    });
+    if n == 0 {
+        (T::zero(), 0)
+    } else {
+        ((sum2 / c::<T>(n as f64)).sqrt(), n)
+    }
+}
+
+/// Mean square of `|A| − 1` (g²) over the quasi-static blocks of a recording under
+/// `calibration`, and the number of blocks.
+fn block_ms<T: Real, S: Samples<T> + ?Sized>(
+    blocks: &Blocks<'_, S>,
+    calibration: &AccelCalibration<T>,
+) -> (T, usize) {
+    let (mut sum2, mut n) = (T::zero(), 0usize);
+    blocks.for_each_mean(|mean| {
+        let e = calibration.apply(mean).norm() - T::one();
+        if e.is_finite() {
+            sum2 += e * e;
+            n += 1;
+        }
+    });
+    if n == 0 {
+        (T::zero(), 0)
+    } else {
+        (sum2 / c::<T>(n as f64), n)
+    }
+}
+
+/// Eq. 6 uses every labelled position whole; the sphere fit uses them only for the rotation.
+/// When the positions were placed exactly, eq. 6 is the better calibration (the positions are
+/// long, clean averages, the rotation's poses are short and shaky); when they were placed
+/// off, eq. 6 turns the placement errors into scale and skew errors. The poses of the rotation,
+/// which eq. 6 never saw, tell the two apart:
+/// - with at least three still segments, eq. 6 is kept when it predicts their |A| = 1 g about as
+///   well as the sphere fit that was fitted to them (within a factor of
+///   [`EQ6_POSE_RMS_RATIO`], or below [`EQ6_POSE_RMS_FLOOR`] g);
+/// - otherwise (a rotation that is never still) there is no choice to make: the positions and
+///   the rotation's quasi-static blocks go into one fit
+///   ([`AccelCalibrator::fit_joint_with`]), the positions weighted by the placement scatter
+///   they show, so exact ones count as in eq. 6 and misplaced ones mostly for the rotation;
+/// - and where that fit cannot run (fewer than five positions, a singular system), on the
+///   blocks, whose jitter makes both errors large but alike: eq. 6 is kept when its mean square
+///   exceeds the sphere fit's by less than [`EQ6_BLOCK_EXCESS`]², or than four times the share
+///   of the noise that the sphere's nine parameters absorb (9/n of its mean square): the jitter
+///   cancels in the difference; a scale or skew error of a few per cent from misplaced
+///   positions does not.
+fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
+    calibrator: &AccelCalibrator<T, N>,
+    fit: AccelFit<T>,
+    blocks: &Blocks<'_, S>,
+    still: &StillConfig<T>,
+) -> AccelFit<T> {
+    if fit.method != AccelMethod::SphereProcrustes {
+        return fit;
+    }
+    let Ok(eq6) = calibrator.fit_six_position() else {
+        return fit;
+    };
+    let (sphere_rms, n) = pose_rms(blocks.samples, &fit.calibration, still);
+    let keep_eq6 = if n >= 3 {
+        let (eq6_rms, _) = pose_rms(blocks.samples, &eq6.calibration, still);
+        eq6_rms <= (sphere_rms * c(EQ6_POSE_RMS_RATIO)).max(c(EQ6_POSE_RMS_FLOOR))
+    } else if let Some(joint) = calibrator.fit_joint_with(blocks, &fit) {
+        return joint;
+    } else {
+        let (sphere_ms, n) = block_ms(blocks, &fit.calibration);
+        let (eq6_ms, _) = block_ms(blocks, &eq6.calibration);
+        // The sphere fit's nine parameters absorb about 9/n of the blocks' noise; what eq. 6
+        // loses against it up to a few times that is noise, not a placement error.
+        let excess = c::<T>(EQ6_BLOCK_EXCESS);
+        let overfit = sphere_ms * c::<T>(4.0 * 9.0) / c::<T>(n.max(1) as f64);
+        n >= 3 && eq6_ms - sphere_ms <= (excess * excess).max(overfit)
+    };
+    if keep_eq6 {
+        // Keep the sphere fit's figures for the report: it was computed, eq. 6 won.
+        let mut chosen = eq6;
+        chosen.sphere = fit.sphere;
+        chosen
+    } else {
+        fit
+    }
+}
+
+/// See [`prefer_exact_positions`]: 3 mg.
+const EQ6_BLOCK_EXCESS: f64 = 0.003;
+/// See [`prefer_exact_positions`].
+const EQ6_POSE_RMS_RATIO: f64 = 2.0;
+/// See [`prefer_exact_positions`]: 1 mg.
+const EQ6_POSE_RMS_FLOOR: f64 = 0.001;

@@ -1,0 +1,604 @@
+//! A whole calibration, one pipeline for every input shape: a session (six positions and a
+//! rotation, or a continuous recording), static shots ([`calibrate_shots`]) and
+//! magnetometer-only logs (a session with a given accelerometer calibration).
+//!
+//! The steps, in the order the physics needs; each input shape has its own front (how the
+//! accelerometer is fitted, which pairs feed the dip) and shares the rest:
+//!
+//! 1. **Accelerometer** ([`accel`](crate::fit::accel)): labelled Table 1 samples by eq. 6, or,
+//!    without labels, still segments assigned to the nearest position; the still moments of the
+//!    rotation (unlabelled samples of the magnetometer set) are added as poses of unknown
+//!    orientation, so the |A| = 1 g sphere fixes scale, skew and offset and the positions only
+//!    the rotation. Or an accelerometer calibration given by the caller (re-fitting only the
+//!    magnetometer after a new enclosure; a magnetometer-only log). Shots: the sphere over the
+//!    shot means.
+//! 2. **Magnetometer ellipsoid** ([`ellipsoid::fit_auto`]): hard iron and symmetric soft iron,
+//!    robust to spikes, with the model chosen from the coverage (full, diagonal, sphere,
+//!    circle) and the reason recorded.
+//! 3. **Misalignment** ([`fit_misalignment`]): the rotation `Q` from the corrected magnetometer
+//!    into the accelerometer frame from the constant dip, so `P = s·Q·W` (seed eq. 9 with its
+//!    12 parameters). Unobservable (planar motion) → `Q = I`, said in the report.
+//! 4. **Runs** ([`fit_runs`]): the body axes from roll runs and level turns, when recorded.
+//! 5. **Reference, quality and verdict**: the reference field and dip stored with the
+//!    calibration, the [`Quality`] figures, and the [`Verdict`] of
+//!    [`verdict`](crate::fit::verdict) (with an [`Expected`] field when the caller knows one).
+//!
+//! No heap: the fits visit the sample sets a bounded number of times.
+
+mod accel_step;
+mod pairs;
+mod quality;
+mod shots;
+
+pub use shots::{calibrate_shots, Shot, ShotOptions, Shots};
+
+use crate::fit::accel::{AccelError, AccelFit, AccelOptions};
+use crate::fit::alignment::RunSample;
+use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment, RunSamples};
+use crate::fit::coverage::Coverage;
+use crate::fit::ellipsoid::{self, AutoFit, EllipsoidModel, FitError, FitOptions, MagOf, Points};
+use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
+use crate::fit::still::{StillConfig, StillReport};
+use crate::fit::verdict::{judge, BodyAxes, Evidence, Expected};
+use crate::fit::{Position, Sample, Samples};
+use crate::{c, degrees, radians, AccelCalibration, Calibration, MagCalibration, Real};
+use core::fmt;
+use nalgebra::Matrix3;
+
+pub use crate::fit::verdict::{Acceptance, Problem, Quality, Verdict};
+
+/// Samples with an optional Table 1 label (and an optional run), visited in the same order
+/// each time.
+pub trait Labelled<T> {
+    /// Calls `f(sample, label)` for every sample, in order.
+    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, f: F);
+
+    /// Calls `f(sample, run)` for every sample that belongs to a roll run or level turn, in
+    /// order. The default: none does.
+    fn for_each_in_run<F: FnMut(&Sample<T>, Run)>(&self, f: F) {
+        let _ = f;
+    }
+}
+
+impl<T> Labelled<T> for [(Sample<T>, Option<Position>, Option<Run>)] {
+    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, mut f: F) {
+        self.iter().for_each(|(s, p, _)| f(s, *p));
+    }
+
+    fn for_each_in_run<F: FnMut(&Sample<T>, Run)>(&self, mut f: F) {
+        self.iter().for_each(|(s, _, run)| {
+            if let Some(run) = run {
+                f(s, *run)
+            }
+        });
+    }
+}
+
+impl<T> Labelled<T> for [(Sample<T>, Option<Position>)] {
+    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, mut f: F) {
+        self.iter().for_each(|(s, p)| f(s, *p));
+    }
+}
+
+impl<T> Labelled<T> for [Sample<T>] {
+    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, mut f: F) {
+        self.iter().for_each(|s| f(s, None));
+    }
+}
+
+/// All samples of a labelled set, labels dropped.
+pub(super) struct All<'a, L: ?Sized>(pub(super) &'a L);
+
+impl<T, L: Labelled<T> + ?Sized> Samples<T> for All<'_, L> {
+    fn for_each<F: FnMut(&Sample<T>)>(&self, mut f: F) {
+        self.0.for_each_labelled(|s, _| f(s));
+    }
+}
+
+/// Only the unlabelled samples of a labelled set (the rotation part of a session).
+pub(super) struct Unlabelled<'a, L: ?Sized>(pub(super) &'a L);
+
+impl<T, L: Labelled<T> + ?Sized> Samples<T> for Unlabelled<'_, L> {
+    fn for_each<F: FnMut(&Sample<T>)>(&self, mut f: F) {
+        self.0.for_each_labelled(|s, label| {
+            if label.is_none() {
+                f(s)
+            }
+        });
+    }
+}
+
+/// Smallest conditioning ratio of a full ellipsoid fit used instead of a reduced model (below
+/// it the full fit is degenerate, not just ill-conditioned).
+const MIN_FULL_RATIO: f64 = 0.005;
+
+/// A reduced model whose RMS residual exceeds the full model's by this factor misses real soft
+/// iron.
+const REDUCED_RMS_RATIO: f64 = 1.3;
+
+/// Where the accelerometer calibration comes from.
+#[derive(Debug, Clone, Copy)]
+pub enum AccelInput<'a, L: ?Sized, T> {
+    /// Fit it from these samples (labelled positions, or a continuous recording).
+    Fit(&'a L),
+    /// Use this calibration as it is.
+    Given(AccelCalibration<T>),
+}
+
+/// Settings of [`calibrate`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Options<T> {
+    /// Still-segment detection (window, thresholds) at the recording's sample rate.
+    pub still: StillConfig<T>,
+    /// Largest angle from a Table 1 axis for an unlabelled still segment to count as that
+    /// position, radians (default 12°: a device resting on a face is within a few degrees;
+    /// a pause of the rotation that happens to be near an axis is usually farther, and is
+    /// used as a pose of unknown orientation instead).
+    pub position_angle: T,
+    /// Accelerometer fit settings.
+    pub accel: AccelOptions<T>,
+    /// Magnetometer ellipsoid settings.
+    pub ellipsoid: FitOptions<T>,
+    /// Misalignment settings.
+    pub misalignment: misalignment::Options<T>,
+    /// Run alignment (roll runs and level turns among the samples; the misalignment between
+    /// the sensors is already fitted from the still samples, so by default the runs fix only
+    /// the body rotation).
+    pub runs: AlignOptions<T>,
+    /// Acceptance thresholds.
+    pub acceptance: Acceptance<T>,
+    /// The field the calibration should measure, when known (judged by the verdict).
+    pub expected: Option<Expected<T>>,
+}
+
+impl<T: Real> Options<T> {
+    /// Defaults for a recording at `rate_hz`.
+    pub fn for_rate(rate_hz: f64) -> Self {
+        Options {
+            still: StillConfig::for_rate(rate_hz),
+            position_angle: radians(c(12.0)),
+            accel: AccelOptions::default(),
+            ellipsoid: FitOptions::default(),
+            misalignment: misalignment::Options::default(),
+            runs: AlignOptions {
+                misalignment: false,
+                ..AlignOptions::default()
+            },
+            acceptance: Acceptance::default(),
+            expected: None,
+        }
+    }
+}
+
+impl<T: Real> Default for Options<T> {
+    /// [`Options::for_rate`] at 50 Hz.
+    fn default() -> Self {
+        Self::for_rate(50.0)
+    }
+}
+
+/// Why [`calibrate`] produced nothing at all.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CalibrateError<T> {
+    /// The accelerometer could not be calibrated.
+    Accel(AccelError<T>),
+    /// No ellipsoid (not even a sphere or a circle) could be fitted to the magnetometer.
+    Mag(FitError),
+    /// The combined calibration is not finite or not invertible.
+    InvalidResult,
+}
+
+impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for CalibrateError<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CalibrateError::Accel(e) => write!(f, "accelerometer: {e}"),
+            CalibrateError::Mag(e) => write!(f, "magnetometer: {e}"),
+            CalibrateError::InvalidResult => {
+                f.write_str("the calibration is not finite or not invertible")
+            }
+        }
+    }
+}
+
+/// A complete calibration with everything it was made from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Report<T> {
+    /// The calibration, with the reference field and dip for the disturbance check.
+    pub calibration: Calibration<T>,
+    /// The accelerometer fit (`None` when the calibration was given).
+    pub accel: Option<AccelFit<T>>,
+    /// What the still detector found in the accelerometer data (unlabelled recordings) and in
+    /// the rotation.
+    pub still: Option<StillReport>,
+    /// The magnetometer ellipsoid, with the model chosen and why.
+    pub mag: AutoFit<T>,
+    /// When the coverage suggested a reduced model but it left clearly more residual than the
+    /// full ellipsoid (soft iron off the axes), the reduced model's relative RMS; the full model
+    /// was used.
+    pub full_model_needed: Option<T>,
+    /// The misalignment, or why it could not be determined.
+    pub misalignment: Result<Misalignment<T>, MisalignmentError<T>>,
+    /// The run alignment (`None` when no run was recorded), or why it could not be applied.
+    pub runs: Option<Result<RunAlignment<T>, AlignError<T>>>,
+    /// The calibration before the run alignment (equal to `calibration` without one).
+    pub unaligned: Calibration<T>,
+    /// Samples (or shots) the calibration was made from.
+    pub inputs: usize,
+    /// The quality figures.
+    pub quality: Quality<T>,
+    /// Accepted or refused, with reasons.
+    pub verdict: Verdict<T>,
+}
+
+/// Calibrates both sensors. `mag_data` holds the rotation (and may hold labelled positions:
+/// all its samples feed the ellipsoid; only unlabelled ones feed the accelerometer's poses; the
+/// samples in runs align the body axes).
+///
+/// # Errors
+/// When a fit produces nothing at all. A calibration that was computed but fails the
+/// [`Acceptance`] thresholds is returned with a refusing [`Verdict`] instead.
+pub fn calibrate<T, A, M>(
+    accel_input: AccelInput<'_, A, T>,
+    mag_data: &M,
+    options: &Options<T>,
+) -> Result<Report<T>, CalibrateError<T>>
+where
+    T: Real,
+    A: Labelled<T> + ?Sized,
+    M: Labelled<T> + ?Sized,
+{
+    // 1. Accelerometer.
+    let (accel_cal, accel_fit, still) =
+        accel_step::fit_accelerometer(accel_input, mag_data, options)?;
+
+    // 2. Magnetometer ellipsoid.
+    let samples = All(mag_data);
+    let (mag, full_model_needed) = fit_magnetometer(
+        &MagOf(&samples),
+        &options.ellipsoid,
+        ModelPolicy::WhenItFitsBetter,
+    )?;
+    let ellipsoid = mag.fit.ellipsoid;
+    let unit_mag = ellipsoid.mag_calibration();
+
+    // 3. Misalignment from the dip. The still samples are found by |A| ≈ 1 g; a given
+    // accelerometer calibration may carry an overall scale error (readings in m/s² of an
+    // uncalibrated chip), which changes no direction, so it is normalised out for the weights.
+    let weighting_accel = accel_step::unit_scale(&accel_cal, &Unlabelled(mag_data), &options.still);
+    let still_pairs =
+        pairs::StillPairs::new(&samples, weighting_accel, unit_mag, options.still, true);
+    let misalignment = fit_misalignment(&still_pairs, &options.misalignment);
+    let mag_cal = compose_mag(&mag, &misalignment);
+
+    // The dip and its spread. No dip at all when no sample has a usable accelerometer reading
+    // (a magnetometer-only log): then there is no dip reference either.
+    let measured_dip = match misalignment {
+        Ok(m) => Some((m.dip, m.dip_spread)),
+        Err(_) => quality::dip_statistics(&misalignment::Corrected::new(
+            &samples,
+            weighting_accel,
+            mag_cal,
+        )),
+    };
+    let mut dip = measured_dip;
+    // The part of the spread that per-sample noise (hand jitter, sensor noise) explains is no
+    // inconsistency of the sensors: only the rest is judged.
+    if let (Some((_, spread)), Some(white)) = (
+        dip.as_mut(),
+        quality::dip_white_noise(&pairs::StillPairs::new(
+            &samples,
+            weighting_accel,
+            mag_cal,
+            options.still,
+            false,
+        )),
+    ) {
+        // The fit saw the white noise averaged over its pairs' taps (when it ran: otherwise the
+        // spread is the raw samples').
+        let taps = if misalignment.is_ok() {
+            still_pairs.mean_taps()
+        } else {
+            1.0
+        };
+        let white = white / c::<T>(taps).sqrt();
+        *spread = (*spread * *spread - white * white).max(T::zero()).sqrt();
+    }
+
+    // 4. Runs: only their own samples (the misalignment was fitted from the still samples;
+    // refitting it here from every sample, moving ones included, would let hand motion in).
+    let unaligned = Calibration::new(accel_cal, mag_cal);
+    let mut has_runs = false;
+    mag_data.for_each_in_run(|_, _| has_runs = true);
+    let runs = has_runs.then(|| {
+        let run_samples = RunSamplesOf {
+            data: mag_data,
+            calibration: unaligned,
+        };
+        fit_runs(&run_samples, &options.runs)
+    });
+    let body_axes = match (&runs, &accel_fit) {
+        (Some(Ok(_)), _) | (_, None) => BodyAxes::Known,
+        (_, Some(fit)) if fit.method != crate::fit::accel::AccelMethod::SphereOnly => {
+            BodyAxes::Known
+        }
+        (Some(Err(_)), Some(_)) => BodyAxes::RunsUnusable,
+        (None, Some(_)) => BodyAxes::Unknown,
+    };
+
+    // 5. Reference, quality, verdict.
+    let (mut coverage, mut inputs) = (Coverage::new(), 0usize);
+    samples.for_each(|s| {
+        coverage.add(&mag_cal.apply(&s.mag));
+        inputs += 1;
+    });
+    let judged_accel = accel_fit
+        .as_ref()
+        .filter(|fit| fit.method != crate::fit::accel::AccelMethod::SphereOnly);
+    finish(
+        Finished {
+            accel: accel_fit,
+            still,
+            mag,
+            full_model_needed,
+            misalignment,
+            dip,
+            coverage,
+            runs,
+            unaligned,
+            inputs,
+        },
+        judged_accel.copied().as_ref(),
+        body_axes,
+        options.expected,
+        &options.acceptance,
+    )
+}
+
+/// How the magnetometer model is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ModelPolicy {
+    /// The model [`ellipsoid::fit_auto`] chooses from the coverage; the full one instead when
+    /// that was reduced and the full fit is well conditioned and leaves clearly less residual
+    /// (a session: thousands of samples, whose coverage cells judge the sphere well).
+    WhenItFitsBetter,
+    /// The full model whenever its fit is well conditioned, else the one
+    /// [`ellipsoid::fit_auto`] chooses (a few dozen static shots placed on purpose: too few to
+    /// judge coverage by cells, and each one a clean mean).
+    WhenConditioned,
+}
+
+/// The magnetometer ellipsoid under `policy`, and, when the full model replaced a reduced one
+/// that left clearly more residual, that model's relative RMS.
+fn fit_magnetometer<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    options: &FitOptions<T>,
+    policy: ModelPolicy,
+) -> Result<(AutoFit<T>, Option<T>), CalibrateError<T>> {
+    let min_ratio = c::<T>(MIN_FULL_RATIO);
+    if policy == ModelPolicy::WhenConditioned {
+        if let Ok(full) = ellipsoid::fit(points, EllipsoidModel::Full, options) {
+            if full.conditioning.ratio >= min_ratio {
+                let input_coverage = full.coverage;
+                let reason = ellipsoid::ModelReason::WellConditioned {
+                    fraction: input_coverage.fraction(),
+                    ratio: full.conditioning.ratio,
+                };
+                let auto = AutoFit {
+                    fit: full,
+                    reason,
+                    input_coverage,
+                };
+                return Ok((auto, None));
+            }
+        }
+    }
+    let mut auto = ellipsoid::fit_auto(points, options).map_err(CalibrateError::Mag)?;
+    // A reduced model cannot represent off-diagonal soft iron: when the full fit explains the
+    // data clearly better and is not degenerate, the extra parameters are needed.
+    let mut full_model_needed = None;
+    let reduced = matches!(
+        auto.fit.model,
+        EllipsoidModel::Diagonal | EllipsoidModel::Sphere
+    );
+    if policy == ModelPolicy::WhenItFitsBetter && reduced {
+        if let Ok(full) = ellipsoid::fit(points, EllipsoidModel::Full, options) {
+            if full.conditioning.ratio >= min_ratio
+                && auto.fit.rms > full.rms * c(REDUCED_RMS_RATIO)
+            {
+                full_model_needed = Some(auto.fit.rms);
+                auto.fit = full;
+            }
+        }
+    }
+    Ok((auto, full_model_needed))
+}
+
+/// The magnetometer calibration `M = Q·s·W·(R − c)`: the ellipsoid, scaled to the field, rotated
+/// into the accelerometer frame by the misalignment (the identity when it is unknown).
+fn compose_mag<T: Real>(
+    mag: &AutoFit<T>,
+    misalignment: &Result<Misalignment<T>, MisalignmentError<T>>,
+) -> MagCalibration<T> {
+    let ellipsoid = mag.fit.ellipsoid;
+    let rotation = misalignment.map_or(Matrix3::identity(), |m| m.rotation);
+    MagCalibration::from_parts(
+        &(rotation * ellipsoid.matrix * ellipsoid.field_scale()),
+        &ellipsoid.centre,
+    )
+}
+
+/// The samples of a session's runs, calibrated, as run samples.
+struct RunSamplesOf<'a, L: ?Sized, T> {
+    data: &'a L,
+    calibration: Calibration<T>,
+}
+
+impl<T: Real, L: Labelled<T> + ?Sized> RunSamples<T> for RunSamplesOf<'_, L, T> {
+    fn for_each_run_sample<F: FnMut(&RunSample<T>)>(&self, mut f: F) {
+        self.data.for_each_in_run(|s, run| {
+            f(&RunSample::new(
+                self.calibration.accel.apply(&s.accel),
+                self.calibration.mag.apply(&s.mag),
+                Some(run),
+            ))
+        });
+    }
+}
+
+/// What every input shape has computed when its fits are done.
+struct Finished<T> {
+    accel: Option<AccelFit<T>>,
+    still: Option<StillReport>,
+    mag: AutoFit<T>,
+    full_model_needed: Option<T>,
+    misalignment: Result<Misalignment<T>, MisalignmentError<T>>,
+    /// Mean dip and its judged spread; `None` without gravity.
+    dip: Option<(T, T)>,
+    coverage: Coverage<T>,
+    runs: Option<Result<RunAlignment<T>, AlignError<T>>>,
+    unaligned: Calibration<T>,
+    inputs: usize,
+}
+
+/// The last step of every input shape: the reference stored with the calibration, the run
+/// alignment applied, the quality figures and the verdict.
+fn finish<T: Real>(
+    done: Finished<T>,
+    judged_accel: Option<&AccelFit<T>>,
+    body_axes: BodyAxes,
+    expected: Option<Expected<T>>,
+    acceptance: &Acceptance<T>,
+) -> Result<Report<T>, CalibrateError<T>> {
+    let field = done.mag.fit.ellipsoid.field_scale();
+    let (dip, dip_spread) = done.dip.unwrap_or((T::zero(), T::zero()));
+    let mut unaligned = done.unaligned;
+    if field.is_finite() && field > T::zero() && dip.is_finite() && done.dip.is_some() {
+        unaligned = unaligned.with_reference(field, dip);
+    }
+    if !unaligned.is_valid() {
+        return Err(CalibrateError::InvalidResult);
+    }
+    let calibration = match &done.runs {
+        Some(Ok(alignment)) => alignment.apply(&unaligned),
+        _ => unaligned,
+    };
+    if !calibration.is_valid() {
+        return Err(CalibrateError::InvalidResult);
+    }
+    let quality = Quality {
+        field,
+        field_rms: done.mag.fit.rms,
+        dip,
+        dip_spread,
+        coverage: done.coverage.fraction(),
+        heading_uncertainty: quality::heading_uncertainty(
+            &done.mag.fit,
+            &done.misalignment,
+            judged_accel,
+            dip,
+        ),
+        mag_used: done.mag.fit.used,
+        mag_rejected: done.mag.fit.rejected,
+    };
+    let verdict = judge(
+        &Evidence {
+            quality: &quality,
+            model: done.mag.fit.model,
+            misalignment: &done.misalignment,
+            accel: judged_accel,
+            gravity: done.dip.is_some(),
+            body_axes,
+            reference: expected,
+        },
+        acceptance,
+    );
+    Ok(Report {
+        calibration,
+        accel: done.accel,
+        still: done.still,
+        mag: done.mag,
+        full_model_needed: done.full_model_needed,
+        misalignment: done.misalignment,
+        runs: done.runs,
+        unaligned,
+        inputs: done.inputs,
+        quality,
+        verdict,
+    })
+}
+
+impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for Report<T> {
+    /// The quality report: what each fit did, the figures, and the verdict with its reasons.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let q = &self.quality;
+        match &self.accel {
+            Some(fit) => write!(f, "{fit}")?,
+            None => writeln!(f, "accelerometer: calibration given, not fitted")?,
+        }
+        if let Some(still) = &self.still {
+            let found: usize = still.per_position.iter().sum();
+            writeln!(
+                f,
+                "  still segments: {} found ({} at Table 1 positions, {} other poses, {} too short)",
+                still.segments, found, still.unknown, still.too_short
+            )?;
+        }
+        writeln!(f, "magnetometer: {}", self.mag.fit.model)?;
+        writeln!(f, "  model choice: {}", self.mag.reason)?;
+        if let Some(reduced) = self.full_model_needed {
+            writeln!(
+                f,
+                "  the reduced model left {:.2} % RMS: the soft iron needs the full ellipsoid, used instead",
+                reduced * c(100.0)
+            )?;
+        }
+        writeln!(
+            f,
+            "  |M| residual {:.2} % RMS over {} samples ({} rejected as outliers)",
+            q.field_rms * c(100.0),
+            q.mag_used,
+            q.mag_rejected
+        )?;
+        match &self.misalignment {
+            Ok(m) => writeln!(
+                f,
+                "  misalignment to the accelerometer: {:.2}° (dip fit over {} samples, observability {:.2})",
+                m.angle_deg(),
+                m.samples_used,
+                m.observability
+            )?,
+            Err(e) => writeln!(f, "  misalignment not determined: {e}")?,
+        }
+        match &self.runs {
+            Some(Ok(alignment)) => write!(f, "run alignment:\n{alignment}")?,
+            Some(Err(e)) => writeln!(f, "run alignment not applied: {e}")?,
+            None => {}
+        }
+        writeln!(
+            f,
+            "field strength {:.4} (in the magnetometer's input unit)",
+            q.field
+        )?;
+        if self.calibration.reference.is_some() {
+            writeln!(
+                f,
+                "dip {:.2}°, spread {:.2}° RMS",
+                degrees(q.dip),
+                degrees(q.dip_spread)
+            )?;
+        } else {
+            writeln!(f, "dip not measured")?;
+        }
+        writeln!(
+            f,
+            "coverage of field directions {:.0} %",
+            q.coverage * c(100.0)
+        )?;
+        writeln!(
+            f,
+            "estimated heading uncertainty from the calibration {:.2}°",
+            degrees(q.heading_uncertainty)
+        )?;
+        write!(f, "{}", self.verdict)
+    }
+}

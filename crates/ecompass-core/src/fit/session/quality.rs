@@ -1,0 +1,105 @@
+//! The quality figures of a calibration that the verdict judges: the dip and its spread, the
+//! white part of that spread, and the heading uncertainty from the fit itself.
+
+use crate::fit::accel::{AccelFit, AccelMethod};
+use crate::fit::ellipsoid::EllipsoidFit;
+use crate::fit::misalignment::{Misalignment, MisalignmentError, Pairs};
+use crate::{c, Real};
+
+/// Weighted mean and RMS spread of the dip over `(a, m, w)` pairs (used when the misalignment
+/// fit did not give them, and for shots); `None` when no pair has a usable accelerometer
+/// reading.
+pub(super) fn dip_statistics<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Option<(T, T)> {
+    let (mut w_sum, mut s_sum, mut s2_sum) = (T::zero(), T::zero(), T::zero());
+    pairs.for_each_pair(|a, m, w| {
+        let denominator = a.norm() * m.norm();
+        if w > T::zero() && denominator > T::zero() {
+            let sin_dip = (a.dot(m) / denominator).max(-T::one()).min(T::one());
+            if sin_dip.is_finite() {
+                let dip = sin_dip.asin();
+                w_sum += w;
+                s_sum += w * dip;
+                s2_sum += w * dip * dip;
+            }
+        }
+    });
+    if !(w_sum > T::zero()) {
+        return None;
+    }
+    let mean = s_sum / w_sum;
+    let var = (s2_sum / w_sum - mean * mean).max(T::zero());
+    Some((mean, var.sqrt()))
+}
+
+/// The white (sample-to-sample) part of the dip's scatter, radians: from the weighted mean
+/// square difference of consecutive samples' dips, half of which is the variance of noise that
+/// is independent from sample to sample; a smooth change of the dip (a magnet passing, a
+/// misalignment) hardly moves consecutive samples apart. `None` with fewer than 16 pairs.
+pub(super) fn dip_white_noise<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Option<T> {
+    let (mut sum_w, mut sum_d2, mut n) = (T::zero(), T::zero(), 0usize);
+    let mut previous: Option<(T, T)> = None;
+    pairs.for_each_pair(|a, m, w| {
+        let denominator = a.norm() * m.norm();
+        let sin_dip = a.dot(m) / denominator;
+        if !(denominator > T::zero() && sin_dip.is_finite() && w > T::zero()) {
+            previous = None;
+            return;
+        }
+        let dip = sin_dip.max(-T::one()).min(T::one()).asin();
+        if let Some((dip0, w0)) = previous {
+            let weight = w.min(w0);
+            let d = dip - dip0;
+            sum_w += weight;
+            sum_d2 += weight * d * d;
+            n += 1;
+        }
+        previous = Some((dip, w));
+    });
+    if n < 16 || !(sum_w > T::zero()) {
+        return None;
+    }
+    let white = (sum_d2 / sum_w / c(2.0)).sqrt();
+    white.is_finite().then_some(white)
+}
+
+/// The calibration's own heading uncertainty (1σ, radians): an error of the calibrated field
+/// direction of angle ε moves the heading by about ε/cos δ; a tilt error τ by about τ·tan δ.
+pub(super) fn heading_uncertainty<T: Real>(
+    mag: &EllipsoidFit<T>,
+    misalignment: &Result<Misalignment<T>, MisalignmentError<T>>,
+    accel: Option<&AccelFit<T>>,
+    dip: T,
+) -> T {
+    let cos_dip = dip.cos().abs().max(c(0.05));
+    let tan_dip = dip.sin().abs() / cos_dip;
+    let conditioning = mag.conditioning;
+    // Centre and matrix standard deviations, relative to the radius: direction errors.
+    let radius = mag.ellipsoid.field_scale();
+    let centre = if radius > T::zero() {
+        conditioning.centre_std.norm() / radius
+    } else {
+        T::zero()
+    };
+    let matrix = conditioning.matrix_std;
+    let rotation = misalignment.map_or(T::zero(), |m| m.rotation_std);
+    let direction2 = centre * centre + matrix * matrix + rotation * rotation;
+    let tilt = accel
+        .filter(|fit| fit.method != AccelMethod::SphereOnly)
+        .map_or(T::zero(), |fit| {
+            let n = fit.positions().count();
+            if n == 0 {
+                return T::zero();
+            }
+            let sum2 = fit
+                .positions()
+                .fold(T::zero(), |acc, p| acc + p.residual.norm_squared());
+            // Residual RMS over the positions, shrunk by √n for the averaged fit.
+            (sum2 / c::<T>(n as f64)).sqrt() / c::<T>(n as f64).sqrt()
+        });
+    let estimate = (direction2 / (cos_dip * cos_dip) + tilt * tilt * tan_dip * tan_dip).sqrt();
+    if estimate.is_finite() {
+        estimate
+    } else {
+        T::max_value().unwrap_or_else(T::one)
+    }
+}
