@@ -5,11 +5,10 @@ use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::samples::{Recording, Row};
-use ecompass_core::fit::alignment::{
-    calibrate_shots, fit_runs, AlignOptions, Run, RunKind, RunSample, Shot, ShotCalibrationOptions,
-    MAX_RUNS,
+use ecompass_core::fit::alignment::{fit_runs, AlignOptions, Run, RunKind, RunSample, MAX_RUNS};
+use ecompass_core::fit::session::{
+    calibrate, calibrate_shots, AccelInput, Options, Report, Shot, ShotOptions,
 };
-use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
 use serde_json::json;
@@ -516,7 +515,7 @@ fn fit_shots(
         })
         .collect();
     let result =
-        calibrate_shots(shots.as_slice(), &ShotCalibrationOptions::default()).map_err(|e| {
+        calibrate_shots(shots.as_slice(), &ShotOptions::default()).map_err(|e| {
             cli_err!(
                 "no calibration could be computed from {} shots: {e}",
                 shots.len()
@@ -537,14 +536,14 @@ fn fit_shots(
         mag: settings.axes.1.to_string(),
     });
     let accepted = result.verdict.accepted();
-    let text = result.to_string();
+    let text = format!("{} shots\n{result}", result.inputs);
     let q = &result.quality;
     let field_ut = mag.scales.mag_to_ut.map(|s| q.field * s);
     file.quality = Some(json!({
         "accepted": accepted,
         "refusals": result.verdict.refusals().map(|p| p.to_string()).collect::<Vec<_>>(),
         "limitations": result.verdict.limitations().map(|p| p.to_string()).collect::<Vec<_>>(),
-        "shots": result.shots,
+        "shots": result.inputs,
         "field": q.field,
         "field_ut": field_ut,
         "field_rms_percent": q.field_rms * 100.0,
@@ -552,15 +551,15 @@ fn fit_shots(
         "dip_spread_deg": q.dip_spread.to_degrees(),
         "coverage_percent": q.coverage * 100.0,
         "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
-        "mag_model": result.mag.model.to_string(),
+        "mag_model": result.mag.fit.model.to_string(),
         "misalignment_deg": result.misalignment.as_ref().ok().map(|m| m.angle_deg()),
-        "run_alignment": result.alignment.is_ok(),
+        "run_alignment": matches!(result.runs, Some(Ok(_))),
         "report": text,
     }));
     let suspect = axes_suspect(result.verdict.refusals()).then(|| {
         (
             result.calibration.accel,
-            result.mag.ellipsoid.mag_calibration(),
+            result.mag.fit.ellipsoid.mag_calibration(),
         )
     });
     Ok(FitOutcome {

@@ -343,7 +343,7 @@ fn shots_with_swapped_columns_are_refused() {
         &[],
         &[
             "the magnetometer's axes are 179° from the accelerometer's: mislabelled positions \
-             or a wrong axis map (--axes, --accel-axes, --mag-axes), not a mounting error",
+             or a wrong axis map, not a mounting error",
             "the data do not give a trustworthy calibration; nothing was written",
         ],
     );

@@ -30,11 +30,11 @@
 //! heading; every method is scored by the same plain compass (no disturbance check), so spikes
 //! in the harsh test poses count against all three alike.
 
-use ecompass_core::fit::session::{calibrate_shots, Shot, ShotOptions as ShotFitOptions};
 use ecompass_core::fit::axis_search::rank_mag_axes;
 use ecompass_core::fit::procrustes::{nearest_rotation, rotation_angle, Procrustes};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
 use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
+use ecompass_core::fit::session::{calibrate_shots, Shot, ShotOptions as ShotFitOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, Calibration, Compass, MagCalibration, Vector3};
 use ecompass_sim::{

@@ -282,9 +282,7 @@ fn frame_errors(truth: &Calibration<f64>, ours: &Calibration<f64>) -> (Matrix3<f
     (ga, gm)
 }
 
-fn calibrate<T: Real + std::fmt::Display + std::fmt::LowerExp>(
-    s: &Session<T>,
-) -> Report<T> {
+fn calibrate<T: Real + std::fmt::Display + std::fmt::LowerExp>(s: &Session<T>) -> Report<T> {
     let result = calibrate_shots(s.shots.as_slice(), &ShotFitOptions::default())
         .unwrap_or_else(|e| panic!("{e}"));
     eprintln!("{result}");
@@ -309,7 +307,12 @@ fn survey_target<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) 
         );
         assert_eq!(s.shots.len(), 24);
         let result = calibrate(&s);
-        let alignment = result.runs.as_ref().expect("runs").as_ref().expect("alignment");
+        let alignment = result
+            .runs
+            .as_ref()
+            .expect("runs")
+            .as_ref()
+            .expect("alignment");
         assert_eq!(alignment.determined, Determined::BodyX);
         assert_eq!(alignment.runs.used(), 2);
         let ours = to_f64(&result.calibration);
@@ -382,7 +385,12 @@ fn full_rotation<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) 
             },
         );
         let result = calibrate(&s);
-        let alignment = result.runs.as_ref().expect("runs").as_ref().expect("alignment");
+        let alignment = result
+            .runs
+            .as_ref()
+            .expect("runs")
+            .as_ref()
+            .expect("alignment");
         assert_eq!(alignment.determined, Determined::Full);
         assert_eq!(alignment.runs.used(), 3);
         let level = alignment.runs.get(LEVEL.id).unwrap();
@@ -434,7 +442,12 @@ fn level_only<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) {
             },
         );
         let result = calibrate(&s);
-        let alignment = result.runs.as_ref().expect("runs").as_ref().expect("alignment");
+        let alignment = result
+            .runs
+            .as_ref()
+            .expect("runs")
+            .as_ref()
+            .expect("alignment");
         assert_eq!(alignment.determined, Determined::BodyZ);
         // What a level device reads: the raw reading of gravity along true body z, calibrated.
         let truth_p = s.truth.accel.matrix();
@@ -886,7 +899,10 @@ fn shots_without_runs<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &
             },
         );
         let result = calibrate(&s);
-        assert!(result.runs.as_ref().is_some_and(Result::is_err), "{label} seed {seed}");
+        assert!(
+            result.runs.as_ref().is_some_and(Result::is_err),
+            "{label} seed {seed}"
+        );
         let limited = result
             .verdict
             .limitations()

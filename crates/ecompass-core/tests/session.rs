@@ -421,12 +421,10 @@ fn a_slow_tumble_at_three_samples_per_second_is_calibrated() {
             &Options::for_rate(3.0),
         )
         .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
-        let limited = report.verdict.limitations().any(|p| {
-            matches!(
-                p,
-                ecompass_core::fit::session::Problem::BodyAxesUnknown
-            )
-        });
+        let limited = report
+            .verdict
+            .limitations()
+            .any(|p| matches!(p, ecompass_core::fit::session::Problem::BodyAxesUnknown));
         assert!(limited, "seed {seed}:\n{report}");
         if report.verdict.accepted() {
             accepted += 1;
