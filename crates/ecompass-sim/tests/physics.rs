@@ -99,7 +99,8 @@ fn rotation_conventions_match_closed_forms() {
                 "k={k} M {m:?} vs {m_closed:?}"
             );
         }
-        // And the DESIGN heading formula recovers the attitude (quantisation-limited).
+        // And the heading formula of docs/DESIGN.md (Frames and signs) recovers the attitude
+        // (quantisation-limited).
         let (rr, pp, hh) = heading_deg(a_closed, m_closed);
         assert!(angle_diff_deg(rr, g / DEG).abs() < 1e-6);
         assert!((pp - p / DEG).abs() < 1e-6);

@@ -19,11 +19,12 @@
 //! label and finds one rotation `R`, applied to both sensors' outputs (`A' = R·A`, `M' = R·M`),
 //! that makes body x the axis of the roll runs and body z the axis of the level turns, plus,
 //! where the runs and the dip allow, the residual rotation `Q` of the magnetometer against the
-//! accelerometer. Both compose into the 12-parameter models of the design
-//! ([`RunAlignment::apply`]: `P_a' = R·P_a`, `P0_a' = R·P0_a`, `P_m' = R·Q·P_m`), so firmware
-//! needs nothing new. [`calibrate_shots`] does a whole calibration from a few dozen static shots
-//! of a survey instrument (no six positions): accelerometer from the sphere constraint,
-//! magnetometer ellipsoid and dip misalignment from the shot means, then the run alignment.
+//! accelerometer. Both compose into the 12-parameter models (the repository's `docs/DESIGN.md`,
+//! *Models*; [`RunAlignment::apply`]: `P_a' = R·P_a`, `P0_a' = R·P0_a`, `P_m' = R·Q·P_m`), so
+//! firmware needs nothing new. [`calibrate_shots`] does a whole calibration from a few dozen
+//! static shots of a survey instrument (no six positions): accelerometer from the sphere
+//! constraint, magnetometer ellipsoid and dip misalignment from the shot means, then the run
+//! alignment.
 //!
 //! ## When to use runs
 //! - The device's axes are not faces you can lay flat and square (a pointer, a survey instrument,
@@ -127,7 +128,8 @@
 //!
 //! ## Example
 //! A sensor frame rotated 2° off the device about the y axis; one roll run of eight shots
-//! pointing north-east and 20° up, synthesised from the design's equations:
+//! pointing north-east and 20° up, synthesised from the equations of `docs/DESIGN.md` (*Frames
+//! and signs*):
 //! ```
 //! use ecompass_core::fit::alignment::{fit_runs, AlignOptions, Run, RunKind, RunSample};
 //! use ecompass_core::{Matrix3, Vector3};
