@@ -514,13 +514,12 @@ fn fit_shots(
             run: *run,
         })
         .collect();
-    let result =
-        calibrate_shots(shots.as_slice(), &ShotOptions::default()).map_err(|e| {
-            cli_err!(
-                "no calibration could be computed from {} shots: {e}",
-                shots.len()
-            )
-        })?;
+    let result = calibrate_shots(shots.as_slice(), &ShotOptions::default()).map_err(|e| {
+        cli_err!(
+            "no calibration could be computed from {} shots: {e}",
+            shots.len()
+        )
+    })?;
     let mut file = CalibrationFile::new(result.calibration.accel, result.calibration.mag);
     if let Some(reference) = result.calibration.reference {
         file.field = Some(reference.field);
