@@ -1290,7 +1290,7 @@ fn ctrl_c_during_calibrate() {
     let out = dir.path("calibration.json");
     std::fs::write(&out, EXISTING).unwrap();
     let mut child = Command::new(BIN)
-        .args(["calibrate", "--simulate", "-o", s(&out)])
+        .args(["calibrate", "--simulate", "--realtime", "-o", s(&out)])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
