@@ -2,10 +2,8 @@
 //! from flash, through the core's fixed-size fits (`fit::session::calibrate`), and the stack
 //! those fits need.
 
-use ecompass_core::fit::session::{
-    calibrate, AccelInput, CalibrateError, Labelled, Options, Report,
-};
-use ecompass_core::fit::{Position, Sample, Samples};
+use ecompass_core::fit::session::{calibrate, AccelInput, CalibrateError, Options, Report};
+use ecompass_core::fit::{Position, Sample, Source};
 use ecompass_core::{AccelCalibration, Calibration, MagCalibration, Real, Vector3};
 
 /// The session, generated with the host's calibration of it.
@@ -125,22 +123,18 @@ impl<T: Real> FitResult<T> {
 /// on the fly, so nothing proportional to the sample count lives in RAM.
 pub struct Stored<'a>(pub &'a [RawSample]);
 
-impl Labelled<f32> for Stored<'_> {
-    fn for_each_labelled<F: FnMut(&Sample<f32>, Option<Position>)>(&self, mut f: F) {
+impl Source for Stored<'_> {
+    type Item = (Sample<f32>, Option<Position>);
+
+    fn for_each<F: FnMut(&Self::Item)>(&self, mut f: F) {
         let v = |c: [i16; 3]| Vector3::new(f32::from(c[0]), f32::from(c[1]), f32::from(c[2]));
         for s in self.0 {
             let sample = Sample {
                 accel: v(s.accel),
                 mag: v(s.mag),
             };
-            f(&sample, Position::from_number(s.position));
+            f(&(sample, Position::from_number(s.position)));
         }
-    }
-}
-
-impl Samples<f32> for Stored<'_> {
-    fn for_each<F: FnMut(&Sample<f32>)>(&self, mut f: F) {
-        self.for_each_labelled(|s, _| f(s));
     }
 }
 

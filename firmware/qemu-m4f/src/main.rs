@@ -250,7 +250,7 @@ mod on_device {
     use ecompass_core::fit::session::Report;
     use ecompass_core::fit::still::StillConfig;
     use ecompass_core::fit::still::StillDetector;
-    use ecompass_core::fit::Samples;
+    use ecompass_core::fit::Source;
     use ecompass_core::{Calibration, Compass};
     use qemu_m4f::fit::expected::{HEADING_BOUND_RAD, HOST_F32, HOST_F64, PARAM_BOUND};
     use qemu_m4f::fit::stream::{FIT_RATE_HZ, FIT_STREAM};
@@ -403,15 +403,16 @@ mod on_device {
         // Parts, per sample: the magnetometer ellipsoid alone (all its passes), and one step
         // of the streaming still detector (every fit's first stage).
         let stored = Stored(&FIT_STREAM);
+        let samples_only = stored.map(|(s, _)| *s);
         let per_sample =
             |ticks: u32| u64::from(ticks) * u64::from(INSTRUCTIONS_PER_TICK) / u64::from(samples);
         let ellipsoid = ticks.measure(|| {
-            black_box(ellipsoid::fit_auto(&MagOf(&stored), &FitOptions::default())).ok();
+            black_box(ellipsoid::fit_auto(&MagOf(&samples_only), &FitOptions::default())).ok();
         });
         let still = ticks.measure(|| {
             let mut detector: StillDetector<f32> =
                 StillDetector::new(StillConfig::for_rate(FIT_RATE_HZ));
-            stored.for_each(|s| {
+            stored.for_each(|(s, _)| {
                 black_box(detector.push(&s.accel, &s.mag));
             });
         });

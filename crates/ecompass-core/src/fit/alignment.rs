@@ -162,6 +162,7 @@
 //! ```
 
 use crate::fit::procrustes::{rotation_angle, Procrustes};
+use crate::fit::Source;
 use crate::{c, degrees, radians, AccelCalibration, Calibration, MagCalibration, Real};
 use core::fmt;
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3};
@@ -238,38 +239,12 @@ impl<T: Real> RunSample<T> {
     }
 }
 
-/// A set of run samples that [`fit_runs`] may visit several times, in the same order each time.
-pub trait RunSamples<T> {
-    /// Calls `f` on every sample, in order.
-    fn for_each_run_sample<F: FnMut(&RunSample<T>)>(&self, f: F);
-}
+/// A set of run samples that [`fit_runs`] may visit several times, in the same order each time:
+/// any [`Source`] of them (a slice, or raw samples calibrated on the fly with
+/// [`Source::map`]).
+pub trait RunSamples<T>: Source<Item = RunSample<T>> {}
 
-impl<T> RunSamples<T> for [RunSample<T>] {
-    fn for_each_run_sample<F: FnMut(&RunSample<T>)>(&self, f: F) {
-        self.iter().for_each(f);
-    }
-}
-
-impl<T, const N: usize> RunSamples<T> for [RunSample<T>; N] {
-    fn for_each_run_sample<F: FnMut(&RunSample<T>)>(&self, f: F) {
-        self.iter().for_each(f);
-    }
-}
-
-/// A closure visitor, `FromFn(|f: &mut dyn FnMut(&RunSample<T>)| …)`, called once per pass; it
-/// must visit the same samples in the same order every time (e.g. a log in flash, or raw samples
-/// with the calibrations applied on the fly).
-#[derive(Debug, Clone, Copy)]
-pub struct FromFn<V>(pub V);
-
-impl<T, V> RunSamples<T> for FromFn<V>
-where
-    V: Fn(&mut dyn FnMut(&RunSample<T>)),
-{
-    fn for_each_run_sample<F: FnMut(&RunSample<T>)>(&self, mut f: F) {
-        (self.0)(&mut f);
-    }
-}
+impl<T, S: Source<Item = RunSample<T>> + ?Sized> RunSamples<T> for S {}
 
 /// Settings of [`fit_runs`]. Angles in radians.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -932,7 +907,7 @@ fn first_pass<T: Real, S: RunSamples<T> + ?Sized>(
     };
     let mut overflow = false;
     let mut n_slots = 0usize;
-    samples.for_each_run_sample(|s| {
+    samples.for_each(|s| {
         let tr = match triad(&s.accel, &s.mag, min_sin) {
             Some(tr) if valid_weight(s.weight) => tr,
             _ => {
@@ -1144,7 +1119,7 @@ fn gn_pass<T: Real, S: RunSamples<T> + ?Sized>(
     let cos_dip = (T::one() - state.s * state.s).max(c(0.0025)).sqrt();
     let inv_cos = T::one() / cos_dip;
     let rt = state.r.transpose();
-    samples.for_each_run_sample(|sample| {
+    samples.for_each(|sample| {
         if !valid_weight(sample.weight) {
             return;
         }
@@ -1579,7 +1554,7 @@ fn spreads<T: Real, S: RunSamples<T> + ?Sized>(
     let mut before = [SpreadAcc::new(); MAX_RUNS];
     let mut after = [SpreadAcc::new(); MAX_RUNS];
     let rt = state.r.transpose();
-    samples.for_each_run_sample(|s| {
+    samples.for_each(|s| {
         if !valid_weight(s.weight) {
             return;
         }

@@ -3,6 +3,7 @@
 //! runs on a microcontroller over a replayable stream (e.g. samples in flash) and on a host over
 //! a slice.
 //!
+//! - [`source`]: the one trait for replayable sample sets, with `map`/`step_by` adapters.
 //! - [`accel`]: the accelerometer, from the six positions of seed Table 1 (eq. 5-6) and refined
 //!   by the |A| = 1 g sphere constraint over static poses of unknown orientation (or, for a
 //!   rotation that is never still, jointly with its quasi-static blocks).
@@ -27,11 +28,13 @@ pub mod misalignment;
 pub mod procrustes;
 pub mod seed;
 pub mod session;
+pub mod source;
 pub mod still;
 pub mod verdict;
 
 use crate::Real;
 use nalgebra::Vector3;
+pub use source::Source;
 
 /// One paired reading: raw (or partly calibrated) accelerometer and magnetometer vectors in body
 /// axes.
@@ -43,26 +46,12 @@ pub struct Sample<T> {
     pub mag: Vector3<T>,
 }
 
-/// A set of samples that a fit may visit more than once, in the same order each time.
-///
-/// Implemented for slices; firmware can implement it for a stream stored in flash or for a
-/// sensor log that can be replayed.
-pub trait Samples<T> {
-    /// Calls `f` on every sample, in order.
-    fn for_each<F: FnMut(&Sample<T>)>(&self, f: F);
-}
+/// A set of [`Sample`]s that a fit may visit more than once, in the same order each time: any
+/// [`Source`] of them (slices and arrays; firmware can implement [`Source`] for a stream stored
+/// in flash or for a sensor log that can be replayed).
+pub trait Samples<T>: Source<Item = Sample<T>> {}
 
-impl<T> Samples<T> for [Sample<T>] {
-    fn for_each<F: FnMut(&Sample<T>)>(&self, f: F) {
-        self.iter().for_each(f);
-    }
-}
-
-impl<T, const N: usize> Samples<T> for [Sample<T>; N] {
-    fn for_each<F: FnMut(&Sample<T>)>(&self, f: F) {
-        self.iter().for_each(f);
-    }
-}
+impl<T, S: Source<Item = Sample<T>> + ?Sized> Samples<T> for S {}
 
 /// The six stationary positions of seed Table 1, named by the gravity-positive reading each
 /// gives (the body axis that points down).

@@ -2,7 +2,7 @@
 //! over the still poses of the rotation (or its quasi-static blocks when it never pauses), and
 //! the choice between them.
 
-use super::{AccelInput, All, CalibrateError, Labelled, Options, Unlabelled};
+use super::{all, unlabelled, AccelInput, CalibrateError, Labelled, Options, Recorded};
 use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labelling};
 use crate::fit::still::{self, StillConfig, StillReport};
 use crate::fit::Samples;
@@ -36,10 +36,10 @@ where
     let mut calibrator: AccelCalibrator<T> = AccelCalibrator::with_options(options.accel);
     let mut labelled = 0usize;
     let mut first_error = None;
-    data.for_each_labelled(|s, label| {
-        if let Some(position) = label {
+    data.for_each(|r| {
+        if let Some(position) = r.position() {
             labelled += 1;
-            if let Err(e) = calibrator.add(position, &s.accel) {
+            if let Err(e) = calibrator.add(position, &r.sample().accel) {
                 first_error.get_or_insert(e);
             }
         }
@@ -49,7 +49,7 @@ where
     }
     let mut still = if labelled == 0 {
         Some(calibrator.add_segments(
-            &All(data),
+            &all(data),
             &options.still,
             Labelling::Nearest {
                 max_angle: options.position_angle,
@@ -59,7 +59,7 @@ where
         None
     };
     // The still moments of the rotation, as poses of unknown orientation.
-    let poses = calibrator.add_segments(&Unlabelled(mag_data), &options.still, Labelling::Poses);
+    let poses = calibrator.add_segments(&unlabelled(mag_data), &options.still, Labelling::Poses);
     if let Some(report) = still.as_mut() {
         report.unknown += poses.unknown;
         report.segments += poses.segments;
@@ -67,7 +67,7 @@ where
     } else {
         still = Some(poses);
     }
-    let rotation = Unlabelled(mag_data);
+    let rotation = unlabelled(mag_data);
     let blocks = Blocks {
         samples: &rotation,
         len: (options.still.window / 5).max(2),

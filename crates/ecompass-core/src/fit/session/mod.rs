@@ -34,78 +34,75 @@ pub use shots::{calibrate_shots, Shot, ShotOptions, Shots};
 
 use crate::fit::accel::{AccelError, AccelFit, AccelOptions};
 use crate::fit::alignment::RunSample;
-use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment, RunSamples};
+use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment};
 use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{self, AutoFit, EllipsoidModel, FitError, FitOptions, MagOf, Points};
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
 use crate::fit::still::{StillConfig, StillReport};
 use crate::fit::verdict::{judge, BodyAxes, Evidence, Expected};
-use crate::fit::{Position, Sample, Samples};
+use crate::fit::{Position, Sample, Samples, Source};
 use crate::{c, degrees, radians, AccelCalibration, Calibration, MagCalibration, Real};
 use core::fmt;
 use nalgebra::Matrix3;
 
 pub use crate::fit::verdict::{Acceptance, Problem, Quality, Verdict};
 
-/// Samples with an optional Table 1 label (and an optional run), visited in the same order
-/// each time.
-pub trait Labelled<T> {
-    /// Calls `f(sample, label)` for every sample, in order.
-    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, f: F);
-
-    /// Calls `f(sample, run)` for every sample that belongs to a roll run or level turn, in
-    /// order. The default: none does.
-    fn for_each_in_run<F: FnMut(&Sample<T>, Run)>(&self, f: F) {
-        let _ = f;
+/// One recorded sample and what the recording says about it: the Table 1 position it was
+/// taken in, the run it belongs to.
+pub trait Recorded<T> {
+    /// The readings.
+    fn sample(&self) -> &Sample<T>;
+    /// The Table 1 position, when labelled.
+    fn position(&self) -> Option<Position> {
+        None
+    }
+    /// The roll run or level turn, when in one.
+    fn run(&self) -> Option<Run> {
+        None
     }
 }
 
-impl<T> Labelled<T> for [(Sample<T>, Option<Position>, Option<Run>)] {
-    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, mut f: F) {
-        self.iter().for_each(|(s, p, _)| f(s, *p));
-    }
-
-    fn for_each_in_run<F: FnMut(&Sample<T>, Run)>(&self, mut f: F) {
-        self.iter().for_each(|(s, _, run)| {
-            if let Some(run) = run {
-                f(s, *run)
-            }
-        });
+impl<T> Recorded<T> for Sample<T> {
+    fn sample(&self) -> &Sample<T> {
+        self
     }
 }
 
-impl<T> Labelled<T> for [(Sample<T>, Option<Position>)] {
-    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, mut f: F) {
-        self.iter().for_each(|(s, p)| f(s, *p));
+impl<T> Recorded<T> for (Sample<T>, Option<Position>) {
+    fn sample(&self) -> &Sample<T> {
+        &self.0
+    }
+    fn position(&self) -> Option<Position> {
+        self.1
     }
 }
 
-impl<T> Labelled<T> for [Sample<T>] {
-    fn for_each_labelled<F: FnMut(&Sample<T>, Option<Position>)>(&self, mut f: F) {
-        self.iter().for_each(|s| f(s, None));
+impl<T> Recorded<T> for (Sample<T>, Option<Position>, Option<Run>) {
+    fn sample(&self) -> &Sample<T> {
+        &self.0
+    }
+    fn position(&self) -> Option<Position> {
+        self.1
+    }
+    fn run(&self) -> Option<Run> {
+        self.2
     }
 }
 
-/// All samples of a labelled set, labels dropped.
-pub(super) struct All<'a, L: ?Sized>(pub(super) &'a L);
+/// A recording for [`calibrate`]: any [`Source`] of [`Recorded`] samples (plain [`Sample`]s,
+/// `(Sample, Option<Position>)` or `(Sample, Option<Position>, Option<Run>)`).
+pub trait Labelled<T>: Source<Item: Recorded<T>> {}
 
-impl<T, L: Labelled<T> + ?Sized> Samples<T> for All<'_, L> {
-    fn for_each<F: FnMut(&Sample<T>)>(&self, mut f: F) {
-        self.0.for_each_labelled(|s, _| f(s));
-    }
+impl<T, S: Source + ?Sized> Labelled<T> for S where S::Item: Recorded<T> {}
+
+/// Every sample of a recording, labels dropped.
+fn all<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
+    data.map(|r| *r.sample())
 }
 
-/// Only the unlabelled samples of a labelled set (the rotation part of a session).
-pub(super) struct Unlabelled<'a, L: ?Sized>(pub(super) &'a L);
-
-impl<T, L: Labelled<T> + ?Sized> Samples<T> for Unlabelled<'_, L> {
-    fn for_each<F: FnMut(&Sample<T>)>(&self, mut f: F) {
-        self.0.for_each_labelled(|s, label| {
-            if label.is_none() {
-                f(s)
-            }
-        });
-    }
+/// Only the unlabelled samples of a recording (the rotation part of a session).
+fn unlabelled<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
+    data.filter_map(|r| r.position().is_none().then(|| *r.sample()))
 }
 
 /// Smallest conditioning ratio of a full ellipsoid fit used instead of a reduced model (below
@@ -252,7 +249,7 @@ where
         accel_step::fit_accelerometer(accel_input, mag_data, options)?;
 
     // 2. Magnetometer ellipsoid.
-    let samples = All(mag_data);
+    let samples = all(mag_data);
     let (mag, full_model_needed) = fit_magnetometer(
         &MagOf(&samples),
         &options.ellipsoid,
@@ -264,7 +261,7 @@ where
     // 3. Misalignment from the dip. The still samples are found by |A| ≈ 1 g; a given
     // accelerometer calibration may carry an overall scale error (readings in m/s² of an
     // uncalibrated chip), which changes no direction, so it is normalised out for the weights.
-    let weighting_accel = accel_step::unit_scale(&accel_cal, &Unlabelled(mag_data), &options.still);
+    let weighting_accel = accel_step::unit_scale(&accel_cal, &unlabelled(mag_data), &options.still);
     let still_pairs =
         pairs::StillPairs::new(&samples, weighting_accel, unit_mag, options.still, true);
     let misalignment = fit_misalignment(&still_pairs, &options.misalignment);
@@ -308,12 +305,19 @@ where
     // refitting it here from every sample, moving ones included, would let hand motion in).
     let unaligned = Calibration::new(accel_cal, mag_cal);
     let mut has_runs = false;
-    mag_data.for_each_in_run(|_, _| has_runs = true);
+    mag_data.for_each(|r| has_runs |= r.run().is_some());
     let runs = has_runs.then(|| {
-        let run_samples = RunSamplesOf {
-            data: mag_data,
-            calibration: unaligned,
-        };
+        // The samples of the runs, calibrated.
+        let run_samples = mag_data.filter_map(|r| {
+            r.run().map(|run| {
+                let s = r.sample();
+                RunSample::new(
+                    unaligned.accel.apply(&s.accel),
+                    unaligned.mag.apply(&s.mag),
+                    Some(run),
+                )
+            })
+        });
         fit_runs(&run_samples, &options.runs)
     });
     let body_axes = match (&runs, &accel_fit) {
@@ -425,24 +429,6 @@ fn compose_mag<T: Real>(
         &(rotation * ellipsoid.matrix * ellipsoid.field_scale()),
         &ellipsoid.centre,
     )
-}
-
-/// The samples of a session's runs, calibrated, as run samples.
-struct RunSamplesOf<'a, L: ?Sized, T> {
-    data: &'a L,
-    calibration: Calibration<T>,
-}
-
-impl<T: Real, L: Labelled<T> + ?Sized> RunSamples<T> for RunSamplesOf<'_, L, T> {
-    fn for_each_run_sample<F: FnMut(&RunSample<T>)>(&self, mut f: F) {
-        self.data.for_each_in_run(|s, run| {
-            f(&RunSample::new(
-                self.calibration.accel.apply(&s.accel),
-                self.calibration.mag.apply(&s.mag),
-                Some(run),
-            ))
-        });
-    }
 }
 
 /// What every input shape has computed when its fits are done.

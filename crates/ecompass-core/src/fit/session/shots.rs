@@ -5,11 +5,12 @@ use super::{
     compose_mag, finish, fit_magnetometer, quality, CalibrateError, Finished, ModelPolicy, Report,
 };
 use crate::fit::accel::{AccelCalibrator, AccelError, AccelOptions};
-use crate::fit::alignment::{fit_runs, AlignOptions, FromFn, Run, RunSample};
+use crate::fit::alignment::{fit_runs, AlignOptions, Run, RunSample};
 use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{self, FitOptions};
 use crate::fit::misalignment::{self, fit_misalignment};
 use crate::fit::verdict::{Acceptance, BodyAxes, Expected};
+use crate::fit::Source;
 use crate::{c, Calibration, Real};
 use nalgebra::Vector3;
 
@@ -28,23 +29,11 @@ pub struct Shot<T> {
     pub run: Option<Run>,
 }
 
-/// A set of shots, visited a bounded number of times in the same order.
-pub trait Shots<T> {
-    /// Calls `f` on every shot, in order.
-    fn for_each_shot<F: FnMut(&Shot<T>)>(&self, f: F);
-}
+/// A set of shots, visited a bounded number of times in the same order: any [`Source`] of
+/// them.
+pub trait Shots<T>: Source<Item = Shot<T>> {}
 
-impl<T> Shots<T> for [Shot<T>] {
-    fn for_each_shot<F: FnMut(&Shot<T>)>(&self, f: F) {
-        self.iter().for_each(f);
-    }
-}
-
-impl<T, const N: usize> Shots<T> for [Shot<T>; N] {
-    fn for_each_shot<F: FnMut(&Shot<T>)>(&self, f: F) {
-        self.iter().for_each(f);
-    }
-}
+impl<T, S: Source<Item = Shot<T>> + ?Sized> Shots<T> for S {}
 
 /// Settings of [`calibrate_shots`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,7 +111,7 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
     let mut calibrator: AccelCalibrator<T> = AccelCalibrator::with_options(options.accel);
     let mut first_error = None;
     let (mut count, mut has_runs) = (0usize, false);
-    shots.for_each_shot(|shot| {
+    shots.for_each(|shot| {
         count += 1;
         has_runs |= shot.run.is_some();
         match calibrator.add_pose(&shot.accel, shot.count.max(1), &shot.accel_std) {
@@ -142,7 +131,7 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
 
     // 2. Magnetometer ellipsoid over the shot means, weighted by their counts.
     let points = ellipsoid::FromFn(|f: &mut dyn FnMut(Vector3<T>, T)| {
-        shots.for_each_shot(|shot| f(shot.mag, c::<T>(shot.count.max(1) as f64)));
+        shots.for_each(|shot| f(shot.mag, c::<T>(shot.count.max(1) as f64)));
     });
     let (mag, _) = fit_magnetometer(&points, &options.ellipsoid, ModelPolicy::WhenConditioned)?;
     let unit_mag = mag.fit.ellipsoid.mag_calibration();
@@ -151,7 +140,7 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
     let tolerance = c(misalignment::DEFAULT_GRAVITY_TOLERANCE);
     let weighted = |mag_cal: crate::MagCalibration<T>| {
         misalignment::FromFn(move |f: &mut misalignment::Visitor<'_, T>| {
-            shots.for_each_shot(|shot| {
+            shots.for_each(|shot| {
                 let a = accel_cal.apply(&shot.accel);
                 let m = mag_cal.apply(&shot.mag);
                 f(&a, &m, misalignment::gravity_weight(&a, tolerance));
@@ -169,14 +158,12 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
 
     // 4. Run alignment on the calibrated shot means.
     let unaligned = Calibration::new(accel_cal, mag_cal);
-    let run_samples = FromFn(|f: &mut dyn FnMut(&RunSample<T>)| {
-        shots.for_each_shot(|shot| {
-            f(&RunSample::new(
-                accel_cal.apply(&shot.accel),
-                mag_cal.apply(&shot.mag),
-                shot.run,
-            ));
-        });
+    let run_samples = shots.map(|shot| {
+        RunSample::new(
+            accel_cal.apply(&shot.accel),
+            mag_cal.apply(&shot.mag),
+            shot.run,
+        )
     });
     let runs = fit_runs(&run_samples, &options.align);
     let body_axes = match (&runs, has_runs) {
@@ -187,7 +174,7 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
 
     // 5. Quality and verdict, by the session's rules.
     let mut coverage = Coverage::new();
-    shots.for_each_shot(|shot| {
+    shots.for_each(|shot| {
         coverage.add(&mag_cal.apply(&shot.mag));
     });
     finish(
