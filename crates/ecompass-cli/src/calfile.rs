@@ -84,7 +84,7 @@ impl CalibrationFile {
             axes: None,
             input_axes: None,
             sensor: None,
-            created: Some(today_utc()),
+            created: Some(crate::date::Date::today_utc().to_string()),
             quality: None,
             location: None,
         }
@@ -149,7 +149,7 @@ impl CalibrationFile {
         }
         if let Some(created) = &self.created {
             created
-                .parse::<crate::location::Date>()
+                .parse::<crate::date::Date>()
                 .map_err(|_| format!("created {} is not a date YYYY-MM-DD", quoted(created)))?;
         }
         if let Some(sensor) = &self.sensor {
@@ -526,29 +526,6 @@ fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
     a.len() == b.len() && a.modified().ok() == b.modified().ok()
 }
 
-/// Today's date in UTC, `YYYY-MM-DD`.
-pub fn today_utc() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let (y, m, d) = civil_from_days((secs / 86_400) as i64);
-    format!("{y:04}-{m:02}-{d:02}")
-}
-
-/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
-pub fn civil_from_days(days: i64) -> (i64, u32, u32) {
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    (y, m, d)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -631,12 +608,5 @@ mod tests {
         let e = write(&dir.join("no/such/dir/cal.json"), &sample()).unwrap_err();
         assert!(e.to_string().contains("cannot write"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-
-    #[test]
-    fn civil_dates() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
-        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
     }
 }

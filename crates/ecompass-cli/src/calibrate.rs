@@ -7,11 +7,11 @@
 //! 3. Fit, quality report and verdict; the calibration JSON is written atomically and the raw
 //!    samples of the run are saved as CSV so `fit` can redo it offline.
 
-use crate::capture::Source;
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
 use crate::guide;
 use crate::samples::Row;
+use crate::source::{Actor, Source, Step, ROLL_STOPS};
 use ecompass_core::fit::coverage::Coverage;
 use ecompass_core::fit::still::{StillConfig, StillDetector};
 use ecompass_core::fit::Position;
@@ -59,17 +59,6 @@ pub struct Procedure {
     pub roll_runs: usize,
     /// Stops per roll run.
     pub roll_stops: usize,
-}
-
-/// Something that can be told to perform a step (the simulated virtual user); for a real
-/// device the person reads the prompt.
-pub trait Actor {
-    /// Perform `step` (no-op for a real device).
-    fn act(&mut self, _step: crate::simulate::Step) {}
-    /// `true` when a scripted user has finished the current step.
-    fn idle(&self) -> bool {
-        false
-    }
 }
 
 /// What the capture collected.
@@ -162,7 +151,7 @@ pub fn capture<S: Source + Actor + ?Sized>(
                     guide::drawing(asked)
                 ),
             );
-            recorder.source.act(crate::simulate::Step::Position(asked));
+            recorder.source.act(Step::Position(asked));
             let block = capture_still_block(&mut recorder, procedure, out)?;
             let Some((seen, cos)) = Position::nearest(&block.0) else {
                 say(out, "  no acceleration measured; try again");
@@ -218,9 +207,9 @@ pub fn capture<S: Source + Actor + ?Sized>(
         if procedure.interactive {
             say(out, "  Press Enter to finish early.");
         }
-        recorder.source.act(crate::simulate::Step::Rotate);
+        recorder.source.act(Step::Rotate);
         let coverage = rotation_step(&mut recorder, procedure, out);
-        recorder.source.act(crate::simulate::Step::Stop);
+        recorder.source.act(Step::Stop);
         let coverage = coverage?;
         for run in 0..procedure.roll_runs {
             roll_run(&mut recorder, procedure, run, out)?;
@@ -266,9 +255,7 @@ fn roll_run<S: Source + Actor + ?Sized>(
             procedure.roll_stops
         ),
     );
-    recorder
-        .source
-        .act(crate::simulate::Step::RollRun { index: run as u8 });
+    recorder.source.act(Step::RollRun { index: run as u8 });
     let label = format!("roll{}", run + 1);
     let per_stop = (procedure.samples_per_position / 2).max(10);
     let block = Procedure {
@@ -286,7 +273,7 @@ fn roll_run<S: Source + Actor + ?Sized>(
             &format!("  stop {} of {} captured", stop + 1, procedure.roll_stops),
         );
     }
-    recorder.source.act(crate::simulate::Step::Stop);
+    recorder.source.act(Step::Stop);
     Ok(())
 }
 
@@ -543,7 +530,7 @@ pub fn run_with(
             .realtime
             .then(|| Duration::from_secs_f64(1.0 / source.rate_hz())),
         roll_runs: usize::from(args.roll_runs),
-        roll_stops: crate::simulate::ROLL_STOPS,
+        roll_stops: ROLL_STOPS,
     };
     // The dialogue never fails; a failure to show it is checked before the calibration is written.
     let mut out = crate::output::Dialogue::new(out);

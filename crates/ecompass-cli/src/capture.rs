@@ -3,32 +3,10 @@
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
+use crate::source::{Actor, RawSample, Source};
 use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
 use lsm303_driver::{AccelMode, AccelOdr, AccelScale, Chip, Lsm303, MagOdr};
-
-/// One raw reading in *chip* axes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RawSample {
-    /// Accelerometer counts (right-justified), chip axes.
-    pub accel: [i16; 3],
-    /// Magnetometer counts, chip axes, X, Y, Z.
-    pub mag: [i16; 3],
-}
-
-/// A stream of live samples.
-pub trait Source {
-    /// The next sample; waits for the sensor's next conversion.
-    fn next_sample(&mut self) -> CliResult<RawSample>;
-    /// Output rate, Hz.
-    fn rate_hz(&self) -> f64;
-    /// What is being read, e.g. `LSM303AGR on /dev/i2c-1`.
-    fn describe(&self) -> String;
-    /// Sensor scales: g per accelerometer count, µT per magnetometer count (per axis).
-    fn scales(&self) -> ([f64; 3], [f64; 3]);
-    /// Samples lost to bus errors so far (each retried and then dropped).
-    fn dropped(&self) -> u64;
-}
 
 /// Bus errors tolerated in a row before a capture is aborted.
 pub const MAX_CONSECUTIVE_ERRORS: u32 = 5;
@@ -284,7 +262,7 @@ where
 }
 
 /// A real device: the person reads the prompts.
-impl<I2C, D> crate::calibrate::Actor for DriverSource<I2C, D> {}
+impl<I2C, D> Actor for DriverSource<I2C, D> {}
 
 #[cfg(test)]
 mod tests {

@@ -184,7 +184,8 @@ impl LocationArgs {
             }
             return Ok(None);
         };
-        let date = crate::location::Date::parse_or_today(self.date.as_deref())?;
+        let date = crate::date::Date::parse_or_today(self.date.as_deref())
+            .map_err(crate::location::LocationError::from)?;
         let model = crate::location::model_at(&location, date)?;
         if let Some(warning) = model.warning() {
             crate::output::note(&format!("warning: {warning}"));

@@ -62,7 +62,7 @@ fn rows(matrix: &[[f64; 3]; 3], float: FloatType, lang: Lang) -> String {
 
 /// The creation date, re-rendered from its parsed value: no text of the file reaches the
 /// generated source (a date that does not parse is left out).
-fn created(file: &CalibrationFile) -> Option<crate::location::Date> {
+fn created(file: &CalibrationFile) -> Option<crate::date::Date> {
     file.created.as_deref()?.parse().ok()
 }
 

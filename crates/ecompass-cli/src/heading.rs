@@ -162,7 +162,7 @@ pub fn live<W: Write>(
     rate: f64,
     count: Option<u64>,
 ) -> CliResult<()> {
-    use crate::capture::Source;
+    use crate::source::{Actor, Source, Step};
     if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
         let shown = if rate != 0.0 && !(1e-3..1e7).contains(&rate.abs()) {
             format!("{rate:e}")
@@ -183,7 +183,7 @@ pub fn live<W: Write>(
         })?;
     }
     if let Some(sim) = live.sim_mut() {
-        sim.act(crate::simulate::Step::Rotate);
+        sim.act(Step::Rotate);
     }
     let every = (live.rate_hz() / rate).round().max(1.0) as u64;
     let io = |e: std::io::Error| crate::output::write_error(&e);

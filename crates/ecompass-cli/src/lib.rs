@@ -10,6 +10,7 @@ pub mod bus;
 pub mod calfile;
 pub mod calibrate;
 pub mod capture;
+pub mod date;
 pub mod error;
 pub mod export;
 pub mod fitting;
@@ -23,6 +24,7 @@ pub mod report;
 pub mod samples;
 pub mod signals;
 pub mod simulate;
+pub mod source;
 
 pub(crate) mod cli;
 

@@ -1,11 +1,10 @@
 //! The live source options shared by `calibrate`, `record` and `heading`: `--simulate` or
 //! `--bus`, `--chip`, and the chip-to-body mapping (`--board` presets or `--axes`).
 
-use crate::calibrate::Actor;
-use crate::capture::{RawSample, Source};
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::simulate::{SimSource, Step};
+use crate::simulate::SimSource;
+use crate::source::{Actor, RawSample, Source, Step};
 use clap::{Args, ValueEnum};
 use ecompass_core::AxisMap;
 use ecompass_sim::Scenario;
@@ -202,7 +201,7 @@ impl Actor for LiveSource {
     }
     fn idle(&self) -> bool {
         match self {
-            LiveSource::Sim(s) => s.user_idle(),
+            LiveSource::Sim(s) => s.idle(),
             #[cfg(target_os = "linux")]
             LiveSource::Bus(_) => false,
         }

@@ -7,7 +7,7 @@
 //! firmware gets the declination as a number and the calibration's reference field and dip.
 //!
 //! ```
-//! use ecompass_cli::location::{compare, model_at, Date, Location, Thresholds, Verdict};
+//! use ecompass_cli::location::{compare, model_at, Location, Thresholds, Verdict};
 //! let here: Location = "49.2231,17.6625,250".parse()?; // Zlín: north and east positive
 //! let model = model_at(&here, "2026-06-01".parse()?)?;
 //! assert!((model.declination_deg - 5.7).abs() < 0.5); // east of true north
@@ -116,7 +116,7 @@
 //! The verdict is the worse of the dip's and the field's; a refused calibration can be kept with
 //! [`OVERRIDE_FLAG`] ([`Comparison::check`]).
 
-use crate::calfile::civil_from_days;
+use crate::date::{Date, DateError};
 use crate::error::CliError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -199,9 +199,7 @@ impl fmt::Display for LocationError {
                 fmt_num(MIN_ALT_M),
                 fmt_num(MAX_ALT_M)
             ),
-            LocationError::DateFormat(text) => {
-                write!(f, "date {text:?} is not a date: expected YYYY-MM-DD")
-            }
+            LocationError::DateFormat(text) => DateError(text.clone()).fmt(f),
             LocationError::DateOutOfRange { date, first, last } => write!(
                 f,
                 "date {date} is outside the World Magnetic Model's validity ({first} to {last})"
@@ -242,6 +240,12 @@ impl LocationError {
             }),
             _ => None,
         }
+    }
+}
+
+impl From<DateError> for LocationError {
+    fn from(e: DateError) -> Self {
+        LocationError::DateFormat(e.0)
     }
 }
 
@@ -335,126 +339,6 @@ impl fmt::Display for Location {
     }
 }
 
-/// A civil (proleptic Gregorian) UTC date; text form `YYYY-MM-DD`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "String")]
-pub struct Date {
-    year: i32,
-    month: u8,
-    day: u8,
-}
-
-impl Date {
-    /// A checked date.
-    pub fn new(year: i32, month: u8, day: u8) -> Option<Self> {
-        ((1..=12).contains(&month) && day >= 1 && day <= days_in_month(year, month))
-            .then_some(Date { year, month, day })
-    }
-
-    /// Today in UTC (the system clock).
-    pub fn today_utc() -> Self {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let (y, m, d) = civil_from_days((secs / 86_400) as i64);
-        Date {
-            year: y as i32,
-            month: m as u8,
-            day: d as u8,
-        }
-    }
-
-    /// The date given on the command line, or today (UTC) without one.
-    pub fn parse_or_today(text: Option<&str>) -> Result<Self, LocationError> {
-        text.map_or_else(|| Ok(Date::today_utc()), str::parse)
-    }
-
-    /// Year.
-    pub fn year(&self) -> i32 {
-        self.year
-    }
-
-    /// Month, 1..=12.
-    pub fn month(&self) -> u8 {
-        self.month
-    }
-
-    /// Day of the month, 1..=31.
-    pub fn day(&self) -> u8 {
-        self.day
-    }
-
-    /// Day of the year, 1..=366.
-    pub fn ordinal(&self) -> u16 {
-        let before: u16 = (1..self.month)
-            .map(|m| u16::from(days_in_month(self.year, m)))
-            .sum();
-        before + u16::from(self.day)
-    }
-
-    /// Decimal year as the WMM software counts it: `year + (ordinal − 1) / days_in_year`.
-    pub fn decimal_year(&self) -> f64 {
-        let days = if is_leap(self.year) { 366.0 } else { 365.0 };
-        f64::from(self.year) + f64::from(self.ordinal() - 1) / days
-    }
-}
-
-impl FromStr for Date {
-    type Err = LocationError;
-
-    /// `YYYY-MM-DD` (four-digit year), or `today` (UTC).
-    fn from_str(text: &str) -> Result<Self, Self::Err> {
-        let t = text.trim();
-        if t.eq_ignore_ascii_case("today") {
-            return Ok(Date::today_utc());
-        }
-        let bad = || LocationError::DateFormat(text.to_string());
-        let parts: Vec<&str> = t.split('-').collect();
-        let digits = |s: &str, n: usize| s.len() == n && s.bytes().all(|b| b.is_ascii_digit());
-        if parts.len() != 3 || !digits(parts[0], 4) || !digits(parts[1], 2) || !digits(parts[2], 2)
-        {
-            return Err(bad());
-        }
-        let year = parts[0].parse().map_err(|_| bad())?;
-        let month = parts[1].parse().map_err(|_| bad())?;
-        let day = parts[2].parse().map_err(|_| bad())?;
-        Date::new(year, month, day).ok_or_else(bad)
-    }
-}
-
-impl fmt::Display for Date {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{:04}-{:02}-{:02}", self.year, self.month, self.day)
-    }
-}
-
-impl From<Date> for String {
-    fn from(d: Date) -> String {
-        d.to_string()
-    }
-}
-
-impl TryFrom<String> for Date {
-    type Error = LocationError;
-    fn try_from(s: String) -> Result<Self, Self::Error> {
-        s.parse()
-    }
-}
-
-fn is_leap(year: i32) -> bool {
-    (year % 4 == 0 && year % 100 != 0) || year % 400 == 0
-}
-
-fn days_in_month(year: i32, month: u8) -> u8 {
-    match month {
-        1 | 3 | 5 | 7 | 8 | 10 | 12 => 31,
-        4 | 6 | 9 | 11 => 30,
-        2 if is_leap(year) => 29,
-        2 => 28,
-        _ => 0,
-    }
-}
-
 /// The WMM's warning zones around the magnetic poles (WMM2025 technical report §1.8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -540,18 +424,15 @@ impl fmt::Display for FieldModel {
 
 /// First and last day the bundled models cover (2020-01-01, 2029-12-31).
 pub fn validity() -> (Date, Date) {
-    (
-        Date {
-            year: 2020,
-            month: 1,
-            day: 1,
-        },
-        Date {
-            year: 2029,
-            month: 12,
-            day: 31,
-        },
-    )
+    const FIRST: Date = match Date::new(2020, 1, 1) {
+        Some(date) => date,
+        None => panic!("2020-01-01 is a date"),
+    };
+    const LAST: Date = match Date::new(2029, 12, 31) {
+        Some(date) => date,
+        None => panic!("2029-12-31 is a date"),
+    };
+    (FIRST, LAST)
 }
 
 /// The World Magnetic Model at `location` on `date`: WMM2025 from 2025, WMM2020 for 2020-2024,
@@ -562,7 +443,7 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
     if date < first || date > last {
         return Err(LocationError::DateOutOfRange { date, first, last });
     }
-    let wmm_date = world_magnetic_model::time::Date::from_ordinal_date(date.year, date.ordinal())
+    let wmm_date = world_magnetic_model::time::Date::from_ordinal_date(date.year(), date.ordinal())
         .map_err(|e| LocationError::Model(e.to_string()))?;
     let field = GeomagneticField::new(
         Length::new::<meter>(location.alt_m as f32),
@@ -584,7 +465,7 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
         f64::from(b.get::<nanotesla>()) / 1000.0
     };
     Ok(FieldModel {
-        model: if date.year >= 2025 {
+        model: if date.year() >= 2025 {
             "WMM2025"
         } else {
             "WMM2020"

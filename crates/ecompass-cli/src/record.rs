@@ -1,12 +1,11 @@
 //! `record`: raw samples to CSV from the bus or the simulator.
 
 use crate::calfile::write_atomic_with;
-use crate::capture::Source;
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::live::SourceArgs;
 use crate::samples::{write_samples, Row, MAX_ROWS};
-use crate::simulate::Step;
+use crate::source::{Actor, Source, Step};
 use clap::Args;
 use ecompass_core::fit::Position;
 use std::path::PathBuf;

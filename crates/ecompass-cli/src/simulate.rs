@@ -1,9 +1,9 @@
 //! `--simulate`: the real driver against the register-level chip model, fed by a scripted
 //! virtual user who performs the guided moves with realistic hand motion.
 
-use crate::capture::{DriverSource, RawSample, Source};
+use crate::capture::DriverSource;
 use crate::error::CliResult;
-use ecompass_core::fit::Position;
+use crate::source::{Actor, RawSample, Source, Step, ROLL_STOPS};
 use ecompass_sim::{
     AxisMap as SimAxisMap, ChipCounts, Mounting, PositionOptions, Sample, Scenario, Simulator,
     TestPose, TestPoseOptions, TruePose,
@@ -14,26 +14,6 @@ use lsm303_driver::Chip;
 use std::cell::RefCell;
 use std::collections::VecDeque;
 use std::rc::Rc;
-
-/// A step of the guided procedure, as the virtual user hears it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Step {
-    /// Place the device in a Table 1 position and hold it still.
-    Position(Position),
-    /// Rotate the device through every orientation.
-    Rotate,
-    /// Stop and hold the device still where it is.
-    Stop,
-    /// Point the nose at a fixed target and roll about it, pausing at several stops (run
-    /// `index`, 0-based: each run points elsewhere).
-    RollRun {
-        /// Which run.
-        index: u8,
-    },
-}
-
-/// Stops of a simulated roll run.
-pub const ROLL_STOPS: usize = 8;
 
 /// The simulated chip's mounting: package top face up, X forward (chip = x, −y, −z of the
 /// body). The matching `--axes` is `+x-y-z` (accelerometer `-x+y+z`).
@@ -236,9 +216,11 @@ impl SimSource {
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
     }
+}
 
+impl Actor for SimSource {
     /// The virtual user performs `step`.
-    pub fn act(&mut self, step: Step) {
+    fn act(&mut self, step: Step) {
         match step {
             Step::Position(position) => {
                 // The transition into this position, then the hold.
@@ -286,7 +268,7 @@ impl SimSource {
     }
 
     /// Whether the virtual user has finished what it was asked to do.
-    pub fn user_idle(&self) -> bool {
+    fn idle(&self) -> bool {
         self.feed.borrow().accel.is_empty()
     }
 }
@@ -311,15 +293,6 @@ impl Source for SimSource {
     }
     fn dropped(&self) -> u64 {
         self.driver.dropped()
-    }
-}
-
-impl crate::calibrate::Actor for SimSource {
-    fn act(&mut self, step: Step) {
-        SimSource::act(self, step);
-    }
-    fn idle(&self) -> bool {
-        self.user_idle()
     }
 }
 
@@ -440,6 +413,7 @@ pub fn evaluate(sim: &mut SimSource, file: &crate::calfile::CalibrationFile) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ecompass_core::fit::Position;
     use ecompass_core::AxisMap;
 
     #[test]
@@ -451,7 +425,7 @@ mod tests {
             source.act(Step::Position(position));
             // Drain the transition and most of the hold; the last samples are still.
             let mut last = None;
-            while !source.user_idle() {
+            while !source.idle() {
                 last = Some(source.next_sample().unwrap());
             }
             let raw = last.unwrap();

@@ -2,14 +2,25 @@
 //! of `--location` and `--date`, dates outside the model, and the calibration check naming its
 //! cause on simulated data (wrong axis map, wrong scale, a disturbed field).
 
+use ecompass_cli::date::Date;
 use ecompass_cli::location::{
-    compare, compare_fitted, dip_deg, model_at, true_heading_deg, Cause, Date, DipStats,
-    FieldModel, Fitted, Location, LocationError, Thresholds, Verdict, Zone, OVERRIDE_FLAG,
+    compare, compare_fitted, dip_deg, model_at, true_heading_deg, Cause, DipStats, FieldModel,
+    Fitted, Location, LocationError, Thresholds, Verdict, Zone, OVERRIDE_FLAG,
 };
 use ecompass_sim::{EarthField, Sample, Scenario, ScenarioData, TestPose};
 
 fn date(text: &str) -> Date {
     text.parse().unwrap()
+}
+
+/// Decimal year as the WMM software counts it: `year + (ordinal − 1) / days_in_year`.
+fn decimal_year(d: Date) -> f64 {
+    let days = if Date::new(d.year(), 2, 29).is_some() {
+        366.0
+    } else {
+        365.0
+    };
+    f64::from(d.year()) + f64::from(d.ordinal() - 1) / days
 }
 
 fn at(lat: f64, lon: f64, alt_m: f64, day: &str) -> FieldModel {
@@ -261,8 +272,8 @@ fn parses_dates() {
         (2028, 2, 29, 60)
     );
     assert_eq!(d.to_string(), "2028-02-29");
-    assert_eq!(date("2026-01-01").decimal_year(), 2026.0);
-    assert!((date("2027-07-02").decimal_year() - (2027.0 + 182.0 / 365.0)).abs() < 1e-12);
+    assert_eq!(decimal_year(date("2026-01-01")), 2026.0);
+    assert!((decimal_year(date("2027-07-02")) - (2027.0 + 182.0 / 365.0)).abs() < 1e-12);
     assert_eq!(date("2028-12-31").ordinal(), 366);
 
     for bad in [
@@ -276,13 +287,17 @@ fn parses_dates() {
         "2026-06-01x",
     ] {
         let e = bad.parse::<Date>().unwrap_err();
-        assert_eq!(e, LocationError::DateFormat(bad.into()), "{bad}");
+        assert_eq!(
+            LocationError::from(e.clone()),
+            LocationError::DateFormat(bad.into()),
+            "{bad}"
+        );
         assert!(e.to_string().contains("expected YYYY-MM-DD"));
     }
 
     // Today (UTC) by default, and the word `today`.
     let today = Date::parse_or_today(None).unwrap();
-    assert_eq!(today.to_string(), ecompass_cli::calfile::today_utc());
+    assert_eq!(today, Date::today_utc());
     assert_eq!(date("today"), today);
     assert_eq!(
         Date::parse_or_today(Some("2026-06-01")).unwrap(),

@@ -595,7 +595,8 @@ fn sensor_dlhc_overflow_value() {
 
 #[test]
 fn sensor_dlhc_overflow_live() {
-    use ecompass_cli::capture::{DriverSource, Source};
+    use ecompass_cli::capture::DriverSource;
+    use ecompass_cli::source::Source;
     use lsm303_driver::sim::{from_fns, NoDelay, SimulatedLsm303};
     // A magnet arrives after 20 samples: the DLHC overflows (−4096) and the driver says so.
     let n = std::cell::Cell::new(0u32);
