@@ -15,8 +15,9 @@
 //!   each with the host's `Compass<f32>` result (to be matched bit for bit) and `Compass<f64>`
 //!   result (to be matched within [`F64_BOUND_RAD`]).
 
+use ecompass_cli::args::FloatType;
 use ecompass_cli::calfile::{self, AxesRecord, CalibrationFile};
-use ecompass_cli::export::{to_rust, FloatType};
+use ecompass_cli::export::to_rust;
 use ecompass_core::{
     AccelCalibration, Attitude, AxisMap, Calibration, Compass, Invalid, MagCalibration, Real,
     Vector3,

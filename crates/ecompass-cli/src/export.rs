@@ -1,28 +1,10 @@
 //! `export`: a calibration as Rust source (a `const` built by ecompass-core's const
 //! constructors), a C header, or normalised JSON.
 
+use crate::args::ExportFormat;
+use crate::args::FloatType;
 use crate::calfile::CalibrationFile;
 use ecompass_core::AxisMap;
-
-/// Output formats of `export`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ExportFormat {
-    /// Rust source: `pub const CALIBRATION: Calibration<f32>` (or f64).
-    Rust,
-    /// A C header with `static const` arrays.
-    C,
-    /// The calibration JSON, normalised.
-    Json,
-}
-
-/// Float type of the exported constants.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum FloatType {
-    /// 32-bit (`f32` / `float`).
-    F32,
-    /// 64-bit (`f64` / `double`).
-    F64,
-}
 
 /// The target language of a literal.
 #[derive(Clone, Copy)]

@@ -6,26 +6,24 @@
 //! in-process.
 #![deny(missing_docs)]
 
+pub mod args;
 pub mod bus;
 pub mod calfile;
-pub mod calibrate;
 pub mod capture;
+pub mod cmd;
 pub mod date;
 pub mod error;
 pub mod export;
 pub mod fitting;
 pub mod guide;
-pub mod heading;
 pub mod live;
 pub mod location;
 pub mod output;
-pub mod record;
+pub mod procedure;
 pub mod report;
 pub mod samples;
 pub mod signals;
 pub mod simulate;
 pub mod source;
 
-pub(crate) mod cli;
-
-pub use cli::run;
+pub use cmd::run;

@@ -1,8 +1,9 @@
 //! `export`: the generated Rust compiles against ecompass-core and holds the file's numbers;
 //! the generated C compiles with the system compiler and computes what the Rust side computes.
 
+use ecompass_cli::args::FloatType;
 use ecompass_cli::calfile;
-use ecompass_cli::export::{to_c, to_rust, FloatType};
+use ecompass_cli::export::{to_c, to_rust};
 use ecompass_core::{Compass, Vector3};
 use std::path::Path;
 use std::process::Command;

@@ -1116,7 +1116,8 @@ fn calibrate_into_an_unwritable_folder() {
 mod capture {
     use super::*;
     use clap::Parser;
-    use ecompass_cli::calibrate::{run_with, CalibrateArgs};
+    use ecompass_cli::args::CalibrateArgs;
+    use ecompass_cli::cmd::calibrate::run_with;
     use ecompass_cli::live::LiveSource;
     use ecompass_cli::simulate::{Fault, SimSource};
     use embedded_hal::i2c::{ErrorKind, NoAcknowledgeSource};

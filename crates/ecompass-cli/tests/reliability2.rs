@@ -7,8 +7,9 @@
 //! Refusals are checked as in `reliability.rs`: exit code, the message, no file created in the
 //! folder and an existing output byte-identical.
 
+use ecompass_cli::args::FloatType;
 use ecompass_cli::calfile::{self, AxesRecord, CalibrationFile};
-use ecompass_cli::export::{to_c, to_rust, FloatType};
+use ecompass_cli::export::{to_c, to_rust};
 use ecompass_core::{AccelCalibration, MagCalibration};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -534,9 +535,9 @@ fn heading_applies_the_calibration_axes() {
             .unwrap();
     let mut unmapped = Vec::new();
     let identity = ecompass_core::AxisMap::IDENTITY;
-    ecompass_cli::heading::write_headings(
+    ecompass_cli::cmd::heading::write_headings(
         &mut unmapped,
-        &ecompass_cli::heading::compass_for(&file, None),
+        &ecompass_cli::cmd::heading::compass_for(&file, None),
         &rows,
         (identity, identity),
     )

@@ -1,31 +1,35 @@
-//! Argument parsing and dispatch.
+//! Every command-line argument: the clap structs of each command ([`Cli`], [`Command`], the
+//! `*Args`) and their value enums, with the small conversions they need (axis maps, read
+//! options, the World Magnetic Model of `--location`). The commands themselves are in
+//! [`crate::cmd`].
 
+use crate::cli_err;
 use crate::error::CliResult;
-use crate::export::{ExportFormat, FloatType};
-use crate::samples::{read_samples, ReadOptions};
-use crate::{calfile, cli_err, export, heading};
-use clap::{Args, Parser, Subcommand};
+use crate::location::{FieldModel, Location, LocationError};
+use crate::samples::ReadOptions;
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use ecompass_core::AxisMap;
-use std::ffi::OsString;
+use ecompass_sim::Scenario;
 use std::path::PathBuf;
 
 /// Tilt-compensated electronic compass: calibrate, fit, heading, export.
 #[derive(Debug, Parser)]
 #[command(name = "ecompass-cli", version, about, long_about = None)]
-struct Cli {
+pub struct Cli {
     #[command(subcommand)]
-    command: Command,
+    pub(crate) command: Command,
 }
 
+/// The commands.
 #[derive(Debug, Subcommand)]
-enum Command {
+pub enum Command {
     /// Guided live calibration: six positions, a rotation, then the fit (simulated or on a bus).
     #[command(
         after_help = "Examples:\n  ecompass-cli calibrate --simulate\n  ecompass-cli calibrate --bus /dev/i2c-1 -o calibration.json\n\n\
 Writes the calibration JSON (atomically; an existing file is kept as NAME.bak) and the raw\n\
 samples of the run as CSV (NAME-samples.csv) so `fit` can redo the fit offline."
     )]
-    Calibrate(crate::calibrate::CalibrateArgs),
+    Calibrate(CalibrateArgs),
     /// Fit a calibration from recorded sample files.
     #[command(
         after_help = "Examples:\n  ecompass-cli fit --accel positions.csv --mag rotation.csv -o calibration.json\n  \
@@ -37,7 +41,7 @@ Exits non-zero, writing nothing, when the data cannot give a trustworthy calibra
     #[command(
         after_help = "Examples:\n  ecompass-cli record --simulate --duration 90 -o session.csv\n  ecompass-cli record --bus /dev/i2c-1 --duration 60 -o rotation.csv"
     )]
-    Record(crate::record::RecordArgs),
+    Record(RecordArgs),
     /// Roll, pitch and heading for every row of a sample file (CSV to stdout).
     #[command(
         after_help = "Example:\n  ecompass-cli heading -c calibration.json --input samples.csv > headings.csv\n\n\
@@ -64,32 +68,33 @@ ecompass-cli export -c calibration.json --format c --float f32 > calibration.h"
 
 /// Options for reading sample files.
 #[derive(Debug, Args, Clone)]
-pub(crate) struct InputArgs {
+pub struct InputArgs {
     /// Chip-to-body axis map applied to both sensors' columns, e.g. `+y+x-z`.
     #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
-    axes: Option<String>,
+    pub(crate) axes: Option<String>,
     /// Accelerometer axis map (overrides --axes; may be mirrored, e.g. `-x+y+z`).
     #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
-    accel_axes: Option<String>,
+    pub(crate) accel_axes: Option<String>,
     /// Magnetometer axis map (overrides --axes; may be mirrored: the fit's dip says which is
     /// right, and `fit` names the map that makes it constant).
     #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
-    mag_axes: Option<String>,
+    pub(crate) mag_axes: Option<String>,
     /// Multiply accelerometer columns by this factor to get g.
     #[arg(long, value_name = "FACTOR")]
-    accel_scale: Option<f64>,
+    pub(crate) accel_scale: Option<f64>,
     /// Multiply magnetometer columns by this factor to get µT.
     #[arg(long, value_name = "FACTOR")]
-    mag_scale: Option<f64>,
+    pub(crate) mag_scale: Option<f64>,
     /// Skip unreadable rows (a cell that is not a finite number, a wrong field count, a
     /// saturated count, a bad position label) instead of refusing the file; `heading` keeps
     /// their place with the status `bad_row:REASON`.
     #[arg(long)]
-    skip_bad_rows: bool,
+    pub(crate) skip_bad_rows: bool,
 }
 
 impl InputArgs {
-    pub(crate) fn read_options(&self, require_mag: bool) -> ReadOptions {
+    /// How to read a sample file with these options; `require_mag` for a magnetometer file.
+    pub fn read_options(&self, require_mag: bool) -> ReadOptions {
         ReadOptions {
             accel_scale: self.accel_scale,
             mag_scale: self.mag_scale,
@@ -99,13 +104,13 @@ impl InputArgs {
     }
 
     /// The axis maps when any axis option was given.
-    pub(crate) fn explicit_axes(&self) -> CliResult<Option<(AxisMap, AxisMap)>> {
+    pub fn explicit_axes(&self) -> CliResult<Option<(AxisMap, AxisMap)>> {
         let given = self.axes.is_some() || self.accel_axes.is_some() || self.mag_axes.is_some();
         given.then(|| self.axes()).transpose()
     }
 
     /// The (accelerometer, magnetometer) axis maps.
-    pub(crate) fn axes(&self) -> CliResult<(AxisMap, AxisMap)> {
+    pub fn axes(&self) -> CliResult<(AxisMap, AxisMap)> {
         let parse = |text: &str, mirrored: bool, what: &str| {
             let parsed = if mirrored {
                 AxisMap::parse_mirrored(text)
@@ -132,60 +137,61 @@ impl InputArgs {
     }
 }
 
+/// Options of `heading`.
 #[derive(Debug, Args)]
-struct HeadingArgs {
+pub struct HeadingArgs {
     /// Calibration file.
     #[arg(short, long, value_name = "FILE")]
-    calibration: PathBuf,
+    pub(crate) calibration: PathBuf,
     /// Sample file (CSV with ax,ay,az,mx,my,mz); without it, read live.
     #[arg(long, value_name = "FILE", conflicts_with_all = ["simulate", "bus"])]
-    input: Option<PathBuf>,
+    pub(crate) input: Option<PathBuf>,
     /// Live from the simulated chip (the virtual user turns the device about).
     #[arg(long)]
-    simulate: bool,
+    pub(crate) simulate: bool,
     /// Live from this Linux I2C bus (default /dev/i2c-1 when neither --input nor --simulate).
     #[arg(long, value_name = "DEV")]
-    bus: Option<PathBuf>,
+    pub(crate) bus: Option<PathBuf>,
     /// Live output rate, Hz (the sensor runs at 50 Hz).
     #[arg(long, default_value_t = 5.0)]
-    rate: f64,
+    pub(crate) rate: f64,
     /// Live: stop after this many output rows (default: run until interrupted; 50 simulated).
     #[arg(long)]
-    count: Option<u64>,
+    pub(crate) count: Option<u64>,
     /// Declination in degrees (east positive): report true heading. Wins over --location.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
-    declination: Option<f64>,
+    pub(crate) declination: Option<f64>,
     #[command(flatten)]
-    input_args: InputArgs,
+    pub(crate) input_args: InputArgs,
     #[command(flatten)]
-    location: LocationArgs,
+    pub(crate) location: LocationArgs,
 }
 
 /// Where and when: the World Magnetic Model gives declination, field strength and dip.
 #[derive(Debug, Args, Clone)]
-pub(crate) struct LocationArgs {
+pub struct LocationArgs {
     /// Where the data are taken: `LAT,LON[,ALT_M]` (degrees, negative south/west; metres).
     #[arg(long, value_name = "LAT,LON[,ALT_M]", allow_hyphen_values = true)]
-    pub location: Option<crate::location::Location>,
+    pub(crate) location: Option<Location>,
     /// The date, `YYYY-MM-DD` (default: today, UTC).
     #[arg(long, value_name = "DATE")]
-    pub date: Option<String>,
+    pub(crate) date: Option<String>,
     /// Keep a calibration whose field strength or dip disagrees with the model's.
     #[arg(long)]
-    pub accept_field_mismatch: bool,
+    pub(crate) accept_field_mismatch: bool,
 }
 
 impl LocationArgs {
     /// The model's field at the location and date, when a location was given.
-    pub(crate) fn model(&self) -> CliResult<Option<crate::location::FieldModel>> {
+    pub fn model(&self) -> CliResult<Option<FieldModel>> {
         let Some(location) = self.location else {
             if self.date.is_some() {
                 return Err(cli_err!("--date needs --location"));
             }
             return Ok(None);
         };
-        let date = crate::date::Date::parse_or_today(self.date.as_deref())
-            .map_err(crate::location::LocationError::from)?;
+        let date =
+            crate::date::Date::parse_or_today(self.date.as_deref()).map_err(LocationError::from)?;
         let model = crate::location::model_at(&location, date)?;
         if let Some(warning) = model.warning() {
             crate::output::note(&format!("warning: {warning}"));
@@ -194,253 +200,238 @@ impl LocationArgs {
     }
 }
 
+/// Options of `fit`.
 #[derive(Debug, Args)]
-struct FitArgs {
+pub struct FitArgs {
     /// Accelerometer file: six positions (`position` column) or a continuous recording.
     #[arg(long, value_name = "FILE")]
-    accel: Option<PathBuf>,
+    pub(crate) accel: Option<PathBuf>,
     /// Magnetometer file: a rotation through many orientations (its accelerometer columns serve
     /// the misalignment step).
     #[arg(long, value_name = "FILE")]
-    mag: PathBuf,
+    pub(crate) mag: PathBuf,
     /// Take the accelerometer calibration from this file instead of fitting it.
     #[arg(long, value_name = "FILE", conflicts_with = "accel")]
-    accel_from: Option<PathBuf>,
+    pub(crate) accel_from: Option<PathBuf>,
     /// Output calibration file.
     #[arg(short, long, value_name = "FILE")]
-    output: PathBuf,
+    pub(crate) output: PathBuf,
     /// Expected field strength in µT (e.g. from a magnetic map), compared with the fit.
     #[arg(long, value_name = "UT")]
-    field_ut: Option<f64>,
+    pub(crate) field_ut: Option<f64>,
     /// Print the quality report as JSON instead of text.
     #[arg(long)]
-    json: bool,
+    pub(crate) json: bool,
     /// Every row of --mag is one static shot (survey style; automatic for files under 200 rows
     /// with a `run` column).
     #[arg(long)]
-    shots: bool,
+    pub(crate) shots: bool,
     /// When the dip is inconsistent and exactly one other magnetometer axis map makes it
     /// constant (a wrong sign or swap, mirrored maps included), refit with that map.
     #[arg(long)]
-    auto_axes: bool,
+    pub(crate) auto_axes: bool,
     #[command(flatten)]
-    input_args: InputArgs,
+    pub(crate) input_args: InputArgs,
     #[command(flatten)]
-    location: LocationArgs,
+    pub(crate) location: LocationArgs,
 }
 
+/// Options of `report`.
 #[derive(Debug, Args)]
-struct ReportArgs {
+pub struct ReportArgs {
     /// Calibration file.
     #[arg(short, long, value_name = "FILE")]
-    calibration: PathBuf,
+    pub(crate) calibration: PathBuf,
     /// Magnetometer file (the rotation).
     #[arg(long, value_name = "FILE")]
-    mag: PathBuf,
+    pub(crate) mag: PathBuf,
     /// Accelerometer file with `position` labels (residual per position).
     #[arg(long, value_name = "FILE")]
-    accel: Option<PathBuf>,
+    pub(crate) accel: Option<PathBuf>,
     /// Output SVG (or a folder: `report.svg` inside it).
     #[arg(short, long, value_name = "FILE", default_value = "report.svg")]
-    output: PathBuf,
+    pub(crate) output: PathBuf,
     #[command(flatten)]
-    input_args: InputArgs,
+    pub(crate) input_args: InputArgs,
 }
 
+/// Options of `export`.
 #[derive(Debug, Args)]
-struct ExportArgs {
+pub struct ExportArgs {
     /// Calibration file.
     #[arg(short, long, value_name = "FILE")]
-    calibration: PathBuf,
+    pub(crate) calibration: PathBuf,
     /// Output format.
     #[arg(long, value_enum, default_value = "rust")]
-    format: ExportFormat,
+    pub(crate) format: ExportFormat,
     /// Float type of the constants.
     #[arg(long, value_enum, default_value = "f32")]
-    float: FloatType,
+    pub(crate) float: FloatType,
     /// Write to this file (atomically) instead of stdout.
     #[arg(short, long, value_name = "FILE")]
-    output: Option<PathBuf>,
+    pub(crate) output: Option<PathBuf>,
 }
 
-/// Runs the command line `args` (program name first); returns the process exit code.
-///
-/// Errors are printed to stderr with their hint; the exit code is 2 for usage errors, 130 after
-/// Ctrl-C, and 1 for everything else.
-pub fn run<I, T>(args: I) -> i32
-where
-    I: IntoIterator<Item = T>,
-    T: Into<OsString> + Clone,
-{
-    let cli = match Cli::try_parse_from(args) {
-        Ok(cli) => cli,
-        Err(e) => {
-            return match e.print() {
-                // `--help > /dev/full`: the help was not shown.
-                Err(io) if io.kind() != std::io::ErrorKind::BrokenPipe && !e.use_stderr() => 1,
-                _ if e.use_stderr() => 2,
-                _ => 0,
-            };
-        }
-    };
-    match dispatch(cli) {
-        Ok(()) => 0,
-        // A closed pipe (`| head`) ends the output; it is not an error.
-        Err(e) if e.closed_output => 0,
-        Err(e) => {
-            crate::output::note(&format!("error: {e}"));
-            // 130 after Ctrl-C, as shells report an interrupted command.
-            e.exit_code.unwrap_or(1)
+/// Options of `calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    pub(crate) source: SourceArgs,
+    /// Output calibration file.
+    #[arg(short, long, value_name = "FILE", default_value = "calibration.json")]
+    pub(crate) output: PathBuf,
+    /// Where to save the raw samples of the run (default: next to the output, NAME-samples.csv).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) samples: Option<PathBuf>,
+    /// Samples captured in each position (10-10000).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(10..=10_000))]
+    pub(crate) samples_per_position: u16,
+    /// Expected field strength in µT, compared with the fit.
+    #[arg(long, value_name = "UT")]
+    pub(crate) field_ut: Option<f64>,
+    /// Print the quality report as JSON instead of text.
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// No progress bars or live map, even on a terminal (plain lines, for logs and scripts).
+    #[arg(long)]
+    pub(crate) plain: bool,
+    /// Roll runs after the rotation (0-4): nose on a fixed mark, rolled through a whole turn;
+    /// they align the body x axis when the faces are not square to the board.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=4))]
+    pub(crate) roll_runs: u8,
+    /// With --simulate: play the scripted user at the sensor's real rate (to watch the guide).
+    #[arg(long, requires = "simulate")]
+    pub(crate) realtime: bool,
+    #[command(flatten)]
+    pub(crate) location: LocationArgs,
+}
+
+/// Options of `record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    pub(crate) source: SourceArgs,
+    /// Seconds to record (at most 40000, the most rows `fit` reads at 50 Hz).
+    #[arg(long, default_value_t = 60.0)]
+    pub(crate) duration: f64,
+    /// Output CSV (raw counts in body axes: t,ax,ay,az,mx,my,mz).
+    #[arg(short, long, value_name = "FILE")]
+    pub(crate) output: PathBuf,
+}
+
+/// How the package sits on the device. The accelerometer's map is the gravity-positive
+/// negation of the magnetometer's (see `ecompass_core::axes`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Board {
+    /// Package top face up, its X arrow forward (breakout boards lying flat; the simulator).
+    ChipUp,
+    /// Package top face up, its Y arrow forward.
+    ChipUpYForward,
+    /// Package top face down (board mounted upside down), X arrow forward.
+    ChipDown,
+}
+
+impl Board {
+    /// The magnetometer's chip-to-body map (the accelerometer's is its negation).
+    pub fn mag_map(self) -> &'static str {
+        match self {
+            // Chip z up = body −z; chip y left = body −y.
+            Board::ChipUp => "+x-y-z",
+            // Body x = chip y, body y = chip x, body z = −chip z.
+            Board::ChipUpYForward => "+y+x-z",
+            // Upside down with X forward: chip y points right, chip z down.
+            Board::ChipDown => "+x+y+z",
         }
     }
 }
 
-fn dispatch(cli: Cli) -> CliResult<()> {
-    match cli.command {
-        Command::Calibrate(args) => crate::calibrate::run(&args),
-        Command::Fit(args) => run_fit(&args),
-        Command::Record(args) => crate::record::run(&args),
-        Command::Heading(args) => run_heading(&args),
-        Command::Export(args) => run_export(&args),
-        Command::Report(args) => run_report(&args),
+/// Which scripted session the simulator plays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SimScenario {
+    /// Exact placement, 2° misalignment, full coverage.
+    Clean,
+    /// Positions placed 2.5° off.
+    Placement,
+    /// 20 % soft iron, large hard iron, 2 % spikes, partial coverage.
+    Harsh,
+}
+
+/// Where live samples come from.
+#[derive(Debug, Args, Clone)]
+pub struct SourceArgs {
+    /// Use the simulated chip (register-level model, real driver) with a scripted user.
+    #[arg(long, conflicts_with = "bus")]
+    pub simulate: bool,
+    /// Linux I2C bus of the sensor.
+    #[arg(long, value_name = "DEV")]
+    pub bus: Option<PathBuf>,
+    /// Force the chip instead of detecting it.
+    #[arg(long, value_enum)]
+    pub chip: Option<ChipArg>,
+    /// How the chip sits on the device (default: chip-up).
+    #[arg(long, value_enum, conflicts_with = "axes")]
+    pub board: Option<Board>,
+    /// Magnetometer chip-to-body map, e.g. `+x-y-z` (the accelerometer gets its negation).
+    #[arg(long, value_name = "MAP", allow_hyphen_values = true)]
+    pub axes: Option<String>,
+    /// Simulated scenario.
+    #[arg(long, value_enum, default_value = "clean")]
+    pub scenario: SimScenario,
+    /// Simulation seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `--chip`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ChipArg {
+    /// LSM303AGR.
+    Agr,
+    /// LSM303DLHC.
+    Dlhc,
+}
+
+impl SourceArgs {
+    /// (accelerometer, magnetometer) chip-to-body maps.
+    pub fn axes(&self) -> CliResult<(AxisMap, AxisMap)> {
+        let text = match (&self.axes, self.board) {
+            (Some(text), _) => text.as_str(),
+            (None, Some(board)) => board.mag_map(),
+            (None, None) => Board::ChipUp.mag_map(),
+        };
+        let mag = AxisMap::parse(text).map_err(|e| {
+            cli_err!("--axes {text:?}: {e}")
+                .hint("give the magnetometer's map; the accelerometer's is derived")
+        })?;
+        Ok((mag.gravity_positive(), mag))
+    }
+
+    /// The scenario the simulator plays.
+    pub fn scenario(&self) -> Scenario {
+        match self.scenario {
+            SimScenario::Clean => Scenario::clean(self.seed),
+            SimScenario::Placement => Scenario::placement(self.seed),
+            SimScenario::Harsh => Scenario::harsh(self.seed),
+        }
     }
 }
 
-fn run_fit(args: &FitArgs) -> CliResult<()> {
-    let axes = args.input_args.axes()?;
-    let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
-    let accel = match &args.accel {
-        Some(path) => Some(read_samples(path, &args.input_args.read_options(false))?),
-        None => None,
-    };
-    let accel_given = match &args.accel_from {
-        Some(path) => Some(calfile::read(path)?.accel),
-        None if args.accel.is_none() => {
-            crate::output::note(
-                "note: no --accel file: the accelerometer is taken as calibrated (readings in g)",
-            );
-            None
-        }
-        None => None,
-    };
-    let settings = crate::fitting::FitSettings {
-        axes,
-        accel_given,
-        field_ut: args.field_ut,
-        sensor: None,
-        model: args.location.model()?,
-        accept_mismatch: args.location.accept_field_mismatch,
-        shots: args.shots,
-        auto_axes: args.auto_axes,
-    };
-    let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
-    if args.json {
-        let json =
-            serde_json::to_string_pretty(&outcome.file.quality).map_err(|e| cli_err!("{e}"))?;
-        crate::output::report(&format!("{json}\n"))?;
-    } else {
-        crate::output::report(&outcome.text)?;
-    }
-    if !outcome.accepted {
-        return Err(cli_err!(
-            "the data do not give a trustworthy calibration; nothing was written"
-        )
-        .hint("see the reasons above; repeat the recording covering more orientations, away from steel and magnets"));
-    }
-    calfile::write(&args.output, &outcome.file)?;
-    crate::output::note(&format!("wrote {}", args.output.display()));
-    Ok(())
+/// Output formats of `export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExportFormat {
+    /// Rust source: `pub const CALIBRATION: Calibration<f32>` (or f64).
+    Rust,
+    /// A C header with `static const` arrays.
+    C,
+    /// The calibration JSON, normalised.
+    Json,
 }
 
-fn run_heading(args: &HeadingArgs) -> CliResult<()> {
-    let file = calfile::read(&args.calibration)?;
-    let declination = match (args.declination, args.location.model()?) {
-        (Some(d), _) => Some(d),
-        (None, Some(model)) => {
-            crate::output::note(&format!(
-                "{} declination at {} on {}: {:+.2}° (true heading = magnetic + declination)",
-                model.model, model.location, model.date, model.declination_deg
-            ));
-            Some(model.declination_deg)
-        }
-        (None, None) => None,
-    };
-    let compass = heading::compass_for(&file, declination);
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
-    let result = match &args.input {
-        Some(input) => {
-            let axes = heading::input_axes(&file, args.input_args.explicit_axes()?)?;
-            let recording = read_samples(input, &args.input_args.read_options(true))?;
-            if !recording.skipped.is_empty() {
-                let lines: Vec<u64> = recording.skipped.iter().map(|r| r.line).collect();
-                crate::output::note(&format!(
-                    "note: {} rows could not be read ({}); their status names why: {}",
-                    lines.len(),
-                    heading::lines_list(&lines),
-                    heading::bad_row_statuses(&recording.skipped)
-                ));
-            }
-            heading::write_headings(&mut out, &compass, &recording, axes)
-        }
-        None => {
-            // The calibration's chip map (checked against explicit ones); else the board default.
-            let axes = match (file.axes.as_ref(), args.input_args.explicit_axes()?) {
-                (None, None) => None,
-                (recorded, explicit) => {
-                    Some(heading::agreed_axes(recorded, explicit)?.1.to_string())
-                }
-            };
-            let source = crate::live::SourceArgs {
-                simulate: args.simulate,
-                bus: args.bus.clone(),
-                chip: None,
-                board: None,
-                axes,
-                scenario: crate::live::SimScenario::Clean,
-                seed: 1,
-            };
-            let count = args.count.or(args.simulate.then_some(50));
-            heading::live(&mut out, &compass, Some(&file), &source, args.rate, count)
-        }
-    };
-    result
-}
-
-fn run_report(args: &ReportArgs) -> CliResult<()> {
-    let file = calfile::read(&args.calibration)?;
-    let inputs: Vec<&std::path::Path> = [
-        Some(&args.calibration),
-        Some(&args.mag),
-        args.accel.as_ref(),
-    ]
-    .into_iter()
-    .flatten()
-    .map(PathBuf::as_path)
-    .collect();
-    calfile::refuse_same_file(&args.output, &inputs)?;
-    let axes = args.input_args.axes()?;
-    let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
-    let accel = match &args.accel {
-        Some(path) => Some(read_samples(path, &args.input_args.read_options(false))?),
-        None => None,
-    };
-    let summary = crate::report::render_report(&file, &mag, accel.as_ref(), axes, &args.output)?;
-    crate::output::note(&summary.to_string());
-    Ok(())
-}
-
-fn run_export(args: &ExportArgs) -> CliResult<()> {
-    let file = calfile::read(&args.calibration)?;
-    if let Some(path) = &args.output {
-        calfile::refuse_same_file(path, &[&args.calibration])?;
-    }
-    let text = export::render(&file, args.format, args.float).map_err(|m| {
-        cli_err!("{} cannot be exported: {m}", args.calibration.display())
-            .hint("export with --float f64, or check the calibration")
-    })?;
-    match &args.output {
-        Some(path) => calfile::write_atomic(path, text.as_bytes(), false),
-        None => crate::output::stdout(&text),
-    }
+/// Float type of the exported constants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FloatType {
+    /// 32-bit (`f32` / `float`).
+    F32,
+    /// 64-bit (`f64` / `double`).
+    F64,
 }

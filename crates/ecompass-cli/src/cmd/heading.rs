@@ -1,11 +1,68 @@
-//! `heading --input FILE`: roll, pitch, heading and status for every row of a sample file.
+//! `heading`: roll, pitch, heading and status for every row of a sample file (`--input`), or
+//! live from the simulator or a bus.
 
-use crate::calfile::{AxesRecord, CalibrationFile};
+use crate::args::{HeadingArgs, SimScenario, SourceArgs};
+use crate::calfile::{self, AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::samples::{BadRow, Recording, SkippedRow};
+use crate::live::LiveSource;
+use crate::samples::{read_samples, BadRow, Recording, SkippedRow};
 use ecompass_core::{AxisMap, Compass, Invalid, Vector3};
 use std::io::Write;
+
+/// Runs `heading`: from `--input`, or live (`--simulate`, `--bus`).
+pub fn run(args: &HeadingArgs) -> CliResult<()> {
+    let file = calfile::read(&args.calibration)?;
+    let declination = match (args.declination, args.location.model()?) {
+        (Some(d), _) => Some(d),
+        (None, Some(model)) => {
+            crate::output::note(&format!(
+                "{} declination at {} on {}: {:+.2}° (true heading = magnetic + declination)",
+                model.model, model.location, model.date, model.declination_deg
+            ));
+            Some(model.declination_deg)
+        }
+        (None, None) => None,
+    };
+    let compass = compass_for(&file, declination);
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let result = match &args.input {
+        Some(input) => {
+            let axes = input_axes(&file, args.input_args.explicit_axes()?)?;
+            let recording = read_samples(input, &args.input_args.read_options(true))?;
+            if !recording.skipped.is_empty() {
+                let lines: Vec<u64> = recording.skipped.iter().map(|r| r.line).collect();
+                crate::output::note(&format!(
+                    "note: {} rows could not be read ({}); their status names why: {}",
+                    lines.len(),
+                    lines_list(&lines),
+                    bad_row_statuses(&recording.skipped)
+                ));
+            }
+            write_headings(&mut out, &compass, &recording, axes)
+        }
+        None => {
+            // The calibration's chip map (checked against explicit ones); else the board default.
+            let axes = match (file.axes.as_ref(), args.input_args.explicit_axes()?) {
+                (None, None) => None,
+                (recorded, explicit) => Some(agreed_axes(recorded, explicit)?.1.to_string()),
+            };
+            let source = SourceArgs {
+                simulate: args.simulate,
+                bus: args.bus.clone(),
+                chip: None,
+                board: None,
+                axes,
+                scenario: SimScenario::Clean,
+                seed: 1,
+            };
+            let count = args.count.or(args.simulate.then_some(50));
+            live(&mut out, &compass, Some(&file), &source, args.rate, count)
+        }
+    };
+    result
+}
 
 /// The compass of a calibration file: its reference field, an optional declination (degrees).
 pub fn compass_for(file: &CalibrationFile, declination_deg: Option<f64>) -> Compass<f64> {
@@ -158,7 +215,7 @@ pub fn live<W: Write>(
     out: &mut W,
     compass: &Compass<f64>,
     file: Option<&CalibrationFile>,
-    source: &crate::live::SourceArgs,
+    source: &SourceArgs,
     rate: f64,
     count: Option<u64>,
 ) -> CliResult<()> {
@@ -175,16 +232,14 @@ pub fn live<W: Write>(
         .hint("the sensor runs at 50 Hz: a faster rate gives every sample"));
     }
     let axes = source.axes()?;
-    let mut live = source.open()?;
+    let mut live = LiveSource::open(source)?;
     if let Some(file) = file {
         file.check_sensor(&live.describe()).map_err(|m| {
             cli_err!("{m}")
                 .hint("calibrate this sensor, or read the one the calibration was made for")
         })?;
     }
-    if let Some(sim) = live.sim_mut() {
-        sim.act(Step::Rotate);
-    }
+    live.act(Step::Rotate);
     let every = (live.rate_hz() / rate).round().max(1.0) as u64;
     let io = |e: std::io::Error| crate::output::write_error(&e);
     writeln!(out, "t,roll_deg,pitch_deg,heading_deg,status").map_err(io)?;

@@ -1,30 +1,16 @@
 //! `record`: raw samples to CSV from the bus or the simulator.
 
+use crate::args::RecordArgs;
 use crate::calfile::write_atomic_with;
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::live::SourceArgs;
+use crate::live::LiveSource;
 use crate::samples::{write_samples, Row, MAX_ROWS};
 use crate::source::{Actor, Source, Step};
-use clap::Args;
 use ecompass_core::fit::Position;
-use std::path::PathBuf;
 
 /// Longest recording, seconds: [`MAX_ROWS`] samples at 50 Hz (the most `fit` reads).
 pub const MAX_DURATION_S: f64 = 40_000.0;
-
-/// Options of `record`.
-#[derive(Debug, Args)]
-pub struct RecordArgs {
-    #[command(flatten)]
-    source: SourceArgs,
-    /// Seconds to record (at most 40000, the most rows `fit` reads at 50 Hz).
-    #[arg(long, default_value_t = 60.0)]
-    duration: f64,
-    /// Output CSV (raw counts in body axes: t,ax,ay,az,mx,my,mz).
-    #[arg(short, long, value_name = "FILE")]
-    output: PathBuf,
-}
 
 /// A number for a message, exponent form when plain digits would be long.
 fn short(x: f64) -> String {
@@ -48,7 +34,7 @@ pub fn run(args: &RecordArgs) -> CliResult<()> {
         ));
     }
     let axes = args.source.axes()?;
-    let mut source = args.source.open()?;
+    let mut source = LiveSource::open(&args.source)?;
     let rate = source.rate_hz();
     let n = (args.duration * rate).round();
     if !(1.0..=MAX_ROWS as f64).contains(&n) {
@@ -58,12 +44,10 @@ pub fn run(args: &RecordArgs) -> CliResult<()> {
         ));
     }
     let n = n as usize;
-    if let Some(sim) = source.sim_mut() {
-        for position in Position::ALL {
-            sim.act(Step::Position(position));
-        }
-        sim.act(Step::Rotate);
+    for position in Position::ALL {
+        source.act(Step::Position(position));
     }
+    source.act(Step::Rotate);
     crate::output::note(&format!(
         "recording {n} samples ({:.0} s) from {}",
         args.duration,

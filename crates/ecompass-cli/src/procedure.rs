@@ -1,17 +1,18 @@
-//! `calibrate`: the guided, live procedure.
+//! The guided, live capture of `calibrate` on any [`Source`] with its [`Actor`]:
 //!
 //! 1. Six positions (seed Table 1): for each, which face goes down; the capture starts by
 //!    itself once the device is still, shows its progress, and checks the orientation seen.
 //! 2. Rotation: a live map of the field directions covered; ends when coverage suffices, on
 //!    Enter, or after a time limit.
-//! 3. Fit, quality report and verdict; the calibration JSON is written atomically and the raw
-//!    samples of the run are saved as CSV so `fit` can redo it offline.
+//! 3. Optional roll runs of [`crate::source::ROLL_STOPS`] stops each.
+//!
+//! The fit and the files are `calibrate`'s ([`crate::cmd::calibrate`]).
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
 use crate::guide;
 use crate::samples::Row;
-use crate::source::{Actor, Source, Step, ROLL_STOPS};
+use crate::source::{Actor, Source, Step};
 use ecompass_core::fit::coverage::Coverage;
 use ecompass_core::fit::still::{StillConfig, StillDetector};
 use ecompass_core::fit::Position;
@@ -21,19 +22,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Exit code after Ctrl-C (128 + SIGINT), as shells report a process ended by it.
-pub const INTERRUPTED_EXIT_CODE: i32 = crate::signals::INTERRUPTED_EXIT_CODE;
-
 /// The error of a capture stopped by Ctrl-C.
 pub fn interrupted() -> CliError {
-    cli_err!("interrupted (Ctrl-C)").with_exit_code(INTERRUPTED_EXIT_CODE)
-}
-
-/// The stop flag Ctrl-C (or SIGTERM) sets, with the handler installed on first use. A second
-/// signal ends the process at once (exit 130, temporary files removed), for when the first one
-/// is not seen (a hung bus).
-pub fn ctrl_c_flag() -> Arc<AtomicBool> {
-    crate::signals::stop_flag()
+    cli_err!("interrupted (Ctrl-C)").with_exit_code(crate::signals::INTERRUPTED_EXIT_CODE)
 }
 
 /// How the procedure runs.
@@ -106,7 +97,8 @@ impl<S: Source + ?Sized> Recorder<'_, S> {
     }
 }
 
-fn say(out: &mut dyn Write, text: &str) {
+/// Writes a line of the dialogue and flushes it; a failure is the writer's to keep.
+pub(crate) fn say(out: &mut dyn Write, text: &str) {
     let _ = writeln!(out, "{text}");
     let _ = out.flush();
 }
@@ -448,216 +440,4 @@ fn spawn_enter_listener() -> std::sync::mpsc::Receiver<()> {
         }
     });
     rx
-}
-
-/// Options of `calibrate`.
-#[derive(Debug, clap::Args)]
-pub struct CalibrateArgs {
-    #[command(flatten)]
-    source: crate::live::SourceArgs,
-    /// Output calibration file.
-    #[arg(short, long, value_name = "FILE", default_value = "calibration.json")]
-    output: std::path::PathBuf,
-    /// Where to save the raw samples of the run (default: next to the output, NAME-samples.csv).
-    #[arg(long, value_name = "FILE")]
-    samples: Option<std::path::PathBuf>,
-    /// Samples captured in each position (10-10000).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(10..=10_000))]
-    samples_per_position: u16,
-    /// Expected field strength in µT, compared with the fit.
-    #[arg(long, value_name = "UT")]
-    field_ut: Option<f64>,
-    /// Print the quality report as JSON instead of text.
-    #[arg(long)]
-    json: bool,
-    /// No progress bars or live map, even on a terminal (plain lines, for logs and scripts).
-    #[arg(long)]
-    plain: bool,
-    /// Roll runs after the rotation (0-4): nose on a fixed mark, rolled through a whole turn;
-    /// they align the body x axis when the faces are not square to the board.
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=4))]
-    roll_runs: u8,
-    /// With --simulate: play the scripted user at the sensor's real rate (to watch the guide).
-    #[arg(long, requires = "simulate")]
-    realtime: bool,
-    #[command(flatten)]
-    location: crate::cli::LocationArgs,
-}
-
-/// The samples file next to the calibration: `calibration.json` → `calibration-samples.csv`.
-fn samples_path(output: &std::path::Path) -> std::path::PathBuf {
-    let stem = output
-        .file_stem()
-        .map_or("calibration".into(), |s| s.to_string_lossy().into_owned());
-    output.with_file_name(format!("{stem}-samples.csv"))
-}
-
-/// Runs `calibrate`. Ctrl-C stops the capture: the samples so far are saved, no calibration is
-/// written, and the error asks for exit code 130.
-pub fn run(args: &CalibrateArgs) -> CliResult<()> {
-    let stop = ctrl_c_flag();
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
-    run_with(args, None, &mut out, stop)
-}
-
-/// Runs `calibrate` on `source` (default: the one the arguments name), writing the dialogue to
-/// `out`; `stop` ends the capture as Ctrl-C does.
-pub fn run_with(
-    args: &CalibrateArgs,
-    source: Option<crate::live::LiveSource>,
-    out: &mut dyn Write,
-    stop: Arc<AtomicBool>,
-) -> CliResult<()> {
-    use crate::samples::{Recording, Scales};
-    let axes = args.source.axes()?;
-    // Checked before the procedure, so a bad --location or --date does not waste a capture.
-    let model = args.location.model()?;
-    let mut source = match source {
-        Some(source) => source,
-        None => args.source.open()?,
-    };
-    let interactive = !args.plain && std::io::IsTerminal::is_terminal(&std::io::stdout());
-    let procedure = Procedure {
-        samples_per_position: usize::from(args.samples_per_position),
-        target_coverage: 0.85,
-        max_rotation: Duration::from_secs(180),
-        max_wait: Duration::from_secs(60),
-        axes,
-        interactive,
-        stop: stop.clone(),
-        pace: args
-            .realtime
-            .then(|| Duration::from_secs_f64(1.0 / source.rate_hz())),
-        roll_runs: usize::from(args.roll_runs),
-        roll_stops: ROLL_STOPS,
-    };
-    // The dialogue never fails; a failure to show it is checked before the calibration is written.
-    let mut out = crate::output::Dialogue::new(out);
-    say(
-        &mut out,
-        &format!(
-            "Calibrating {} (axes: accelerometer {}, magnetometer {}).",
-            source.describe(),
-            axes.0,
-            axes.1
-        ),
-    );
-    let captured = capture(&mut source, &procedure, &mut out);
-    let samples_file = args
-        .samples
-        .clone()
-        .unwrap_or_else(|| samples_path(&args.output));
-    let (capture, failure) = match captured {
-        // Ctrl-C after the last sample still means: no calibration.
-        Ok(c) if stop.load(Ordering::SeqCst) => (c, Some(interrupted())),
-        Ok(c) => (c, None),
-        Err((e, c)) => (c, Some(e)),
-    };
-    let dropped = source.dropped();
-    let mut bytes = Vec::new();
-    crate::samples::write_samples(&mut bytes, &capture.rows)?;
-    if let Err(e) = crate::calfile::write_atomic(&samples_file, &bytes, false) {
-        return Err(match failure {
-            Some(f) => e.add_hint(&format!(
-                "the capture had stopped: {}; no calibration was written",
-                f.message
-            )),
-            None => e.add_hint("no calibration was written"),
-        });
-    }
-    say(
-        &mut out,
-        &format!(
-            "\nSaved {} raw samples to {} ({dropped} reads failed on the bus and were retried).",
-            capture.rows.len(),
-            samples_file.display()
-        ),
-    );
-    if let Some(e) = failure {
-        return Err(e.add_hint(&format!(
-            "the {} samples captured were saved to {}; no calibration was written",
-            capture.rows.len(),
-            samples_file.display()
-        )));
-    }
-    say(&mut out, "\nStep 3 of 3: fit.");
-    // Fit in physical units (g, µT), then fold the sensor scales back so the calibration takes
-    // raw counts, as firmware reads them.
-    let (accel_scale, mag_scale) = source.scales();
-    let scaled: Vec<crate::samples::Row> = capture
-        .rows
-        .iter()
-        .map(|row| {
-            let mut row = row.clone();
-            row.accel = [0, 1, 2].map(|i| row.accel[i] * accel_scale[i]);
-            row.mag = row.mag.map(|m| [0, 1, 2].map(|i| m[i] * mag_scale[i]));
-            row
-        })
-        .collect();
-    let recording = Recording {
-        rows: scaled,
-        scales: Scales {
-            accel_to_g: Some(1.0),
-            mag_to_ut: Some(1.0),
-        },
-        skipped: Vec::new(),
-    };
-    let settings = crate::fitting::FitSettings {
-        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
-        accel_given: None,
-        field_ut: args.field_ut,
-        sensor: Some(source.describe()),
-        model,
-        accept_mismatch: args.location.accept_field_mismatch,
-        shots: false,
-        auto_axes: false,
-    };
-    let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
-    let mut file = outcome.file.clone();
-    // The body-axis counts were mapped by `axes`; record them for firmware.
-    file.axes = Some(crate::calfile::AxesRecord {
-        accel: axes.0.to_string(),
-        mag: axes.1.to_string(),
-    });
-    // The samples file is saved in body axes: `heading --input` applies no map to it.
-    file.input_axes = Some(crate::calfile::AxesRecord {
-        accel: AxisMap::IDENTITY.to_string(),
-        mag: AxisMap::IDENTITY.to_string(),
-    });
-    crate::fitting::fold_scales(&mut file, accel_scale, mag_scale);
-    if let Some(serde_json::Value::Object(quality)) = file.quality.as_mut() {
-        quality.insert("failed_reads".into(), dropped.into());
-    }
-    if args.json {
-        let _ = writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&file.quality).unwrap_or_default()
-        );
-    } else {
-        let _ = write!(out, "{}", outcome.text);
-    }
-    if let Some(sim) = source.sim_mut() {
-        let _ = write!(out, "{}", crate::simulate::evaluate(sim, &file));
-    }
-    if !outcome.accepted {
-        return Err(cli_err!("the calibration is not trustworthy; nothing was written to {}", args.output.display())
-            .hint("see the reasons above; redo the rotation covering more orientations, away from steel and magnets"));
-    }
-    if stop.load(Ordering::SeqCst) {
-        return Err(interrupted().hint(format!(
-            "the samples were saved to {}; no calibration was written",
-            samples_file.display()
-        )));
-    }
-    if let Some(e) = out.failure() {
-        return Err(e.add_hint(&format!(
-            "the report could not be shown; the samples were saved to {}; no calibration was written",
-            samples_file.display()
-        )));
-    }
-    crate::calfile::write(&args.output, &file)?;
-    say(&mut out, &format!("Wrote {}.", args.output.display()));
-    Ok(())
 }

@@ -1,0 +1,55 @@
+//! `fit`: a calibration from recorded sample files.
+
+use crate::args::FitArgs;
+use crate::calfile;
+use crate::cli_err;
+use crate::error::CliResult;
+use crate::samples::read_samples;
+
+/// Runs `fit`: reads the files, fits, prints the quality report (text or `--json`) and writes
+/// the calibration when the verdict accepts it.
+pub fn run(args: &FitArgs) -> CliResult<()> {
+    let axes = args.input_args.axes()?;
+    let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
+    let accel = match &args.accel {
+        Some(path) => Some(read_samples(path, &args.input_args.read_options(false))?),
+        None => None,
+    };
+    let accel_given = match &args.accel_from {
+        Some(path) => Some(calfile::read(path)?.accel),
+        None if args.accel.is_none() => {
+            crate::output::note(
+                "note: no --accel file: the accelerometer is taken as calibrated (readings in g)",
+            );
+            None
+        }
+        None => None,
+    };
+    let settings = crate::fitting::FitSettings {
+        axes,
+        accel_given,
+        field_ut: args.field_ut,
+        sensor: None,
+        model: args.location.model()?,
+        accept_mismatch: args.location.accept_field_mismatch,
+        shots: args.shots,
+        auto_axes: args.auto_axes,
+    };
+    let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
+    if args.json {
+        let json =
+            serde_json::to_string_pretty(&outcome.file.quality).map_err(|e| cli_err!("{e}"))?;
+        crate::output::report(&format!("{json}\n"))?;
+    } else {
+        crate::output::report(&outcome.text)?;
+    }
+    if !outcome.accepted {
+        return Err(cli_err!(
+            "the data do not give a trustworthy calibration; nothing was written"
+        )
+        .hint("see the reasons above; repeat the recording covering more orientations, away from steel and magnets"));
+    }
+    calfile::write(&args.output, &outcome.file)?;
+    crate::output::note(&format!("wrote {}", args.output.display()));
+    Ok(())
+}
