@@ -117,7 +117,7 @@ impl InputArgs {
             } else {
                 AxisMap::parse(text)
             };
-            parsed.map_err(|e| cli_err!("{what} {text:?}: {e}"))
+            parsed.map_err(|e| cli_err!(Usage, "{what} {text:?}: {e}"))
         };
         let both = match &self.axes {
             Some(text) => parse(text, true, "--axes")?,
@@ -186,7 +186,7 @@ impl LocationArgs {
     pub fn model(&self) -> CliResult<Option<FieldModel>> {
         let Some(location) = self.location else {
             if self.date.is_some() {
-                return Err(cli_err!("--date needs --location"));
+                return Err(cli_err!(Usage, "--date needs --location"));
             }
             return Ok(None);
         };
@@ -400,7 +400,7 @@ impl SourceArgs {
             (None, None) => Board::ChipUp.mag_map(),
         };
         let mag = AxisMap::parse(text).map_err(|e| {
-            cli_err!("--axes {text:?}: {e}")
+            cli_err!(Usage, "--axes {text:?}: {e}")
                 .hint("give the magnetometer's map; the accelerometer's is derived")
         })?;
         Ok((mag.gravity_positive(), mag))

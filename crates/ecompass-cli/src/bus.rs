@@ -25,20 +25,20 @@ const EREMOTEIO: i32 = 121;
 pub fn open_error(path: &Path, e: &std::io::Error) -> CliError {
     let shown = path.display();
     match e.kind() {
-        std::io::ErrorKind::NotFound => cli_err!("{shown} does not exist").hint(
+        std::io::ErrorKind::NotFound => cli_err!(Device, "{shown} does not exist").hint(
             "enable I2C (on a Raspberry Pi: `sudo raspi-config` → Interface Options → I2C, then reboot), \
              or pass the right bus with --bus (`ls /dev/i2c-*` lists them)",
         ),
-        std::io::ErrorKind::PermissionDenied => cli_err!("permission denied on {shown}")
+        std::io::ErrorKind::PermissionDenied => cli_err!(Device, "permission denied on {shown}")
             .hint("add yourself to the i2c group (`sudo adduser $USER i2c`) and log in again"),
         std::io::ErrorKind::IsADirectory => not_a_bus(path),
         _ if e.raw_os_error() == Some(ENOTTY) => not_a_bus(path),
-        _ => cli_err!("cannot open {shown}: {e}"),
+        _ => cli_err!(Device, "cannot open {shown}: {e}"),
     }
 }
 
 fn not_a_bus(path: &Path) -> CliError {
-    cli_err!("{} is not an I2C bus", path.display()).hint(
+    cli_err!(Device, "{} is not an I2C bus", path.display()).hint(
         "pass an I2C bus device with --bus, /dev/i2c-N (`ls /dev/i2c-*` lists them; \
          the Raspberry Pi's header pins 3 and 5 are /dev/i2c-1)",
     )

@@ -226,7 +226,8 @@ pub const MAX_CALIBRATION_BYTES: u64 = 4 << 20;
 /// Reads and validates a calibration file (at most [`MAX_CALIBRATION_BYTES`]).
 pub fn read(path: &Path) -> CliResult<CalibrationFile> {
     use std::io::Read;
-    let cannot = |e: std::io::Error| cli_err!("cannot read calibration {}: {e}", path.display());
+    let cannot =
+        |e: std::io::Error| cli_err!(Input, "cannot read calibration {}: {e}", path.display());
     let file = std::fs::File::open(path).map_err(cannot)?;
     let mut bytes = Vec::new();
     file.take(MAX_CALIBRATION_BYTES + 1)
@@ -234,6 +235,7 @@ pub fn read(path: &Path) -> CliResult<CalibrationFile> {
         .map_err(cannot)?;
     if bytes.len() as u64 > MAX_CALIBRATION_BYTES {
         return Err(cli_err!(
+            Input,
             "{} is not a usable calibration: it is longer than {} MiB (a calibration is a few KB)",
             path.display(),
             MAX_CALIBRATION_BYTES >> 20
@@ -242,13 +244,19 @@ pub fn read(path: &Path) -> CliResult<CalibrationFile> {
     }
     let text = String::from_utf8(bytes).map_err(|e| {
         cli_err!(
+            Input,
             "{} is not a usable calibration: not UTF-8 text (byte {})",
             path.display(),
             e.utf8_error().valid_up_to() + 1
         )
     })?;
-    parse(&text)
-        .map_err(|message| cli_err!("{} is not a usable calibration: {message}", path.display()))
+    parse(&text).map_err(|message| {
+        cli_err!(
+            Input,
+            "{} is not a usable calibration: {message}",
+            path.display()
+        )
+    })
 }
 
 /// Parses and validates calibration JSON text.
@@ -353,9 +361,9 @@ impl CalibrationFile {
 /// Writes `file` to `path` atomically; an existing file is kept as `path.bak`.
 pub fn write(path: &Path, file: &CalibrationFile) -> CliResult<()> {
     file.validate()
-        .map_err(|m| cli_err!("refusing to write an invalid calibration: {m}"))?;
+        .map_err(|m| cli_err!(Output, "refusing to write an invalid calibration: {m}"))?;
     let mut text = serde_json::to_string_pretty(file)
-        .map_err(|e| cli_err!("cannot encode the calibration: {e}"))?;
+        .map_err(|e| cli_err!(Output, "cannot encode the calibration: {e}"))?;
     text.push('\n');
     write_atomic(path, text.as_bytes(), true)
 }
@@ -402,12 +410,14 @@ where
     F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
 {
     let fail = |what: &str, e: std::io::Error| -> CliError {
-        cli_err!("cannot {what} {}: {e}", path.display()).hint(write_hint(&e))
+        cli_err!(Output, "cannot {what} {}: {e}", path.display()).hint(write_hint(&e))
     };
     let target = match std::fs::metadata(path) {
         Ok(meta) if meta.is_dir() => {
-            return Err(cli_err!("cannot write {}: it is a folder", path.display())
-                .hint("give a file name inside it (-o)"))
+            return Err(
+                cli_err!(Output, "cannot write {}: it is a folder", path.display())
+                    .hint("give a file name inside it (-o)"),
+            )
         }
         Ok(meta) if !meta.is_file() => return write_in_place(path, write),
         Ok(_) if is_symlink(path) => std::fs::canonicalize(path).map_err(|e| fail("write", e))?,
@@ -419,7 +429,7 @@ where
     };
     let name = target
         .file_name()
-        .ok_or_else(|| cli_err!("{} is not a file name", path.display()))?;
+        .ok_or_else(|| cli_err!(Output, "{} is not a file name", path.display()))?;
     let (tmp, mut out) = crate::signals::TempFile::create(temp_name(&dir, name, "tmp"), |p| {
         std::fs::OpenOptions::new()
             .write(true)
@@ -451,8 +461,9 @@ fn write_in_place<F>(path: &Path, write: F) -> CliResult<()>
 where
     F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
 {
-    let fail =
-        |e: std::io::Error| cli_err!("cannot write {}: {e}", path.display()).hint(write_hint(&e));
+    let fail = |e: std::io::Error| {
+        cli_err!(Output, "cannot write {}: {e}", path.display()).hint(write_hint(&e))
+    };
     let mut out = std::fs::OpenOptions::new()
         .write(true)
         .open(path)
@@ -505,6 +516,7 @@ pub fn refuse_same_file(output: &Path, inputs: &[&Path]) -> CliResult<()> {
     for input in inputs {
         if std::fs::metadata(input).is_ok_and(|m| same_file(&m, &out)) {
             return Err(cli_err!(
+                Usage,
                 "the output {} is the input {}: writing it would destroy the input",
                 output.display(),
                 input.display()

@@ -75,7 +75,7 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
     use lsm303_driver::Error;
     let scan = i2cdetect(bus);
     match e {
-        Error::NotFound { device } => cli_err!(
+        Error::NotFound { device } => cli_err!(Device,
             "nothing answers at {} on {bus}: no LSM303 {}",
             address(*device),
             match device {
@@ -93,7 +93,7 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
             found,
         } => {
             let (name, chip) = id_register(*device, *register);
-            cli_err!(
+            cli_err!(Device,
                 "the chip at {} on {bus} answers {name}={found:#04x}, which is not {chip} ({expected:#04x})",
                 address(*device)
             )
@@ -111,7 +111,7 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
             let ids = identification.map_or("(unreadable)".into(), |ids| {
                 ids.map(|b| format!("{b:#04x}")).join(" ")
             });
-            cli_err!(
+            cli_err!(Device,
                 "the chip at 0x1e on {bus} is neither an LSM303AGR nor an LSM303DLHC magnetometer: \
                  WHO_AM_I_M={} (LSM303AGR: 0x40), IRA/IRB/IRC_REG_M={ids} (LSM303DLHC: 0x48 0x34 0x33)",
                 byte(*who_am_i_m)
@@ -121,9 +121,9 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
                  check which sensor the board carries ({scan} lists the addresses in use)"
             ))
         }
-        Error::Bus(b) => cli_err!("I2C error on {bus}: {:?} ({b:?})", b.kind())
+        Error::Bus(b) => cli_err!(Device, "I2C error on {bus}: {:?} ({b:?})", b.kind())
             .hint("a loose wire or a too-fast bus: check the connections and pull-ups"),
-        other => cli_err!("sensor error on {bus}: {other}"),
+        other => cli_err!(Device, "sensor error on {bus}: {other}"),
     }
 }
 
@@ -149,8 +149,10 @@ where
                 let found =
                     Lsm303::<I2C>::probe(&mut probe).map_err(|e| driver_error(&e, where_))?;
                 if found != chip {
-                    return Err(cli_err!("asked for {chip} but {where_} carries {found}")
-                        .hint("drop --chip to use the detected chip"));
+                    return Err(
+                        cli_err!(Device, "asked for {chip} but {where_} carries {found}")
+                            .hint("drop --chip to use the detected chip"),
+                    );
                 }
                 Lsm303::new(probe, chip)
             }
@@ -222,6 +224,7 @@ where
                 Ok(sample) => return Ok(sample),
                 Err(lsm303_driver::Error::MagOverflow) => {
                     return Err(cli_err!(
+                        Device,
                         "the magnetometer overflowed: the field exceeds its range"
                     )
                     .hint("a magnet or steel very close to the sensor; move away from it"))

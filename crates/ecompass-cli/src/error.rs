@@ -1,45 +1,82 @@
-//! The CLI's error: a message a person can act on, and an optional hint.
+//! The CLI's error: what kind of failure, a message a person can act on, and an optional hint.
 
 use std::fmt;
+
+/// What kind of failure an error is: the commands and [`crate::run`] decide by it (the exit
+/// code, whether anything is printed), never by the message's text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// An option's value or a combination of options is not usable (beyond what the argument
+    /// parser checks, whose own errors exit with code 2).
+    Usage,
+    /// An input file cannot be read or does not hold what it must (samples, a calibration).
+    Input,
+    /// An output cannot be written (a file, stdout).
+    Output,
+    /// The sensor, its bus or the live capture failed.
+    Device,
+    /// The data do not give a calibration that can be trusted (or kept, or exported).
+    Refused,
+    /// Stopped by Ctrl-C or SIGTERM: exit code 130.
+    Interrupted,
+    /// The output's reader went away (a closed pipe, as with `| head`): the command ends
+    /// quietly with exit code 0, printing nothing.
+    ClosedOutput,
+}
+
+impl ErrorKind {
+    /// The process exit code for this kind: 130 after an interruption (as shells report a
+    /// process ended by Ctrl-C), 0 for a closed output, 1 otherwise.
+    pub fn exit_code(self) -> i32 {
+        match self {
+            ErrorKind::Interrupted => crate::signals::INTERRUPTED_EXIT_CODE,
+            ErrorKind::ClosedOutput => 0,
+            ErrorKind::Usage
+            | ErrorKind::Input
+            | ErrorKind::Output
+            | ErrorKind::Device
+            | ErrorKind::Refused => 1,
+        }
+    }
+}
 
 /// An error shown to the user: what went wrong and, where one helps, what to do about it.
 #[derive(Debug)]
 pub struct CliError {
+    /// What kind of failure.
+    pub kind: ErrorKind,
     /// What went wrong, naming the file, row, column or reason.
     pub message: String,
     /// What to try.
     pub hint: Option<String>,
-    /// The process exit code this error asks for, when not the usual 1 (130 after Ctrl-C).
-    pub exit_code: Option<i32>,
-    /// The output's reader went away (a closed pipe, as with `| head`): the command ends
-    /// quietly with exit code 0, printing nothing.
-    pub closed_output: bool,
 }
 
 impl CliError {
-    /// An error with a message.
-    pub fn new(message: impl Into<String>) -> Self {
+    /// An error of `kind` with a message.
+    pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
         CliError {
+            kind,
             message: message.into(),
             hint: None,
-            exit_code: None,
-            closed_output: false,
         }
     }
 
-    /// The output's reader went away: end quietly, exit code 0 (see the field `closed_output`).
+    /// The output's reader went away: end quietly, exit code 0 ([`ErrorKind::ClosedOutput`]).
     pub fn output_closed() -> Self {
-        CliError {
-            closed_output: true,
-            exit_code: Some(0),
-            ..CliError::new("the output was closed by its reader")
-        }
+        CliError::new(
+            ErrorKind::ClosedOutput,
+            "the output was closed by its reader",
+        )
     }
 
-    /// The same error asking for another exit code (e.g. 130 for an interruption).
-    pub fn with_exit_code(mut self, code: i32) -> Self {
-        self.exit_code = Some(code);
-        self
+    /// A command stopped by Ctrl-C (or SIGTERM): exit code 130 ([`ErrorKind::Interrupted`]).
+    pub fn interrupted() -> Self {
+        CliError::new(ErrorKind::Interrupted, "interrupted (Ctrl-C)")
+    }
+
+    /// The process exit code this error asks for (see [`ErrorKind::exit_code`]).
+    pub fn exit_code(&self) -> i32 {
+        self.kind.exit_code()
     }
 
     /// The same error with `text` added to its hint (or as its hint when it has none).
@@ -73,8 +110,11 @@ impl std::error::Error for CliError {}
 /// `Result` with a [`CliError`].
 pub type CliResult<T> = Result<T, CliError>;
 
-/// Builds a [`CliError`] from a format string.
+/// Builds a [`CliError`] of an [`ErrorKind`] from a format string:
+/// `cli_err!(Input, "{name} has no data rows")`.
 #[macro_export]
 macro_rules! cli_err {
-    ($($arg:tt)*) => { $crate::error::CliError::new(format!($($arg)*)) };
+    ($kind:ident, $($arg:tt)*) => {
+        $crate::error::CliError::new($crate::error::ErrorKind::$kind, format!($($arg)*))
+    };
 }

@@ -55,6 +55,7 @@ pub fn runs_of(rows: &[Row]) -> CliResult<Vec<Option<Run>>> {
                 None => {
                     if names.len() >= MAX_RUNS {
                         return Err(cli_err!(
+                            Input,
                             "line {}: more than {MAX_RUNS} runs (run {name:?})",
                             row.line
                         ));
@@ -318,6 +319,7 @@ fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
         "raw counts: pass --accel-scale G_PER_COUNT, or fit the accelerometer with --accel FILE"
     };
     Err(cli_err!(
+        Input,
         "the accelerometer columns read |A| = {median:.4} (median) taken as g, where a still \
          device reads 1 g: they are not in g"
     )
@@ -362,7 +364,10 @@ fn fit_with_axes(
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
     if mag.rows.iter().any(|r| r.mag.is_none()) {
-        return Err(cli_err!("the magnetometer file has no mx,my,mz columns"));
+        return Err(cli_err!(
+            Input,
+            "the magnetometer file has no mx,my,mz columns"
+        ));
     }
     let runs = runs_of(&mag.rows)?;
     let has_runs = runs.iter().any(Option::is_some);
@@ -394,7 +399,7 @@ fn fit_with_axes(
     };
     let accel_fitted = matches!(input, AccelInput::Fit(_));
     let report = calibrate(input, mag_samples.as_slice(), &options).map_err(|e| {
-        let error = cli_err!("no calibration could be computed: {e}");
+        let error = cli_err!(Refused, "no calibration could be computed: {e}");
         if mag.rows.len() < 1000 {
             error.hint("if every row is one static shot (survey style), add --shots")
         } else {
@@ -518,6 +523,7 @@ fn fit_shots(
     let result =
         calibrate_shots(shots.as_slice(), &ShotCalibrationOptions::default()).map_err(|e| {
             cli_err!(
+                Refused,
                 "no calibration could be computed from {} shots: {e}",
                 shots.len()
             )

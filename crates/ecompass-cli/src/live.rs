@@ -14,7 +14,7 @@ fn open_bus(path: &std::path::Path, chip: Option<lsm303_driver::Chip>) -> CliRes
 
 #[cfg(not(target_os = "linux"))]
 fn open_bus(path: &std::path::Path, _chip: Option<lsm303_driver::Chip>) -> CliResult<LiveSource> {
-    Err(crate::cli_err!("reading {} needs Linux", path.display()).hint("use --simulate"))
+    Err(crate::cli_err!(Device, "reading {} needs Linux", path.display()).hint("use --simulate"))
 }
 
 /// A live source: the simulator or a bus.

@@ -117,7 +117,7 @@
 //! [`OVERRIDE_FLAG`] ([`Comparison::check`]).
 
 use crate::date::{Date, DateError};
-use crate::error::CliError;
+use crate::error::{CliError, ErrorKind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -252,7 +252,7 @@ impl From<DateError> for LocationError {
 impl From<LocationError> for CliError {
     fn from(e: LocationError) -> Self {
         let hint = e.hint();
-        let error = CliError::new(e.to_string());
+        let error = CliError::new(ErrorKind::Usage, e.to_string());
         match hint {
             Some(h) => error.hint(h),
             None => error,
@@ -897,13 +897,16 @@ impl Comparison {
             return Ok(());
         }
         let cause = self.cause.map_or("unknown", |c| c.name());
-        Err(CliError::new(format!(
+        Err(CliError::new(
+            ErrorKind::Refused,
+            format!(
             "the calibration disagrees with the {} field at {} on {}: {}; likely cause: {cause}",
             self.model,
             self.location,
             self.date,
             self.differences()
-        ))
+        ),
+        )
         .hint(format!(
             "{}; to keep this calibration anyway pass {OVERRIDE_FLAG}",
             self.explanation

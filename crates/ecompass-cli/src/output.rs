@@ -8,16 +8,16 @@
 //! - stderr failing: ignored, as there is nowhere left to say so; the exit code still tells.
 
 use crate::cli_err;
-use crate::error::{CliError, CliResult};
-use std::io::{ErrorKind, Write};
+use crate::error::{CliError, CliResult, ErrorKind};
+use std::io::Write;
 
 /// The error for a failed write of the command's output: a closed pipe ends the command
 /// quietly, anything else is refused naming the cause.
 pub fn write_error(e: &std::io::Error) -> CliError {
-    if e.kind() == ErrorKind::BrokenPipe {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
         CliError::output_closed()
     } else {
-        cli_err!("cannot write the output: {e}")
+        cli_err!(Output, "cannot write the output: {e}")
             .hint("check the free space where the output goes, or write to a file with -o")
     }
 }
@@ -35,7 +35,7 @@ pub fn stdout(text: &str) -> CliResult<()> {
 /// and the command carries on; another failure is an error.
 pub fn report(text: &str) -> CliResult<()> {
     match stdout(text) {
-        Err(e) if e.closed_output => Ok(()),
+        Err(e) if e.kind == ErrorKind::ClosedOutput => Ok(()),
         other => other,
     }
 }
@@ -74,7 +74,7 @@ impl<W: Write> Dialogue<W> {
     fn absorb(&mut self, result: std::io::Result<()>) {
         match result {
             Ok(()) => {}
-            Err(e) if e.kind() == ErrorKind::BrokenPipe => self.closed = true,
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => self.closed = true,
             Err(e) => {
                 self.closed = true;
                 self.failure.get_or_insert(e);

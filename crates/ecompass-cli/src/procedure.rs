@@ -22,11 +22,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// The error of a capture stopped by Ctrl-C.
-pub fn interrupted() -> CliError {
-    cli_err!("interrupted (Ctrl-C)").with_exit_code(crate::signals::INTERRUPTED_EXIT_CODE)
-}
-
 /// How the procedure runs.
 #[derive(Debug, Clone)]
 pub struct Procedure {
@@ -42,7 +37,8 @@ pub struct Procedure {
     pub axes: (AxisMap, AxisMap),
     /// Whether a person is watching a terminal (progress bars, Enter ends the rotation).
     pub interactive: bool,
-    /// Set (by Ctrl-C) to stop the capture: it ends with [`interrupted`] and the samples so far.
+    /// Set (by Ctrl-C) to stop the capture: it ends with [`CliError::interrupted`] and the
+    /// samples so far.
     pub stop: Arc<AtomicBool>,
     /// Wait this long per sample (a simulated chip played at its real rate).
     pub pace: Option<Duration>,
@@ -76,7 +72,7 @@ struct Recorder<'a, S: Source + ?Sized> {
 impl<S: Source + ?Sized> Recorder<'_, S> {
     fn next(&mut self) -> CliResult<(Vector3<f64>, Vector3<f64>)> {
         if self.stop.load(Ordering::SeqCst) {
-            return Err(interrupted());
+            return Err(CliError::interrupted());
         }
         if let Some(pace) = self.pace {
             std::thread::sleep(pace);
@@ -131,6 +127,7 @@ pub fn capture<S: Source + Actor + ?Sized>(
             attempts += 1;
             if attempts > 24 {
                 return Err(cli_err!(
+                    Device,
                     "the six positions could not be captured after {attempts} attempts"
                 ));
             }
@@ -296,6 +293,7 @@ fn capture_still_block<S: Source + Actor + ?Sized>(
         }
         if waited > budget || started.elapsed() > procedure.max_wait + Duration::from_secs(5) {
             return Err(cli_err!(
+                Device,
                 "the device did not keep still for {:.0} s",
                 procedure.max_wait.as_secs_f64()
             )
@@ -321,7 +319,7 @@ fn capture_still_block<S: Source + Actor + ?Sized>(
                 detector.push(&a, &m);
                 waited += 1;
                 if waited > budget {
-                    return Err(cli_err!("the device did not keep still"));
+                    return Err(cli_err!(Device, "the device did not keep still"));
                 }
             }
             continue;

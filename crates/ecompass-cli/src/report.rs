@@ -287,7 +287,7 @@ pub fn render_report(
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
     if !is_svg {
-        return Err(cli_err!(
+        return Err(cli_err!(Usage,
             "the report is an SVG picture, but {} does not end in .svg",
             path.display()
         )
@@ -307,11 +307,11 @@ pub fn render_svg(
     axes: (AxisMap, AxisMap),
 ) -> CliResult<(String, ReportSummary)> {
     file.validate()
-        .map_err(|m| cli_err!("the calibration cannot be drawn: {m}"))?;
+        .map_err(|m| cli_err!(Input, "the calibration cannot be drawn: {m}"))?;
     let data = Data::new(file, mag, accel, axes)?;
     let mut svg = String::new();
     let panels =
-        draw(&mut svg, file, &data).map_err(|e| cli_err!("cannot draw the report: {e}"))?;
+        draw(&mut svg, file, &data).map_err(|e| cli_err!(Output, "cannot draw the report: {e}"))?;
     let summary = ReportSummary {
         path: None,
         bytes: svg.len(),
@@ -364,6 +364,7 @@ impl Data {
     ) -> CliResult<Self> {
         if mag.rows.is_empty() {
             return Err(cli_err!(
+                Input,
                 "the magnetometer recording has no rows: nothing to draw"
             ));
         }
@@ -374,7 +375,7 @@ impl Data {
                 row.mag
                     .map(|m| axes.1.apply(&Vector3::from(m)))
                     .ok_or_else(|| {
-                        cli_err!("line {}: no magnetometer values (mx,my,mz)", row.line)
+                        cli_err!(Input, "line {}: no magnetometer values (mx,my,mz)", row.line)
                             .hint("give the file recorded while rotating the device, with mx,my,mz columns")
                     })
             })
@@ -396,6 +397,7 @@ impl Data {
         };
         if !(field.is_finite() && field > 0.0) {
             return Err(cli_err!(
+                Input,
                 "the calibrated field is {field}: the calibration does not fit this recording"
             ));
         }
@@ -421,7 +423,7 @@ impl Data {
         let residuals = match accel {
             None => None,
             Some(recording) if recording.rows.is_empty() => {
-                return Err(cli_err!("the accelerometer recording has no rows"))
+                return Err(cli_err!(Input, "the accelerometer recording has no rows"))
             }
             Some(recording) => Some(accel_residuals(file, recording, axes.0)),
         };
@@ -453,7 +455,7 @@ fn check_drawable(line: u64, what: &str, raw: &Vector3<f64>, cal: &Vector3<f64>)
             .any(|x| !x.is_finite() || x.abs() > MAX_DRAWN_VALUE)
     };
     if too_big(raw) || too_big(cal) {
-        return Err(cli_err!(
+        return Err(cli_err!(Input,
             "line {line}: the {what} ({}), calibrated ({}), is beyond ±{MAX_DRAWN_VALUE:e}: no sensor reads that",
             short_vector(raw),
             short_vector(cal)

@@ -186,6 +186,7 @@ fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Optio
         if let Some(unit) = unit {
             if let Some((first, _)) = found {
                 return Err(cli_err!(
+                    Input,
                     "columns {} and {} both give {axis} (columns {} and {})",
                     headers.get(first).map_or("", |s| s.as_str()),
                     name,
@@ -203,10 +204,11 @@ fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Optio
 /// Reads a sample file.
 pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> {
     let file = File::open(path)
-        .map_err(|e| cli_err!("cannot open sample file {}: {e}", path.display()))?;
+        .map_err(|e| cli_err!(Input, "cannot open sample file {}: {e}", path.display()))?;
     let size = file.metadata().map(|m| m.len()).unwrap_or(0);
     if size > MAX_FILE_BYTES {
         return Err(cli_err!(
+            Input,
             "{} is {} MiB; sample files above {} MiB are refused",
             path.display(),
             size >> 20,
@@ -308,12 +310,14 @@ pub fn read_samples_limited<R: Read>(
         })
         .collect();
     if headers.iter().all(|h| h.is_empty()) {
-        return Err(cli_err!("{name} is empty: no header line")
+        return Err(cli_err!(Input, "{name} is empty: no header line")
             .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
     }
     if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
-        return Err(cli_err!("{name} has no header: its first line is numbers")
-            .hint("add a first line naming the columns, e.g. ax,ay,az,mx,my,mz"));
+        return Err(
+            cli_err!(Input, "{name} has no header: its first line is numbers")
+                .hint("add a first line naming the columns, e.g. ax,ay,az,mx,my,mz"),
+        );
     }
     let mut columns = [None; 6];
     for (slot, axis) in columns.iter_mut().zip(AXES) {
@@ -331,7 +335,7 @@ pub fn read_samples_limited<R: Read>(
     // accelerometer columns at all, in a file read for its magnetometer.
     let mag_only = missing.len() == 3 && options.require_mag && mag_columns == 3;
     if !missing.is_empty() && !mag_only {
-        return Err(cli_err!(
+        return Err(cli_err!(Input,
             "{name} has no column {} (columns found: {})",
             missing.join(", "),
             headers.join(",")
@@ -348,6 +352,7 @@ pub fn read_samples_limited<R: Read>(
             .map(|(a, _)| *a)
             .collect();
         return Err(cli_err!(
+            Input,
             "{name} has no column {} (columns found: {})",
             missing.join(", "),
             headers.join(",")
@@ -364,6 +369,7 @@ pub fn read_samples_limited<R: Read>(
             .collect();
         match units.first() {
             Some(first) if units.iter().any(|u| u != first) => Err(cli_err!(
+                Input,
                 "{name}: the three axes of one sensor have different units"
             )),
             Some(first) => Ok(*first),
@@ -408,6 +414,7 @@ pub fn read_samples_limited<R: Read>(
         let line = record.position().map_or(0, |p| p.line());
         if rows.len() + skipped.len() >= max_rows {
             return Err(cli_err!(
+                Input,
                 "{name} has more than {max_rows} data rows (line {line}); longer files are refused"
             )
             .hint("a calibration needs minutes of data: split or decimate the file"));
@@ -418,13 +425,19 @@ pub fn read_samples_limited<R: Read>(
             let value: f64 = text.parse().map_err(|_| {
                 (
                     BadRow::NotANumber,
-                    cli_err!("{name} line {line}, column {label}: {text:?} is not a number"),
+                    cli_err!(
+                        Input,
+                        "{name} line {line}, column {label}: {text:?} is not a number"
+                    ),
                 )
             })?;
             if !value.is_finite() {
                 return Err((
                     BadRow::NotFinite,
-                    cli_err!("{name} line {line}, column {label}: {text} is not finite"),
+                    cli_err!(
+                        Input,
+                        "{name} line {line}, column {label}: {text} is not finite"
+                    ),
                 ));
             }
             Ok(value)
@@ -439,6 +452,7 @@ pub fn read_samples_limited<R: Read>(
                 return Err((
                     reason,
                     cli_err!(
+                        Input,
                         "{name} line {line}: {} fields where the header has {}",
                         record.len(),
                         headers.len()
@@ -455,6 +469,7 @@ pub fn read_samples_limited<R: Read>(
                             return Err((
                                 BadRow::Saturated,
                                 cli_err!(
+                                    Input,
                                     "{name} line {line}, column {axis}: {} is {reason}",
                                     cell(*col)
                                 ),
@@ -471,7 +486,7 @@ pub fn read_samples_limited<R: Read>(
                         // A finite reading times a huge --accel-scale/--mag-scale overflows.
                         Some(k) => Err((
                             BadRow::NotFinite,
-                            cli_err!(
+                            cli_err!(Input,
                             "{name} line {line}, column {}: {} times the scale {} is not finite",
                             AXES.get(first + k).unwrap_or(&"?"),
                             short(v.get(k).copied().unwrap_or(f64::NAN)),
@@ -488,7 +503,7 @@ pub fn read_samples_limited<R: Read>(
                     _ => {
                         return Err((
                             BadRow::BadPosition,
-                            cli_err!(
+                            cli_err!(Input,
                             "{name} line {line}, column position: {text:?} is not a position 1-6"
                         ),
                         ))
@@ -528,7 +543,7 @@ pub fn read_samples_limited<R: Read>(
         }
     }
     if rows.is_empty() {
-        return Err(cli_err!("{name} has a header but no data rows"));
+        return Err(cli_err!(Input, "{name} has a header but no data rows"));
     }
     Ok(Recording {
         rows,
@@ -566,28 +581,30 @@ fn csv_error(name: &str, e: &csv::Error) -> CliError {
             expected_len,
             len,
         } => cli_err!(
+            Input,
             "{name} line {}: {len} fields where the header has {expected_len}",
             pos.as_ref().map_or(0, |p| p.line())
         ),
         csv::ErrorKind::Utf8 { pos, .. } => cli_err!(
+            Input,
             "{name} line {}: not valid UTF-8 text",
             pos.as_ref().map_or(0, |p| p.line())
         ),
         csv::ErrorKind::Io(io) => {
             match io.get_ref().and_then(|e| e.downcast_ref::<LineTooLong>()) {
-                Some(long) => cli_err!("{name}: {long}; refused")
+                Some(long) => cli_err!(Input, "{name}: {long}; refused")
                     .hint("a sample row is a few dozen characters: is this a sample file?"),
-                None => cli_err!("{name}: cannot read: {io}"),
+                None => cli_err!(Input, "{name}: cannot read: {io}"),
             }
         }
-        _ => cli_err!("{name}: {e}"),
+        _ => cli_err!(Input, "{name}: {e}"),
     }
 }
 
 /// Writes rows as a sample file (`t,ax,ay,az,mx,my,mz,position,run`), the format `fit` reads.
 pub fn write_samples<W: Write>(out: W, rows: &[Row]) -> CliResult<()> {
     let mut csv = csv::Writer::from_writer(out);
-    let io = |e: csv::Error| cli_err!("cannot write samples: {e}");
+    let io = |e: csv::Error| cli_err!(Output, "cannot write samples: {e}");
     csv.write_record(["t", "ax", "ay", "az", "mx", "my", "mz", "position", "run"])
         .map_err(io)?;
     for row in rows {
@@ -606,7 +623,7 @@ pub fn write_samples<W: Write>(out: W, rows: &[Row]) -> CliResult<()> {
         csv.write_record(&fields).map_err(io)?;
     }
     csv.flush()
-        .map_err(|e| cli_err!("cannot write samples: {e}"))?;
+        .map_err(|e| cli_err!(Output, "cannot write samples: {e}"))?;
     Ok(())
 }
 

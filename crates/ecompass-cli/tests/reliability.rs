@@ -1272,7 +1272,8 @@ mod capture {
         thread.join().unwrap();
         let e = result.unwrap_err();
         assert_eq!(e.message, "interrupted (Ctrl-C)");
-        assert_eq!(e.exit_code, Some(130));
+        assert_eq!(e.kind, ecompass_cli::error::ErrorKind::Interrupted);
+        assert_eq!(e.exit_code(), 130);
         assert!(e
             .hint
             .unwrap_or_default()

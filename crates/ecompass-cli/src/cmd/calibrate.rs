@@ -3,9 +3,9 @@
 
 use crate::args::CalibrateArgs;
 use crate::cli_err;
-use crate::error::CliResult;
+use crate::error::{CliError, CliResult};
 use crate::live::LiveSource;
-use crate::procedure::{capture, interrupted, say, Procedure};
+use crate::procedure::{capture, say, Procedure};
 use crate::source::{Source, ROLL_STOPS};
 use ecompass_core::AxisMap;
 use std::io::Write;
@@ -79,7 +79,7 @@ pub fn run_with(
         .unwrap_or_else(|| samples_path(&args.output));
     let (capture, failure) = match captured {
         // Ctrl-C after the last sample still means: no calibration.
-        Ok(c) if stop.load(Ordering::SeqCst) => (c, Some(interrupted())),
+        Ok(c) if stop.load(Ordering::SeqCst) => (c, Some(CliError::interrupted())),
         Ok(c) => (c, None),
         Err((e, c)) => (c, Some(e)),
     };
@@ -171,11 +171,11 @@ pub fn run_with(
         let _ = write!(out, "{}", crate::simulate::evaluate(sim, &file));
     }
     if !outcome.accepted {
-        return Err(cli_err!("the calibration is not trustworthy; nothing was written to {}", args.output.display())
+        return Err(cli_err!(Refused, "the calibration is not trustworthy; nothing was written to {}", args.output.display())
             .hint("see the reasons above; redo the rotation covering more orientations, away from steel and magnets"));
     }
     if stop.load(Ordering::SeqCst) {
-        return Err(interrupted().hint(format!(
+        return Err(CliError::interrupted().hint(format!(
             "the samples were saved to {}; no calibration was written",
             samples_file.display()
         )));

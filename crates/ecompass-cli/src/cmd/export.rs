@@ -12,8 +12,12 @@ pub fn run(args: &ExportArgs) -> CliResult<()> {
         calfile::refuse_same_file(path, &[&args.calibration])?;
     }
     let text = crate::export::render(&file, args.format, args.float).map_err(|m| {
-        cli_err!("{} cannot be exported: {m}", args.calibration.display())
-            .hint("export with --float f64, or check the calibration")
+        cli_err!(
+            Refused,
+            "{} cannot be exported: {m}",
+            args.calibration.display()
+        )
+        .hint("export with --float f64, or check the calibration")
     })?;
     match &args.output {
         Some(path) => calfile::write_atomic(path, text.as_bytes(), false),

@@ -37,14 +37,14 @@ pub fn run(args: &FitArgs) -> CliResult<()> {
     };
     let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
     if args.json {
-        let json =
-            serde_json::to_string_pretty(&outcome.file.quality).map_err(|e| cli_err!("{e}"))?;
+        let json = serde_json::to_string_pretty(&outcome.file.quality)
+            .map_err(|e| cli_err!(Output, "{e}"))?;
         crate::output::report(&format!("{json}\n"))?;
     } else {
         crate::output::report(&outcome.text)?;
     }
     if !outcome.accepted {
-        return Err(cli_err!(
+        return Err(cli_err!(Refused,
             "the data do not give a trustworthy calibration; nothing was written"
         )
         .hint("see the reasons above; repeat the recording covering more orientations, away from steel and magnets"));

@@ -145,7 +145,7 @@ pub fn write_headings<W: Write>(
             writeln!(out, ",,,{}", bad_row_status(bad.reason)).map_err(io)?;
         }
         let Some(mag) = row.mag else {
-            return Err(cli_err!("line {}: no magnetometer values", row.line));
+            return Err(cli_err!(Input, "line {}: no magnetometer values", row.line));
         };
         let a = axes.0.apply(&Vector3::from(row.accel));
         let m = axes.1.apply(&Vector3::from(mag));
@@ -165,10 +165,13 @@ pub fn agreed_axes(
     explicit: Option<(AxisMap, AxisMap)>,
 ) -> CliResult<(AxisMap, AxisMap)> {
     let recorded = recorded
-        .map(|a| a.maps().map_err(|m| cli_err!("the calibration's {m}")))
+        .map(|a| {
+            a.maps()
+                .map_err(|m| cli_err!(Input, "the calibration's {m}"))
+        })
         .transpose()?;
     match (recorded, explicit) {
-        (Some(recorded), Some(given)) if recorded != given => Err(cli_err!(
+        (Some(recorded), Some(given)) if recorded != given => Err(cli_err!(Usage,
             "the axis maps given (accelerometer {}, magnetometer {}) disagree with the calibration's (accelerometer {}, magnetometer {})",
             given.0,
             given.1,
@@ -227,6 +230,7 @@ pub fn live<W: Write>(
             format!("{rate}")
         };
         return Err(cli_err!(
+            Usage,
             "--rate {shown} is not a rate from one row an hour to {MAX_RATE_HZ} Hz"
         )
         .hint("the sensor runs at 50 Hz: a faster rate gives every sample"));
@@ -235,7 +239,7 @@ pub fn live<W: Write>(
     let mut live = LiveSource::open(source)?;
     if let Some(file) = file {
         file.check_sensor(&live.describe()).map_err(|m| {
-            cli_err!("{m}")
+            cli_err!(Input, "{m}")
                 .hint("calibrate this sensor, or read the one the calibration was made for")
         })?;
     }

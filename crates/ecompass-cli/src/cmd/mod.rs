@@ -9,14 +9,15 @@ pub mod record;
 pub mod report;
 
 use crate::args::{Cli, Command};
-use crate::error::CliResult;
+use crate::error::{CliResult, ErrorKind};
 use clap::Parser;
 use std::ffi::OsString;
 
 /// Runs the command line `args` (program name first); returns the process exit code.
 ///
-/// Errors are printed to stderr with their hint; the exit code is 2 for usage errors, 130 after
-/// Ctrl-C, and 1 for everything else.
+/// Errors are printed to stderr with their hint; the exit code is 2 for arguments that do not
+/// parse, and otherwise the error's kind decides ([`ErrorKind::exit_code`]): 130 after Ctrl-C,
+/// 0 (nothing printed) when the output's reader went away, 1 for everything else.
 pub fn run<I, T>(args: I) -> i32
 where
     I: IntoIterator<Item = T>,
@@ -36,11 +37,10 @@ where
     match dispatch(cli) {
         Ok(()) => 0,
         // A closed pipe (`| head`) ends the output; it is not an error.
-        Err(e) if e.closed_output => 0,
+        Err(e) if e.kind == ErrorKind::ClosedOutput => 0,
         Err(e) => {
             crate::output::note(&format!("error: {e}"));
-            // 130 after Ctrl-C, as shells report an interrupted command.
-            e.exit_code.unwrap_or(1)
+            e.exit_code()
         }
     }
 }

@@ -26,6 +26,7 @@ fn short(x: f64) -> String {
 pub fn run(args: &RecordArgs) -> CliResult<()> {
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
         return Err(cli_err!(
+            Usage,
             "--duration {} is not a number of seconds in (0, {MAX_DURATION_S}]",
             short(args.duration)
         )
@@ -39,6 +40,7 @@ pub fn run(args: &RecordArgs) -> CliResult<()> {
     let n = (args.duration * rate).round();
     if !(1.0..=MAX_ROWS as f64).contains(&n) {
         return Err(cli_err!(
+            Usage,
             "--duration {} s at {rate} Hz is {n} samples: give between one sample and {MAX_ROWS}",
             short(args.duration)
         ));
