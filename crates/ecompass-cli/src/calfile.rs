@@ -65,7 +65,7 @@ pub struct CalibrationFile {
     pub created: Option<String>,
     /// The quality report of the fit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub quality: Option<serde_json::Value>,
+    pub quality: Option<crate::quality::Quality>,
     /// Where and when the calibration was made, with the World Magnetic Model's field there.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub location: Option<crate::location::FieldModel>,

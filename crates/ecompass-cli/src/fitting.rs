@@ -4,6 +4,7 @@
 use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
+use crate::quality::{Quality, RunAlignment};
 use crate::samples::{Recording, Row};
 use ecompass_core::fit::alignment::{
     calibrate_shots, fit_runs, AlignOptions, Run, RunKind, RunSample, Shot, ShotCalibrationOptions,
@@ -12,7 +13,6 @@ use ecompass_core::fit::alignment::{
 use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
-use serde_json::json;
 
 /// What a fit needs besides the data.
 #[derive(Debug, Clone)]
@@ -169,7 +169,7 @@ pub fn fit(
         "{found_text}: rerun with --mag-axes={map} (or --auto-axes)\n"
     ));
     if let Some(q) = result.file.quality.as_mut() {
-        q["suggested_mag_axes"] = json!(map.to_string());
+        q.suggested_mag_axes = Some(map.to_string());
     }
     Ok(result)
 }
@@ -234,8 +234,8 @@ fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: 
     result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
     result.accepted = false;
     if let Some(q) = result.file.quality.as_mut() {
-        q["accepted"] = json!(false);
-        q["unit_refusal"] = json!(text);
+        q.refuse();
+        q.unit_refusal = Some(text);
     }
 }
 
@@ -272,8 +272,8 @@ fn refuse_implausible_accel_offset(result: &mut FitOutcome, settings: &FitSettin
     result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
     result.accepted = false;
     if let Some(q) = result.file.quality.as_mut() {
-        q["accepted"] = json!(false);
-        q["accel_refusal"] = json!(text);
+        q.refuse();
+        q.accel_refusal = Some(text);
     }
 }
 
@@ -483,8 +483,8 @@ fn align_runs(
                 .text
                 .push_str(&format!("run alignment:\n{alignment}\n"));
             if let Some(q) = result.file.quality.as_mut() {
-                q["run_alignment_deg"] = json!(alignment.angle_deg());
-                q["run_alignment"] = json!(alignment.to_string());
+                q.run_alignment_deg = Some(alignment.angle_deg());
+                q.run_alignment = Some(RunAlignment::Report(alignment.to_string()));
             }
         }
         Err(e) => {
@@ -492,7 +492,7 @@ fn align_runs(
                 .text
                 .push_str(&format!("run alignment not applied: {e}\n"));
             if let Some(q) = result.file.quality.as_mut() {
-                q["run_alignment_error"] = json!(e.to_string());
+                q.run_alignment_error = Some(e.to_string());
             }
         }
     }
@@ -544,25 +544,8 @@ fn fit_shots(
     });
     let accepted = result.verdict.accepted();
     let text = result.to_string();
-    let q = &result.quality;
-    let field_ut = mag.scales.mag_to_ut.map(|s| q.field * s);
-    file.quality = Some(json!({
-        "accepted": accepted,
-        "refusals": result.verdict.refusals().map(|p| p.to_string()).collect::<Vec<_>>(),
-        "limitations": result.verdict.limitations().map(|p| p.to_string()).collect::<Vec<_>>(),
-        "shots": result.shots,
-        "field": q.field,
-        "field_ut": field_ut,
-        "field_rms_percent": q.field_rms * 100.0,
-        "dip_deg": q.dip.to_degrees(),
-        "dip_spread_deg": q.dip_spread.to_degrees(),
-        "coverage_percent": q.coverage * 100.0,
-        "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
-        "mag_model": result.mag.model.to_string(),
-        "misalignment_deg": result.misalignment.as_ref().ok().map(|m| m.angle_deg()),
-        "run_alignment": result.alignment.is_ok(),
-        "report": text,
-    }));
+    let field_ut = mag.scales.mag_to_ut.map(|s| result.quality.field * s);
+    file.quality = Some(Quality::of_shots(&result, field_ut));
     let suspect = axes_suspect(result.verdict.refusals()).then(|| {
         (
             result.calibration.accel,
@@ -599,47 +582,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
     });
     file.sensor = settings.sensor.clone();
     let field_ut = in_ut.map(|s| q.field * s);
-    let expected = settings.field_ut.map(|expected| {
-        let difference = field_ut.map(|f| (f / expected - 1.0) * 100.0);
-        json!({ "expected_ut": expected, "difference_percent": difference })
-    });
-    let refusals: Vec<String> = report.verdict.refusals().map(|p| p.to_string()).collect();
-    let limitations: Vec<String> = report
-        .verdict
-        .limitations()
-        .map(|p| p.to_string())
-        .collect();
-    let accel = report.accel.as_ref().map(|fit| {
-        json!({
-            "method": fit.method.to_string(),
-            "magnitude_rms_mg": fit.magnitude_rms * 1e3,
-            "positions": fit.positions().map(|p| json!({
-                "position": p.label.map(|l| l.number()),
-                "samples": p.count,
-                "residual_mg": p.residual_mg,
-                "noise_mg": p.noise_mg,
-            })).collect::<Vec<_>>(),
-        })
-    });
-    file.quality = Some(json!({
-        "accepted": report.verdict.accepted(),
-        "refusals": refusals,
-        "limitations": limitations,
-        "field": q.field,
-        "field_ut": field_ut,
-        "field_rms_percent": q.field_rms * 100.0,
-        "dip_deg": dip_known.then(|| q.dip.to_degrees()),
-        "dip_spread_deg": dip_known.then(|| q.dip_spread.to_degrees()),
-        "coverage_percent": q.coverage * 100.0,
-        "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
-        "mag_model": report.mag.fit.model.to_string(),
-        "mag_model_reason": report.mag.reason.to_string(),
-        "mag_samples_used": q.mag_used,
-        "mag_samples_rejected": q.mag_rejected,
-        "misalignment_deg": report.misalignment.as_ref().ok().map(|m| m.angle_deg()),
-        "accel": accel,
-        "expected_field": expected,
-    }));
+    let mut quality = Quality::of_session(&report, field_ut, settings.field_ut);
     let comparison = settings.model.as_ref().filter(|_| dip_known).map(|model| {
         crate::location::compare_fitted(
             model,
@@ -652,9 +595,8 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         )
     });
     file.location = settings.model.clone();
-    if let (Some(c), Some(quality)) = (&comparison, file.quality.as_mut()) {
-        quality["model_comparison"] = serde_json::to_value(c).unwrap_or_default();
-    }
+    quality.model_comparison = comparison.clone();
+    file.quality = Some(quality);
     let mut text = report.to_string();
     if let Some(f) = field_ut {
         text.push_str(&format!("field strength {f:.2} µT"));

@@ -20,6 +20,7 @@ pub mod live;
 pub mod location;
 pub mod output;
 pub mod procedure;
+pub mod quality;
 pub mod report;
 pub mod samples;
 pub mod signals;

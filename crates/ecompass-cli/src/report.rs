@@ -1215,7 +1215,11 @@ fn draw_text_block(area: &Area<'_>, file: &CalibrationFile, data: &Data) -> Draw
     line("From the calibration file".into(), true);
     let mut entries = Vec::new();
     if let Some(quality) = &file.quality {
-        flatten(quality, "", &mut entries);
+        flatten(
+            &serde_json::Value::Object(quality.to_json()),
+            "",
+            &mut entries,
+        );
     }
     // The verdict and the headline numbers first, the rest in the file's order.
     entries.sort_by_key(|entry| {

@@ -69,7 +69,7 @@ fn a_magnetometer_only_tumble_is_calibrated_with_its_limitation_stated() {
     // No dip without gravity: none stored (so no disturbance check on a made-up dip).
     assert_eq!(outcome.file.dip_deg, None);
     let quality = outcome.file.quality.as_ref().unwrap();
-    assert!(quality["dip_deg"].is_null(), "{quality}");
+    assert!(quality.dip_deg.flatten().is_none(), "{quality:?}");
 
     let samples: Vec<Sample<f64>> = to_samples(&recording.rows, settings.axes)
         .into_iter()

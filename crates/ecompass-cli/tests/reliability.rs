@@ -1200,7 +1200,7 @@ mod capture {
             "{dialogue}"
         );
         let file = calfile::read(&dir.path("calibration.json")).unwrap();
-        assert_eq!(file.quality.unwrap()["failed_reads"], 9);
+        assert_eq!(file.quality.unwrap().failed_reads, Some(9));
         assert!(saved_rows(&dir) > 1000);
     }
 

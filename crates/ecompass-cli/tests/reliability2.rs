@@ -997,7 +997,8 @@ fn numbered(id: u32, k: u32) -> CalibrationFile {
     file.field = Some(f64::from(id * 1000 + k + 1));
     file.dip_deg = Some(60.0);
     // Long enough that a write takes more than one system call.
-    file.quality = Some(serde_json::json!({ "padding": "x".repeat(200_000) }));
+    file.quality =
+        serde_json::from_value(serde_json::json!({ "padding": "x".repeat(200_000) })).unwrap();
     file
 }
 

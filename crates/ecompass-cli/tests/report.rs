@@ -76,11 +76,12 @@ fn files_in(dir: &Path) -> Vec<String> {
 fn writes_a_report_with_every_panel() {
     let data = Scenario::clean(3).generate();
     let mut file = truth_file(&data);
-    file.quality = Some(serde_json::json!({
+    file.quality = serde_json::from_value(serde_json::json!({
         "field_rms_percent": 0.41,
         "mag_model": "full",
         "refusals": [],
-    }));
+    }))
+    .unwrap();
     let mag = recording(&data.dance);
     let accel = recording(&data.positions);
     let dir = temp_dir("full");

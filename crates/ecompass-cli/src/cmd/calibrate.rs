@@ -155,8 +155,8 @@ pub fn run_with(
         mag: AxisMap::IDENTITY.to_string(),
     });
     crate::fitting::fold_scales(&mut file, accel_scale, mag_scale);
-    if let Some(serde_json::Value::Object(quality)) = file.quality.as_mut() {
-        quality.insert("failed_reads".into(), dropped.into());
+    if let Some(quality) = file.quality.as_mut() {
+        quality.failed_reads = Some(dropped);
     }
     if args.json {
         let _ = writeln!(
