@@ -188,11 +188,6 @@ where
         self.sensor.chip()
     }
 
-    /// Gives the bus back.
-    pub fn into_bus(self) -> I2C {
-        self.sensor.destroy()
-    }
-
     fn try_read(&mut self) -> Result<RawSample, lsm303_driver::Error<I2C::Error>> {
         // Wait for both sensors (about one output period); the budget bounds a dead sensor.
         let mut polls = 0u32;

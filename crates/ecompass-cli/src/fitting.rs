@@ -85,8 +85,6 @@ pub struct FitOutcome {
     pub text: String,
     /// `true` when the verdict accepts the calibration.
     pub accepted: bool,
-    /// The comparison with the World Magnetic Model, when a location was given.
-    pub comparison: Option<crate::location::Comparison>,
     /// When the verdict refused the dip spread or the axes' disagreement: the fitted
     /// accelerometer and the unit-sphere magnetometer calibration the axis search scores the
     /// other magnetometer maps with (sessions and shots alike).
@@ -557,7 +555,6 @@ fn fit_shots(
         report: None,
         text,
         accepted,
-        comparison: None,
         axes_suspect: suspect,
         accel_fitted: true,
     })
@@ -627,7 +624,6 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         file,
         report: Some(report),
         text,
-        comparison,
         axes_suspect: suspect,
         accel_fitted: false,
     }

@@ -2,17 +2,21 @@
 //! and date, and the check of a fitted calibration against them (issue 9).
 //!
 //! A heading relative to magnetic north becomes a true heading with the local declination
-//! ([`true_heading_deg`]), and a calibration whose field strength or dip disagrees with the
-//! place it was made in is suspect ([`compare`]). `ecompass-core` knows nothing of the model:
+//! (`heading --location`), and a calibration whose field strength or dip disagrees with the
+//! place it was made in is suspect ([`compare_fitted`]). `ecompass-core` knows nothing of the model:
 //! firmware gets the declination as a number and the calibration's reference field and dip.
 //!
 //! ```
-//! use ecompass_cli::location::{compare, model_at, Location, Thresholds, Verdict};
+//! use ecompass_cli::location::{compare_fitted, model_at, Fitted, Location, Thresholds, Verdict};
 //! let here: Location = "49.2231,17.6625,250".parse()?; // Zlín: north and east positive
 //! let model = model_at(&here, "2026-06-01".parse()?)?;
 //! assert!((model.declination_deg - 5.7).abs() < 0.5); // east of true north
-//! let check = compare(&model, model.inclination_deg + 0.3, Some(model.total_ut * 1.02),
-//!                     &Thresholds::default());
+//! let fitted = Fitted {
+//!     dip_deg: model.inclination_deg + 0.3,
+//!     dip_spread_deg: None,
+//!     field_ut: Some(model.total_ut * 1.02),
+//! };
+//! let check = compare_fitted(&model, &fitted, &Thresholds::default());
 //! assert_eq!(check.verdict, Verdict::Ok);
 //! # Ok::<(), ecompass_cli::location::LocationError>(())
 //! ```
@@ -55,8 +59,8 @@
 //!
 //! # The check and its thresholds
 //!
-//! [`compare`] puts the fitted dip (mean of `asin(a·m / |a||m|)` with a gravity-positive `a`,
-//! see [`dip_deg`]) and, when the sensor scale is known, the fitted field strength against the
+//! [`compare_fitted`] puts the fitted dip (mean of `asin(a·m / |a||m|)` with a gravity-positive
+//! `a`, as the core fit measures it) and, when the sensor scale is known, the fitted field strength against the
 //! model's, and gives a [`Verdict`] with a [`Cause`]. Defaults ([`Thresholds::default`]):
 //!
 //! | | suspect beyond | refused beyond |
@@ -127,7 +131,7 @@ use world_magnetic_model::uom::si::length::meter;
 use world_magnetic_model::uom::si::magnetic_flux_density::nanotesla;
 use world_magnetic_model::{GeomagneticField, WarningZone};
 
-/// The command-line flag that keeps a calibration [`compare`] refused (the CLI defines it).
+/// The command-line flag that keeps a calibration [`compare_fitted`] refused (the CLI defines it).
 pub const OVERRIDE_FLAG: &str = "--accept-field-mismatch";
 
 /// Lowest altitude the model accepts, metres above the WGS 84 ellipsoid.
@@ -377,16 +381,6 @@ pub struct FieldModel {
 }
 
 impl FieldModel {
-    /// Total intensity in mG (1 µT = 10 mG), the simulator's and the AGR datasheet's unit.
-    pub fn total_mg(&self) -> f64 {
-        self.total_ut * 10.0
-    }
-
-    /// True heading for a magnetic heading, with this model's declination.
-    pub fn true_heading_deg(&self, magnetic_deg: f64) -> f64 {
-        true_heading_deg(magnetic_deg, self.declination_deg)
-    }
-
     /// A warning for the user near a magnetic pole, where headings are unreliable.
     pub fn warning(&self) -> Option<String> {
         let h = fmt_fixed(self.horizontal_ut, 2);
@@ -485,59 +479,6 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
             WarningZone::CautionZone => Zone::Caution,
         }),
     })
-}
-
-/// True heading from a magnetic heading and a declination (east positive), in [0, 360).
-pub fn true_heading_deg(magnetic_deg: f64, declination_deg: f64) -> f64 {
-    let h = (magnetic_deg + declination_deg).rem_euclid(360.0);
-    // rem_euclid can round up to exactly 360 for tiny negative inputs.
-    if h >= 360.0 {
-        0.0
-    } else {
-        h
-    }
-}
-
-/// The dip one sample pair shows: `asin(a·m / |a||m|)` in degrees, `a` gravity-positive and
-/// `m` the calibrated field, both in body axes. `None` for a zero or non-finite vector.
-pub fn dip_deg(accel: [f64; 3], mag: [f64; 3]) -> Option<f64> {
-    let dot = accel[0] * mag[0] + accel[1] * mag[1] + accel[2] * mag[2];
-    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let n = norm(accel) * norm(mag);
-    (n > 0.0 && n.is_finite()).then(|| (dot / n).clamp(-1.0, 1.0).asin().to_degrees())
-}
-
-/// Mean and spread of the dip over sample pairs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DipStats {
-    /// Mean dip, degrees.
-    pub mean_deg: f64,
-    /// Standard deviation of the per-sample dip, degrees.
-    pub spread_deg: f64,
-    /// Pairs used.
-    pub count: usize,
-}
-
-impl DipStats {
-    /// Over `(accel, mag)` pairs (gravity-positive g, calibrated field; body axes). Pairs with a
-    /// zero vector are skipped; `None` when none is left.
-    pub fn from_pairs(pairs: impl IntoIterator<Item = ([f64; 3], [f64; 3])>) -> Option<Self> {
-        let dips: Vec<f64> = pairs
-            .into_iter()
-            .filter_map(|(a, m)| dip_deg(a, m))
-            .collect();
-        if dips.is_empty() {
-            return None;
-        }
-        let n = dips.len() as f64;
-        let mean = dips.iter().sum::<f64>() / n;
-        let var = dips.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / n;
-        Some(DipStats {
-            mean_deg: mean,
-            spread_deg: var.sqrt(),
-            count: dips.len(),
-        })
-    }
 }
 
 /// Limits of the check (see the module docs for why these defaults).
@@ -671,28 +612,11 @@ pub struct Comparison {
     pub thresholds: Thresholds,
 }
 
-/// Compares a fitted dip (degrees) and, when the sensor scale is known, a fitted field strength
-/// (µT) with the model's; see the module docs for the rules and thresholds.
-pub fn compare(
-    model: &FieldModel,
-    fitted_dip_deg: f64,
-    fitted_field_ut: Option<f64>,
-    thresholds: &Thresholds,
-) -> Comparison {
-    compare_fitted(
-        model,
-        &Fitted {
-            dip_deg: fitted_dip_deg,
-            dip_spread_deg: None,
-            field_ut: fitted_field_ut,
-        },
-        thresholds,
-    )
-}
-
-/// As [`compare`], with the dip's spread over the samples when the fit knows it: a spread
-/// beyond [`Thresholds::axis_spread_deg`] is refused and names a wrong axis mapping, which a
-/// mean alone can miss (two swapped horizontal axes barely move the mean near level).
+/// Compares a fitted dip (degrees), its spread over the samples when the fit knows it, and,
+/// when the sensor scale is known, a fitted field strength (µT) with the model's; see the
+/// module docs for the rules and thresholds. A spread beyond [`Thresholds::axis_spread_deg`]
+/// is refused and names a wrong axis mapping, which a mean alone can miss (two swapped
+/// horizontal axes barely move the mean near level). The whole verdict is decided here.
 pub fn compare_fitted(model: &FieldModel, fitted: &Fitted, t: &Thresholds) -> Comparison {
     let model_dip = model.inclination_deg;
     let dip = fitted.dip_deg;

@@ -33,7 +33,7 @@ pub struct Row {
     /// Time in seconds, when the file has a `t` column.
     pub t: Option<f64>,
     /// Accelerometer reading (in the file's unit, times the accelerometer scale); NaN in a
-    /// magnetometer-only file ([`Recording::has_accel`]).
+    /// magnetometer-only file (no `ax,ay,az` columns).
     pub accel: [f64; 3],
     /// Magnetometer reading, when the file has magnetometer columns.
     pub mag: Option<[f64; 3]>,
@@ -111,15 +111,6 @@ impl BadRow {
             BadRow::Saturated => "saturated",
             BadRow::BadPosition => "bad_position",
         }
-    }
-}
-
-impl Recording {
-    /// `false` for a magnetometer-only file (no `ax,ay,az` columns).
-    pub fn has_accel(&self) -> bool {
-        self.rows
-            .iter()
-            .any(|r| r.accel.iter().all(|x| x.is_finite()))
     }
 }
 

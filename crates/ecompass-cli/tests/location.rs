@@ -4,8 +4,8 @@
 
 use ecompass_cli::date::Date;
 use ecompass_cli::location::{
-    compare, compare_fitted, dip_deg, model_at, true_heading_deg, Cause, DipStats, FieldModel,
-    Fitted, Location, LocationError, Thresholds, Verdict, Zone, OVERRIDE_FLAG,
+    compare_fitted, model_at, Cause, Comparison, FieldModel, Fitted, Location, LocationError,
+    Thresholds, Verdict, Zone, OVERRIDE_FLAG,
 };
 use ecompass_sim::{EarthField, Sample, Scenario, ScenarioData, TestPose};
 
@@ -129,7 +129,7 @@ fn model_carries_uncertainty_and_the_pole_zones() {
     assert!((m.total_sigma_ut - 0.138).abs() < 1e-6);
     assert_eq!(m.zone, None);
     assert_eq!(m.warning(), None);
-    assert!((m.total_mg() - 10.0 * m.total_ut).abs() < 1e-9);
+    assert!((total_mg(&m) - 10.0 * m.total_ut).abs() < 1e-9);
     let line = m.to_string();
     assert!(line.starts_with("WMM2025 at 49.2231°N 17.6625°E 250 m, 2026-06-01: declination +"));
 
@@ -321,7 +321,7 @@ fn true_heading_adds_the_declination() {
     assert_eq!(true_heading_deg(2.0, -5.0), 357.0);
     assert_eq!(true_heading_deg(-1e-15, 0.0), 0.0);
     let m = at(49.2231, 17.6625, 250.0, "2026-06-01");
-    let t = m.true_heading_deg(100.0);
+    let t = true_heading_deg(100.0, m.declination_deg);
     assert!((t - (100.0 + m.declination_deg)).abs() < 1e-12);
     // Zlín is east of the agonic line: about 5-6° east in 2026.
     assert!((4.5..7.0).contains(&m.declination_deg), "{m}");
@@ -397,7 +397,7 @@ fn measure(pairs: impl Iterator<Item = ([f64; 3], [f64; 3])>) -> Fitted {
 #[test]
 fn a_correct_calibration_at_its_place_is_ok() {
     let model = zlin();
-    let data = scenario_with_field(model.total_mg(), model.inclination_deg);
+    let data = scenario_with_field(total_mg(&model), model.inclination_deg);
     let fitted = measure(pairs(
         &data,
         pose_samples(&data.test_poses),
@@ -439,7 +439,7 @@ fn a_correct_calibration_at_its_place_is_ok() {
 #[test]
 fn a_mirrored_magnetometer_z_is_caught_as_an_axis_mapping() {
     let model = zlin();
-    let data = scenario_with_field(model.total_mg(), model.inclination_deg);
+    let data = scenario_with_field(total_mg(&model), model.inclination_deg);
 
     // Near-level static poses (|roll|, |pitch| ≤ 35°): the dip's sign flips.
     let fitted = measure(pairs(
@@ -506,7 +506,7 @@ fn a_mirrored_magnetometer_z_is_caught_as_an_axis_mapping() {
 #[test]
 fn swapped_x_and_y_are_caught_by_the_dip_spread() {
     let model = zlin();
-    let data = scenario_with_field(model.total_mg(), model.inclination_deg);
+    let data = scenario_with_field(total_mg(&model), model.inclination_deg);
     let fitted = measure(pairs(
         &data,
         pose_samples(&data.test_poses),
@@ -534,7 +534,7 @@ fn swapped_x_and_y_are_caught_by_the_dip_spread() {
 #[test]
 fn a_specific_force_accelerometer_reverses_the_dip_exactly() {
     let model = zlin();
-    let data = scenario_with_field(model.total_mg(), model.inclination_deg);
+    let data = scenario_with_field(total_mg(&model), model.inclination_deg);
     // The accelerometer's map not mirrored: it reads −g (up-positive) instead of gravity.
     let fitted = measure(pairs(
         &data,
@@ -563,7 +563,7 @@ fn a_specific_force_accelerometer_reverses_the_dip_exactly() {
 #[test]
 fn a_field_ten_times_too_strong_is_a_sensor_scale() {
     let model = zlin();
-    let data = scenario_with_field(model.total_mg(), model.inclination_deg);
+    let data = scenario_with_field(total_mg(&model), model.inclination_deg);
     let mut fitted = measure(pairs(
         &data,
         pose_samples(&data.test_poses),
@@ -659,8 +659,8 @@ fn a_dlhc_gain_mix_up_is_a_sensor_scale_with_the_gains_named() {
 /// the field the sensor sees everywhere in the calibration, as strength and dip.
 fn disturbed(model: &FieldModel, north_mg: f64, down_mg: f64) -> (f64, f64) {
     let dip = model.inclination_deg.to_radians();
-    let n = model.total_mg() * dip.cos() + north_mg;
-    let d = model.total_mg() * dip.sin() + down_mg;
+    let n = total_mg(model) * dip.cos() + north_mg;
+    let d = total_mg(model) * dip.sin() + down_mg;
     ((n * n + d * d).sqrt(), d.atan2(n).to_degrees())
 }
 
@@ -752,4 +752,80 @@ fn dip_of_a_pair() {
     assert!((dip_deg(a, m).unwrap() - 66.0).abs() < 1e-12);
     assert_eq!(dip_deg([0.0; 3], m), None);
     assert_eq!(DipStats::from_pairs(std::iter::empty()), None);
+}
+
+// ---- helpers the CLI does not need: the check by mean dip alone, dips of sample pairs ----
+
+/// True heading from a magnetic heading and a declination (east positive), in [0, 360).
+fn true_heading_deg(magnetic_deg: f64, declination_deg: f64) -> f64 {
+    let h = (magnetic_deg + declination_deg).rem_euclid(360.0);
+    // rem_euclid can round up to exactly 360 for tiny negative inputs.
+    if h >= 360.0 {
+        0.0
+    } else {
+        h
+    }
+}
+
+/// The dip one sample pair shows: `asin(a·m / |a||m|)` in degrees, `a` gravity-positive and
+/// `m` the calibrated field, both in body axes. `None` for a zero or non-finite vector.
+fn dip_deg(accel: [f64; 3], mag: [f64; 3]) -> Option<f64> {
+    let dot = accel[0] * mag[0] + accel[1] * mag[1] + accel[2] * mag[2];
+    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let n = norm(accel) * norm(mag);
+    (n > 0.0 && n.is_finite()).then(|| (dot / n).clamp(-1.0, 1.0).asin().to_degrees())
+}
+
+/// Mean and spread of the dip over sample pairs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DipStats {
+    /// Mean dip, degrees.
+    mean_deg: f64,
+    /// Standard deviation of the per-sample dip, degrees.
+    spread_deg: f64,
+}
+
+impl DipStats {
+    /// Over `(accel, mag)` pairs (gravity-positive g, calibrated field; body axes). Pairs with a
+    /// zero vector are skipped; `None` when none is left.
+    fn from_pairs(pairs: impl IntoIterator<Item = ([f64; 3], [f64; 3])>) -> Option<Self> {
+        let dips: Vec<f64> = pairs
+            .into_iter()
+            .filter_map(|(a, m)| dip_deg(a, m))
+            .collect();
+        if dips.is_empty() {
+            return None;
+        }
+        let n = dips.len() as f64;
+        let mean = dips.iter().sum::<f64>() / n;
+        let var = dips.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / n;
+        Some(DipStats {
+            mean_deg: mean,
+            spread_deg: var.sqrt(),
+        })
+    }
+}
+
+/// `compare_fitted` with a fitted dip (degrees) and, when the sensor scale is known, a fitted
+/// field strength (µT), without the dip's spread.
+fn compare(
+    model: &FieldModel,
+    fitted_dip_deg: f64,
+    fitted_field_ut: Option<f64>,
+    thresholds: &Thresholds,
+) -> Comparison {
+    compare_fitted(
+        model,
+        &Fitted {
+            dip_deg: fitted_dip_deg,
+            dip_spread_deg: None,
+            field_ut: fitted_field_ut,
+        },
+        thresholds,
+    )
+}
+
+/// Total intensity in mG (1 µT = 10 mG), the simulator's and the AGR datasheet's unit.
+fn total_mg(model: &FieldModel) -> f64 {
+    model.total_ut * 10.0
 }

@@ -42,7 +42,7 @@ fn a_magnetometer_only_tumble_is_calibrated_with_its_limitation_stated() {
         ..Default::default()
     };
     let recording = read_samples(&path, &options).unwrap();
-    assert!(!recording.has_accel());
+    assert!(!has_accel(&recording));
     let settings = FitSettings {
         axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
         accel_given: None,
@@ -106,4 +106,12 @@ fn partial_accelerometer_columns_are_still_an_error() {
     let e = read_samples(&path, &options).unwrap_err().to_string();
     assert!(e.contains("no column ay, az"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `false` for a magnetometer-only file (no `ax,ay,az` columns: the reader leaves NaN there).
+fn has_accel(recording: &ecompass_cli::samples::Recording) -> bool {
+    recording
+        .rows
+        .iter()
+        .any(|r| r.accel.iter().all(|x| x.is_finite()))
 }
