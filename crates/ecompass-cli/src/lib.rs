@@ -7,6 +7,7 @@
 #![deny(missing_docs)]
 
 pub mod args;
+pub mod atomic;
 pub mod bus;
 pub mod calfile;
 pub mod capture;

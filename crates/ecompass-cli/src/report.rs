@@ -22,7 +22,8 @@
 //! no font is needed to write the picture; convert it with e.g.
 //! `rsvg-convert report.svg -o report.png`.
 
-use crate::calfile::{write_atomic, CalibrationFile};
+use crate::atomic::write_atomic;
+use crate::calfile::CalibrationFile;
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::samples::Recording;

@@ -878,7 +878,7 @@ fn signals_remove_the_temporary_file() {
         // The child: the real handler, and a write that stalls part way (a slow disk) until
         // the signal comes.
         ecompass_cli::signals::install();
-        let result = calfile::write_atomic_with(&child_arg(), true, |out| {
+        let result = ecompass_cli::atomic::write_atomic_with(&child_arg(), true, |out| {
             out.write_all(b"{\"partial\": ")?;
             out.flush()?;
             // Stall until the signal ends the process (a read of stdin could end early on an

@@ -86,7 +86,7 @@ pub fn run_with(
     let dropped = source.dropped();
     let mut bytes = Vec::new();
     crate::samples::write_samples(&mut bytes, &capture.rows)?;
-    if let Err(e) = crate::calfile::write_atomic(&samples_file, &bytes, false) {
+    if let Err(e) = crate::atomic::write_atomic(&samples_file, &bytes, false) {
         return Err(match failure {
             Some(f) => e.add_hint(&format!(
                 "the capture had stopped: {}; no calibration was written",

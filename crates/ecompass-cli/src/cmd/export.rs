@@ -9,7 +9,7 @@ use crate::error::CliResult;
 pub fn run(args: &ExportArgs) -> CliResult<()> {
     let file = calfile::read(&args.calibration)?;
     if let Some(path) = &args.output {
-        calfile::refuse_same_file(path, &[&args.calibration])?;
+        crate::atomic::refuse_same_file(path, &[&args.calibration])?;
     }
     let text = crate::export::render(&file, args.format, args.float).map_err(|m| {
         cli_err!(
@@ -20,7 +20,7 @@ pub fn run(args: &ExportArgs) -> CliResult<()> {
         .hint("export with --float f64, or check the calibration")
     })?;
     match &args.output {
-        Some(path) => calfile::write_atomic(path, text.as_bytes(), false),
+        Some(path) => crate::atomic::write_atomic(path, text.as_bytes(), false),
         None => crate::output::stdout(&text),
     }
 }

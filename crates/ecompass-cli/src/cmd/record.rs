@@ -1,7 +1,7 @@
 //! `record`: raw samples to CSV from the bus or the simulator.
 
 use crate::args::RecordArgs;
-use crate::calfile::write_atomic_with;
+use crate::atomic::write_atomic_with;
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::live::LiveSource;

@@ -18,7 +18,7 @@ pub fn run(args: &ReportArgs) -> CliResult<()> {
     .flatten()
     .map(PathBuf::as_path)
     .collect();
-    calfile::refuse_same_file(&args.output, &inputs)?;
+    crate::atomic::refuse_same_file(&args.output, &inputs)?;
     let axes = args.input_args.axes()?;
     let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
     let accel = match &args.accel {
