@@ -1,5 +1,5 @@
-//! Where live samples come from: the real driver on a Linux I2C bus, or the same driver
-//! against the register-level chip model fed by the simulator.
+//! The LSM303 driver as a [`Source`] on any embedded-hal bus (a Linux I2C bus, or the
+//! register-level chip model the simulator feeds), and its errors told in a person's terms.
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};

@@ -1,7 +1,7 @@
 //! Where live samples come from, and who performs the steps of the guided procedure.
 //!
 //! [`Source`] is a stream of raw chip readings: the real driver on an I2C bus
-//! ([`crate::driver::DriverSource`]) or the same driver against the simulated chip
+//! ([`crate::capture::DriverSource`]) or the same driver against the simulated chip
 //! ([`crate::simulate::SimSource`]). [`Actor`] is whoever performs a [`Step`] the procedure
 //! asks for: a person reading the prompt (nothing to do in code) or the simulator's scripted
 //! user. Both sides implement these traits; the procedure and the commands consume them.
