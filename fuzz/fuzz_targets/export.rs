@@ -6,8 +6,9 @@
 //! the same calibration (numbers within a few ULP, see [`close`]).
 #![no_main]
 
+use ecompass_cli::args::{ExportFormat, FloatType};
 use ecompass_cli::calfile::{parse, AxesRecord, CalibrationFile};
-use ecompass_cli::export::{render, to_c, to_rust, ExportFormat, FloatType};
+use ecompass_cli::export::{render, to_c, to_rust};
 use libfuzzer_sys::fuzz_target;
 
 /// The file with every free-text field left out or re-rendered from its parsed value.
@@ -16,7 +17,7 @@ fn stripped(file: &CalibrationFile) -> CalibrationFile {
     clean.created = file
         .created
         .as_deref()
-        .and_then(|d| d.parse::<ecompass_cli::location::Date>().ok())
+        .and_then(|d| d.parse::<ecompass_cli::date::Date>().ok())
         .map(|d| d.to_string());
     clean.axes = file
         .axes
