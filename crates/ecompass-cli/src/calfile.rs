@@ -10,14 +10,13 @@
 //! over [`MAX_CALIBRATION_BYTES`], and any field that is not what it claims (axis maps that do
 //! not parse, dates that are not dates, free text with control characters).
 //! Writers replace the file atomically (temporary file, then rename) and keep the previous
-//! file as `NAME.bak` (a hard link renamed into place: atomic too).
+//! file as `NAME.bak` (a hard link renamed into place: atomic too; see [`crate::atomic`]).
 
 use crate::cli_err;
-use crate::error::{CliError, CliResult};
+use crate::error::CliResult;
 use ecompass_core::{AccelCalibration, AxisMap, Calibration, MagCalibration};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The only format this version reads and writes.
 pub const FORMAT: &str = "ecompass-calibration/1";
@@ -65,7 +64,7 @@ pub struct CalibrationFile {
     pub created: Option<String>,
     /// The quality report of the fit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub quality: Option<serde_json::Value>,
+    pub quality: Option<crate::quality::Quality>,
     /// Where and when the calibration was made, with the World Magnetic Model's field there.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub location: Option<crate::location::FieldModel>,
@@ -84,7 +83,7 @@ impl CalibrationFile {
             axes: None,
             input_axes: None,
             sensor: None,
-            created: Some(today_utc()),
+            created: Some(crate::date::Date::today_utc().to_string()),
             quality: None,
             location: None,
         }
@@ -149,7 +148,7 @@ impl CalibrationFile {
         }
         if let Some(created) = &self.created {
             created
-                .parse::<crate::location::Date>()
+                .parse::<crate::date::Date>()
                 .map_err(|_| format!("created {} is not a date YYYY-MM-DD", quoted(created)))?;
         }
         if let Some(sensor) = &self.sensor {
@@ -226,7 +225,8 @@ pub const MAX_CALIBRATION_BYTES: u64 = 4 << 20;
 /// Reads and validates a calibration file (at most [`MAX_CALIBRATION_BYTES`]).
 pub fn read(path: &Path) -> CliResult<CalibrationFile> {
     use std::io::Read;
-    let cannot = |e: std::io::Error| cli_err!("cannot read calibration {}: {e}", path.display());
+    let cannot =
+        |e: std::io::Error| cli_err!(Input, "cannot read calibration {}: {e}", path.display());
     let file = std::fs::File::open(path).map_err(cannot)?;
     let mut bytes = Vec::new();
     file.take(MAX_CALIBRATION_BYTES + 1)
@@ -234,6 +234,7 @@ pub fn read(path: &Path) -> CliResult<CalibrationFile> {
         .map_err(cannot)?;
     if bytes.len() as u64 > MAX_CALIBRATION_BYTES {
         return Err(cli_err!(
+            Input,
             "{} is not a usable calibration: it is longer than {} MiB (a calibration is a few KB)",
             path.display(),
             MAX_CALIBRATION_BYTES >> 20
@@ -242,13 +243,19 @@ pub fn read(path: &Path) -> CliResult<CalibrationFile> {
     }
     let text = String::from_utf8(bytes).map_err(|e| {
         cli_err!(
+            Input,
             "{} is not a usable calibration: not UTF-8 text (byte {})",
             path.display(),
             e.utf8_error().valid_up_to() + 1
         )
     })?;
-    parse(&text)
-        .map_err(|message| cli_err!("{} is not a usable calibration: {message}", path.display()))
+    parse(&text).map_err(|message| {
+        cli_err!(
+            Input,
+            "{} is not a usable calibration: {message}",
+            path.display()
+        )
+    })
 }
 
 /// Parses and validates calibration JSON text.
@@ -353,200 +360,11 @@ impl CalibrationFile {
 /// Writes `file` to `path` atomically; an existing file is kept as `path.bak`.
 pub fn write(path: &Path, file: &CalibrationFile) -> CliResult<()> {
     file.validate()
-        .map_err(|m| cli_err!("refusing to write an invalid calibration: {m}"))?;
+        .map_err(|m| cli_err!(Output, "refusing to write an invalid calibration: {m}"))?;
     let mut text = serde_json::to_string_pretty(file)
-        .map_err(|e| cli_err!("cannot encode the calibration: {e}"))?;
+        .map_err(|e| cli_err!(Output, "cannot encode the calibration: {e}"))?;
     text.push('\n');
-    write_atomic(path, text.as_bytes(), true)
-}
-
-/// Writes bytes to `path` as [`write_atomic_with`] does.
-pub fn write_atomic(path: &Path, bytes: &[u8], backup: bool) -> CliResult<()> {
-    write_atomic_with(path, backup, |out| out.write_all(bytes))
-}
-
-/// Temporary names made by this process so far (several writes to one folder never share one).
-static TEMP_SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-
-/// A temporary name next to `path`: `.NAME.WHAT-PID-N`.
-fn temp_name(dir: &Path, name: &std::ffi::OsStr, what: &str) -> PathBuf {
-    let n = TEMP_SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    dir.join(format!(
-        ".{}.{what}-{}-{n}",
-        name.to_string_lossy(),
-        std::process::id()
-    ))
-}
-
-/// The hint for a failed write.
-fn write_hint(e: &std::io::Error) -> &'static str {
-    match e.kind() {
-        std::io::ErrorKind::PermissionDenied => "choose a folder you can write to (-o)",
-        std::io::ErrorKind::NotFound => "the folder does not exist: create it or choose another",
-        _ => "check the free space and the folder",
-    }
-}
-
-/// Writes what `write` produces to `path` so that the path holds either the old content or the
-/// whole new one: through a temporary file in the same folder, synced, then renamed over the
-/// path. With `backup`, an existing file is kept as `path.bak`, replaced atomically too (a hard
-/// link of the old file under a temporary name renamed onto `path.bak`, never a copy in place),
-/// so the backup is always one whole earlier file even with concurrent writers.
-///
-/// A path that exists and is not a regular file (a device such as `/dev/null`, a FIFO, or a
-/// symlink to one) is written in place, never replaced by a regular file; a symlink to a
-/// regular file is followed (the link stays, its target is replaced). The temporary files are
-/// removed on failure and on Ctrl-C or SIGTERM ([`crate::signals`]).
-pub fn write_atomic_with<F>(path: &Path, backup: bool, write: F) -> CliResult<()>
-where
-    F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
-{
-    let fail = |what: &str, e: std::io::Error| -> CliError {
-        cli_err!("cannot {what} {}: {e}", path.display()).hint(write_hint(&e))
-    };
-    let target = match std::fs::metadata(path) {
-        Ok(meta) if meta.is_dir() => {
-            return Err(cli_err!("cannot write {}: it is a folder", path.display())
-                .hint("give a file name inside it (-o)"))
-        }
-        Ok(meta) if !meta.is_file() => return write_in_place(path, write),
-        Ok(_) if is_symlink(path) => std::fs::canonicalize(path).map_err(|e| fail("write", e))?,
-        _ => path.to_path_buf(),
-    };
-    let dir = match target.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = target
-        .file_name()
-        .ok_or_else(|| cli_err!("{} is not a file name", path.display()))?;
-    let (tmp, mut out) = crate::signals::TempFile::create(temp_name(&dir, name, "tmp"), |p| {
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(p)
-    })
-    .map_err(|e| fail("write", e))?;
-    let mut buffered = std::io::BufWriter::new(&mut out);
-    write(&mut buffered)
-        .and_then(|()| buffered.flush())
-        .map_err(|e| fail("write", e))?;
-    drop(buffered);
-    out.sync_all().map_err(|e| fail("write", e))?;
-    drop(out);
-    if backup {
-        back_up(&target, &dir, name).map_err(|e| fail("back up", e))?;
-    }
-    std::fs::rename(tmp.path(), &target).map_err(|e| fail("replace", e))?;
-    tmp.keep();
-    Ok(())
-}
-
-fn is_symlink(path: &Path) -> bool {
-    std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink())
-}
-
-/// Writes to a path that is not a regular file (a device, a FIFO) in place.
-fn write_in_place<F>(path: &Path, write: F) -> CliResult<()>
-where
-    F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
-{
-    let fail =
-        |e: std::io::Error| cli_err!("cannot write {}: {e}", path.display()).hint(write_hint(&e));
-    let mut out = std::fs::OpenOptions::new()
-        .write(true)
-        .open(path)
-        .map_err(fail)?;
-    let mut buffered = std::io::BufWriter::new(&mut out);
-    write(&mut buffered)
-        .and_then(|()| buffered.flush())
-        .map_err(fail)
-}
-
-/// Keeps the file at `target` (if any) as `target.bak`: a hard link under a temporary name,
-/// renamed onto the backup's name. Where hard links are not possible (some file systems), a
-/// copy under the temporary name is renamed instead: still never a copy in place.
-fn back_up(target: &Path, dir: &Path, name: &std::ffi::OsStr) -> std::io::Result<()> {
-    let mut bak = target.as_os_str().to_owned();
-    bak.push(".bak");
-    let (tmp, linked) =
-        crate::signals::TempFile::create(
-            temp_name(dir, name, "bak"),
-            |p| match std::fs::hard_link(target, p) {
-                Ok(()) => Ok(Ok(())),
-                Err(e) => Ok(Err(e)),
-            },
-        )?;
-    match linked {
-        Ok(()) => {}
-        // Nothing to back up (the first write), or the old file is gone.
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(_) => {
-            std::fs::copy(target, tmp.path())?;
-            std::fs::File::open(tmp.path())?.sync_all()?;
-        }
-    }
-    std::fs::rename(tmp.path(), PathBuf::from(bak))?;
-    // Dropping `tmp` removes the temporary name if it is still there: a rename between two
-    // links of one file (another writer just backed up the same old file) does nothing.
-    drop(tmp);
-    Ok(())
-}
-
-/// Refuses an output that is one of the inputs (the same file, by any path): writing it would
-/// destroy the input.
-pub fn refuse_same_file(output: &Path, inputs: &[&Path]) -> CliResult<()> {
-    let Ok(out) = std::fs::metadata(output) else {
-        return Ok(());
-    };
-    if !out.is_file() {
-        return Ok(());
-    }
-    for input in inputs {
-        if std::fs::metadata(input).is_ok_and(|m| same_file(&m, &out)) {
-            return Err(cli_err!(
-                "the output {} is the input {}: writing it would destroy the input",
-                output.display(),
-                input.display()
-            )
-            .hint("choose another output name (-o)"));
-        }
-    }
-    Ok(())
-}
-
-#[cfg(unix)]
-fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    a.dev() == b.dev() && a.ino() == b.ino()
-}
-
-#[cfg(not(unix))]
-fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
-    a.len() == b.len() && a.modified().ok() == b.modified().ok()
-}
-
-/// Today's date in UTC, `YYYY-MM-DD`.
-pub fn today_utc() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let (y, m, d) = civil_from_days((secs / 86_400) as i64);
-    format!("{y:04}-{m:02}-{d:02}")
-}
-
-/// Gregorian date of a day count since 1970-01-01 (H. Hinnant's algorithm).
-pub fn civil_from_days(days: i64) -> (i64, u32, u32) {
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    (y, m, d)
+    crate::atomic::write_atomic(path, text.as_bytes(), true)
 }
 
 #[cfg(test)]
@@ -631,12 +449,5 @@ mod tests {
         let e = write(&dir.join("no/such/dir/cal.json"), &sample()).unwrap_err();
         assert!(e.to_string().contains("cannot write"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-
-    #[test]
-    fn civil_dates() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        assert_eq!(civil_from_days(20_800), (2026, 12, 13));
-        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
     }
 }

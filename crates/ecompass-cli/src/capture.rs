@@ -1,34 +1,12 @@
-//! Where live samples come from: the real driver on a Linux I2C bus, or the same driver
-//! against the register-level chip model fed by the simulator.
+//! The LSM303 driver as a [`Source`] on any embedded-hal bus (a Linux I2C bus, or the
+//! register-level chip model the simulator feeds), and its errors told in a person's terms.
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
+use crate::source::{Actor, RawSample, Source};
 use embedded_hal::delay::DelayNs;
 use embedded_hal::i2c::I2c;
 use lsm303_driver::{AccelMode, AccelOdr, AccelScale, Chip, Lsm303, MagOdr};
-
-/// One raw reading in *chip* axes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RawSample {
-    /// Accelerometer counts (right-justified), chip axes.
-    pub accel: [i16; 3],
-    /// Magnetometer counts, chip axes, X, Y, Z.
-    pub mag: [i16; 3],
-}
-
-/// A stream of live samples.
-pub trait Source {
-    /// The next sample; waits for the sensor's next conversion.
-    fn next_sample(&mut self) -> CliResult<RawSample>;
-    /// Output rate, Hz.
-    fn rate_hz(&self) -> f64;
-    /// What is being read, e.g. `LSM303AGR on /dev/i2c-1`.
-    fn describe(&self) -> String;
-    /// Sensor scales: g per accelerometer count, µT per magnetometer count (per axis).
-    fn scales(&self) -> ([f64; 3], [f64; 3]);
-    /// Samples lost to bus errors so far (each retried and then dropped).
-    fn dropped(&self) -> u64;
-}
 
 /// Bus errors tolerated in a row before a capture is aborted.
 pub const MAX_CONSECUTIVE_ERRORS: u32 = 5;
@@ -97,7 +75,7 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
     use lsm303_driver::Error;
     let scan = i2cdetect(bus);
     match e {
-        Error::NotFound { device } => cli_err!(
+        Error::NotFound { device } => cli_err!(Device,
             "nothing answers at {} on {bus}: no LSM303 {}",
             address(*device),
             match device {
@@ -115,7 +93,7 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
             found,
         } => {
             let (name, chip) = id_register(*device, *register);
-            cli_err!(
+            cli_err!(Device,
                 "the chip at {} on {bus} answers {name}={found:#04x}, which is not {chip} ({expected:#04x})",
                 address(*device)
             )
@@ -133,7 +111,7 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
             let ids = identification.map_or("(unreadable)".into(), |ids| {
                 ids.map(|b| format!("{b:#04x}")).join(" ")
             });
-            cli_err!(
+            cli_err!(Device,
                 "the chip at 0x1e on {bus} is neither an LSM303AGR nor an LSM303DLHC magnetometer: \
                  WHO_AM_I_M={} (LSM303AGR: 0x40), IRA/IRB/IRC_REG_M={ids} (LSM303DLHC: 0x48 0x34 0x33)",
                 byte(*who_am_i_m)
@@ -143,9 +121,9 @@ pub fn driver_error<E: std::fmt::Debug + embedded_hal::i2c::Error>(
                  check which sensor the board carries ({scan} lists the addresses in use)"
             ))
         }
-        Error::Bus(b) => cli_err!("I2C error on {bus}: {:?} ({b:?})", b.kind())
+        Error::Bus(b) => cli_err!(Device, "I2C error on {bus}: {:?} ({b:?})", b.kind())
             .hint("a loose wire or a too-fast bus: check the connections and pull-ups"),
-        other => cli_err!("sensor error on {bus}: {other}"),
+        other => cli_err!(Device, "sensor error on {bus}: {other}"),
     }
 }
 
@@ -171,8 +149,10 @@ where
                 let found =
                     Lsm303::<I2C>::probe(&mut probe).map_err(|e| driver_error(&e, where_))?;
                 if found != chip {
-                    return Err(cli_err!("asked for {chip} but {where_} carries {found}")
-                        .hint("drop --chip to use the detected chip"));
+                    return Err(
+                        cli_err!(Device, "asked for {chip} but {where_} carries {found}")
+                            .hint("drop --chip to use the detected chip"),
+                    );
                 }
                 Lsm303::new(probe, chip)
             }
@@ -208,11 +188,6 @@ where
         self.sensor.chip()
     }
 
-    /// Gives the bus back.
-    pub fn into_bus(self) -> I2C {
-        self.sensor.destroy()
-    }
-
     fn try_read(&mut self) -> Result<RawSample, lsm303_driver::Error<I2C::Error>> {
         // Wait for both sensors (about one output period); the budget bounds a dead sensor.
         let mut polls = 0u32;
@@ -244,6 +219,7 @@ where
                 Ok(sample) => return Ok(sample),
                 Err(lsm303_driver::Error::MagOverflow) => {
                     return Err(cli_err!(
+                        Device,
                         "the magnetometer overflowed: the field exceeds its range"
                     )
                     .hint("a magnet or steel very close to the sensor; move away from it"))
@@ -284,7 +260,7 @@ where
 }
 
 /// A real device: the person reads the prompts.
-impl<I2C, D> crate::calibrate::Actor for DriverSource<I2C, D> {}
+impl<I2C, D> Actor for DriverSource<I2C, D> {}
 
 #[cfg(test)]
 mod tests {

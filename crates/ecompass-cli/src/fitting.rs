@@ -4,6 +4,7 @@
 use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
+use crate::quality::{Quality, RunAlignment};
 use crate::samples::{Recording, Row};
 use ecompass_core::fit::alignment::{fit_runs, AlignOptions, Run, RunKind, RunSample, MAX_RUNS};
 use ecompass_core::fit::session::{
@@ -11,7 +12,6 @@ use ecompass_core::fit::session::{
 };
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
-use serde_json::json;
 
 /// What a fit needs besides the data.
 #[derive(Debug, Clone)]
@@ -54,6 +54,7 @@ pub fn runs_of(rows: &[Row]) -> CliResult<Vec<Option<Run>>> {
                 None => {
                     if names.len() >= MAX_RUNS {
                         return Err(cli_err!(
+                            Input,
                             "line {}: more than {MAX_RUNS} runs (run {name:?})",
                             row.line
                         ));
@@ -83,8 +84,6 @@ pub struct FitOutcome {
     pub text: String,
     /// `true` when the verdict accepts the calibration.
     pub accepted: bool,
-    /// The comparison with the World Magnetic Model, when a location was given.
-    pub comparison: Option<crate::location::Comparison>,
     /// When the verdict refused the dip spread or the axes' disagreement: the fitted
     /// accelerometer and the unit-sphere magnetometer calibration the axis search scores the
     /// other magnetometer maps with (sessions and shots alike).
@@ -167,7 +166,7 @@ pub fn fit(
         "{found_text}: rerun with --mag-axes={map} (or --auto-axes)\n"
     ));
     if let Some(q) = result.file.quality.as_mut() {
-        q["suggested_mag_axes"] = json!(map.to_string());
+        q.suggested_mag_axes = Some(map.to_string());
     }
     Ok(result)
 }
@@ -232,8 +231,8 @@ fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: 
     result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
     result.accepted = false;
     if let Some(q) = result.file.quality.as_mut() {
-        q["accepted"] = json!(false);
-        q["unit_refusal"] = json!(text);
+        q.refuse();
+        q.unit_refusal = Some(text);
     }
 }
 
@@ -270,8 +269,8 @@ fn refuse_implausible_accel_offset(result: &mut FitOutcome, settings: &FitSettin
     result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
     result.accepted = false;
     if let Some(q) = result.file.quality.as_mut() {
-        q["accepted"] = json!(false);
-        q["accel_refusal"] = json!(text);
+        q.refuse();
+        q.accel_refusal = Some(text);
     }
 }
 
@@ -317,6 +316,7 @@ fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
         "raw counts: pass --accel-scale G_PER_COUNT, or fit the accelerometer with --accel FILE"
     };
     Err(cli_err!(
+        Input,
         "the accelerometer columns read |A| = {median:.4} (median) taken as g, where a still \
          device reads 1 g: they are not in g"
     )
@@ -361,7 +361,10 @@ fn fit_with_axes(
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
     if mag.rows.iter().any(|r| r.mag.is_none()) {
-        return Err(cli_err!("the magnetometer file has no mx,my,mz columns"));
+        return Err(cli_err!(
+            Input,
+            "the magnetometer file has no mx,my,mz columns"
+        ));
     }
     let runs = runs_of(&mag.rows)?;
     let has_runs = runs.iter().any(Option::is_some);
@@ -393,7 +396,7 @@ fn fit_with_axes(
     };
     let accel_fitted = matches!(input, AccelInput::Fit(_));
     let report = calibrate(input, mag_samples.as_slice(), &options).map_err(|e| {
-        let error = cli_err!("no calibration could be computed: {e}");
+        let error = cli_err!(Refused, "no calibration could be computed: {e}");
         if mag.rows.len() < 1000 {
             error.hint("if every row is one static shot (survey style), add --shots")
         } else {
@@ -477,8 +480,8 @@ fn align_runs(
                 .text
                 .push_str(&format!("run alignment:\n{alignment}\n"));
             if let Some(q) = result.file.quality.as_mut() {
-                q["run_alignment_deg"] = json!(alignment.angle_deg());
-                q["run_alignment"] = json!(alignment.to_string());
+                q.run_alignment_deg = Some(alignment.angle_deg());
+                q.run_alignment = Some(RunAlignment::Report(alignment.to_string()));
             }
         }
         Err(e) => {
@@ -486,7 +489,7 @@ fn align_runs(
                 .text
                 .push_str(&format!("run alignment not applied: {e}\n"));
             if let Some(q) = result.file.quality.as_mut() {
-                q["run_alignment_error"] = json!(e.to_string());
+                q.run_alignment_error = Some(e.to_string());
             }
         }
     }
@@ -516,6 +519,7 @@ fn fit_shots(
         .collect();
     let result = calibrate_shots(shots.as_slice(), &ShotOptions::default()).map_err(|e| {
         cli_err!(
+            Refused,
             "no calibration could be computed from {} shots: {e}",
             shots.len()
         )
@@ -536,25 +540,8 @@ fn fit_shots(
     });
     let accepted = result.verdict.accepted();
     let text = format!("{} shots\n{result}", result.inputs);
-    let q = &result.quality;
-    let field_ut = mag.scales.mag_to_ut.map(|s| q.field * s);
-    file.quality = Some(json!({
-        "accepted": accepted,
-        "refusals": result.verdict.refusals().map(|p| p.to_string()).collect::<Vec<_>>(),
-        "limitations": result.verdict.limitations().map(|p| p.to_string()).collect::<Vec<_>>(),
-        "shots": result.inputs,
-        "field": q.field,
-        "field_ut": field_ut,
-        "field_rms_percent": q.field_rms * 100.0,
-        "dip_deg": q.dip.to_degrees(),
-        "dip_spread_deg": q.dip_spread.to_degrees(),
-        "coverage_percent": q.coverage * 100.0,
-        "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
-        "mag_model": result.mag.fit.model.to_string(),
-        "misalignment_deg": result.misalignment.as_ref().ok().map(|m| m.angle_deg()),
-        "run_alignment": matches!(result.runs, Some(Ok(_))),
-        "report": text,
-    }));
+    let field_ut = mag.scales.mag_to_ut.map(|s| result.quality.field * s);
+    file.quality = Some(Quality::of_shots(&result, &text, field_ut));
     let suspect = axes_suspect(result.verdict.refusals()).then(|| {
         (
             result.calibration.accel,
@@ -566,7 +553,6 @@ fn fit_shots(
         report: None,
         text,
         accepted,
-        comparison: None,
         axes_suspect: suspect,
         accel_fitted: true,
     })
@@ -591,47 +577,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
     });
     file.sensor = settings.sensor.clone();
     let field_ut = in_ut.map(|s| q.field * s);
-    let expected = settings.field_ut.map(|expected| {
-        let difference = field_ut.map(|f| (f / expected - 1.0) * 100.0);
-        json!({ "expected_ut": expected, "difference_percent": difference })
-    });
-    let refusals: Vec<String> = report.verdict.refusals().map(|p| p.to_string()).collect();
-    let limitations: Vec<String> = report
-        .verdict
-        .limitations()
-        .map(|p| p.to_string())
-        .collect();
-    let accel = report.accel.as_ref().map(|fit| {
-        json!({
-            "method": fit.method.to_string(),
-            "magnitude_rms_mg": fit.magnitude_rms * 1e3,
-            "positions": fit.positions().map(|p| json!({
-                "position": p.label.map(|l| l.number()),
-                "samples": p.count,
-                "residual_mg": p.residual_mg,
-                "noise_mg": p.noise_mg,
-            })).collect::<Vec<_>>(),
-        })
-    });
-    file.quality = Some(json!({
-        "accepted": report.verdict.accepted(),
-        "refusals": refusals,
-        "limitations": limitations,
-        "field": q.field,
-        "field_ut": field_ut,
-        "field_rms_percent": q.field_rms * 100.0,
-        "dip_deg": dip_known.then(|| q.dip.to_degrees()),
-        "dip_spread_deg": dip_known.then(|| q.dip_spread.to_degrees()),
-        "coverage_percent": q.coverage * 100.0,
-        "heading_uncertainty_deg": q.heading_uncertainty.to_degrees(),
-        "mag_model": report.mag.fit.model.to_string(),
-        "mag_model_reason": report.mag.reason.to_string(),
-        "mag_samples_used": q.mag_used,
-        "mag_samples_rejected": q.mag_rejected,
-        "misalignment_deg": report.misalignment.as_ref().ok().map(|m| m.angle_deg()),
-        "accel": accel,
-        "expected_field": expected,
-    }));
+    let mut quality = Quality::of_session(&report, field_ut, settings.field_ut);
     let comparison = settings.model.as_ref().filter(|_| dip_known).map(|model| {
         crate::location::compare_fitted(
             model,
@@ -644,9 +590,8 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         )
     });
     file.location = settings.model.clone();
-    if let (Some(c), Some(quality)) = (&comparison, file.quality.as_mut()) {
-        quality["model_comparison"] = serde_json::to_value(c).unwrap_or_default();
-    }
+    quality.model_comparison = comparison.clone();
+    file.quality = Some(quality);
     let mut text = report.to_string();
     if let Some(f) = field_ut {
         text.push_str(&format!("field strength {f:.2} µT"));
@@ -677,7 +622,6 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         file,
         report: Some(report),
         text,
-        comparison,
         axes_suspect: suspect,
         accel_fitted: false,
     }

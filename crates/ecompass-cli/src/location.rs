@@ -2,17 +2,21 @@
 //! and date, and the check of a fitted calibration against them (issue 9).
 //!
 //! A heading relative to magnetic north becomes a true heading with the local declination
-//! ([`true_heading_deg`]), and a calibration whose field strength or dip disagrees with the
-//! place it was made in is suspect ([`compare`]). `ecompass-core` knows nothing of the model:
+//! (`heading --location`), and a calibration whose field strength or dip disagrees with the
+//! place it was made in is suspect ([`compare_fitted`]). `ecompass-core` knows nothing of the model:
 //! firmware gets the declination as a number and the calibration's reference field and dip.
 //!
 //! ```
-//! use ecompass_cli::location::{compare, model_at, Date, Location, Thresholds, Verdict};
+//! use ecompass_cli::location::{compare_fitted, model_at, Fitted, Location, Thresholds, Verdict};
 //! let here: Location = "49.2231,17.6625,250".parse()?; // Zlín: north and east positive
 //! let model = model_at(&here, "2026-06-01".parse()?)?;
 //! assert!((model.declination_deg - 5.7).abs() < 0.5); // east of true north
-//! let check = compare(&model, model.inclination_deg + 0.3, Some(model.total_ut * 1.02),
-//!                     &Thresholds::default());
+//! let fitted = Fitted {
+//!     dip_deg: model.inclination_deg + 0.3,
+//!     dip_spread_deg: None,
+//!     field_ut: Some(model.total_ut * 1.02),
+//! };
+//! let check = compare_fitted(&model, &fitted, &Thresholds::default());
 //! assert_eq!(check.verdict, Verdict::Ok);
 //! # Ok::<(), ecompass_cli::location::LocationError>(())
 //! ```
@@ -55,8 +59,8 @@
 //!
 //! # The check and its thresholds
 //!
-//! [`compare`] puts the fitted dip (mean of `asin(a·m / |a||m|)` with a gravity-positive `a`,
-//! see [`dip_deg`]) and, when the sensor scale is known, the fitted field strength against the
+//! [`compare_fitted`] puts the fitted dip (mean of `asin(a·m / |a||m|)` with a gravity-positive
+//! `a`, as the core fit measures it) and, when the sensor scale is known, the fitted field strength against the
 //! model's, and gives a [`Verdict`] with a [`Cause`]. Defaults ([`Thresholds::default`]):
 //!
 //! | | suspect beyond | refused beyond |
@@ -116,8 +120,8 @@
 //! The verdict is the worse of the dip's and the field's; a refused calibration can be kept with
 //! [`OVERRIDE_FLAG`] ([`Comparison::check`]).
 
-use crate::calfile::civil_from_days;
-use crate::error::CliError;
+use crate::date::{Date, DateError};
+use crate::error::{CliError, ErrorKind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -127,7 +131,7 @@ use world_magnetic_model::uom::si::length::meter;
 use world_magnetic_model::uom::si::magnetic_flux_density::nanotesla;
 use world_magnetic_model::{GeomagneticField, WarningZone};
 
-/// The command-line flag that keeps a calibration [`compare`] refused (the CLI defines it).
+/// The command-line flag that keeps a calibration [`compare_fitted`] refused (the CLI defines it).
 pub const OVERRIDE_FLAG: &str = "--accept-field-mismatch";
 
 /// Lowest altitude the model accepts, metres above the WGS 84 ellipsoid.
@@ -199,9 +203,7 @@ impl fmt::Display for LocationError {
                 fmt_num(MIN_ALT_M),
                 fmt_num(MAX_ALT_M)
             ),
-            LocationError::DateFormat(text) => {
-                write!(f, "date {text:?} is not a date: expected YYYY-MM-DD")
-            }
+            LocationError::DateFormat(text) => DateError(text.clone()).fmt(f),
             LocationError::DateOutOfRange { date, first, last } => write!(
                 f,
                 "date {date} is outside the World Magnetic Model's validity ({first} to {last})"
@@ -245,10 +247,16 @@ impl LocationError {
     }
 }
 
+impl From<DateError> for LocationError {
+    fn from(e: DateError) -> Self {
+        LocationError::DateFormat(e.0)
+    }
+}
+
 impl From<LocationError> for CliError {
     fn from(e: LocationError) -> Self {
         let hint = e.hint();
-        let error = CliError::new(e.to_string());
+        let error = CliError::new(ErrorKind::Usage, e.to_string());
         match hint {
             Some(h) => error.hint(h),
             None => error,
@@ -335,126 +343,6 @@ impl fmt::Display for Location {
     }
 }
 
-/// A civil (proleptic Gregorian) UTC date; text form `YYYY-MM-DD`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "String")]
-pub struct Date {
-    year: i32,
-    month: u8,
-    day: u8,
-}
-
-impl Date {
-    /// A checked date.
-    pub fn new(year: i32, month: u8, day: u8) -> Option<Self> {
-        ((1..=12).contains(&month) && day >= 1 && day <= days_in_month(year, month))
-            .then_some(Date { year, month, day })
-    }
-
-    /// Today in UTC (the system clock).
-    pub fn today_utc() -> Self {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let (y, m, d) = civil_from_days((secs / 86_400) as i64);
-        Date {
-            year: y as i32,
-            month: m as u8,
-            day: d as u8,
-        }
-    }
-
-    /// The date given on the command line, or today (UTC) without one.
-    pub fn parse_or_today(text: Option<&str>) -> Result<Self, LocationError> {
-        text.map_or_else(|| Ok(Date::today_utc()), str::parse)
-    }
-
-    /// Year.
-    pub fn year(&self) -> i32 {
-        self.year
-    }
-
-    /// Month, 1..=12.
-    pub fn month(&self) -> u8 {
-        self.month
-    }
-
-    /// Day of the month, 1..=31.
-    pub fn day(&self) -> u8 {
-        self.day
-    }
-
-    /// Day of the year, 1..=366.
-    pub fn ordinal(&self) -> u16 {
-        let before: u16 = (1..self.month)
-            .map(|m| u16::from(days_in_month(self.year, m)))
-            .sum();
-        before + u16::from(self.day)
-    }
-
-    /// Decimal year as the WMM software counts it: `year + (ordinal − 1) / days_in_year`.
-    pub fn decimal_year(&self) -> f64 {
-        let days = if is_leap(self.year) { 366.0 } else { 365.0 };
-        f64::from(self.year) + f64::from(self.ordinal() - 1) / days
-    }
-}
-
-impl FromStr for Date {
-    type Err = LocationError;
-
-    /// `YYYY-MM-DD` (four-digit year), or `today` (UTC).
-    fn from_str(text: &str) -> Result<Self, Self::Err> {
-        let t = text.trim();
-        if t.eq_ignore_ascii_case("today") {
-            return Ok(Date::today_utc());
-        }
-        let bad = || LocationError::DateFormat(text.to_string());
-        let parts: Vec<&str> = t.split('-').collect();
-        let digits = |s: &str, n: usize| s.len() == n && s.bytes().all(|b| b.is_ascii_digit());
-        if parts.len() != 3 || !digits(parts[0], 4) || !digits(parts[1], 2) || !digits(parts[2], 2)
-        {
-            return Err(bad());
-        }
-        let year = parts[0].parse().map_err(|_| bad())?;
-        let month = parts[1].parse().map_err(|_| bad())?;
-        let day = parts[2].parse().map_err(|_| bad())?;
-        Date::new(year, month, day).ok_or_else(bad)
-    }
-}
-
-impl fmt::Display for Date {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{:04}-{:02}-{:02}", self.year, self.month, self.day)
-    }
-}
-
-impl From<Date> for String {
-    fn from(d: Date) -> String {
-        d.to_string()
-    }
-}
-
-impl TryFrom<String> for Date {
-    type Error = LocationError;
-    fn try_from(s: String) -> Result<Self, Self::Error> {
-        s.parse()
-    }
-}
-
-fn is_leap(year: i32) -> bool {
-    (year % 4 == 0 && year % 100 != 0) || year % 400 == 0
-}
-
-fn days_in_month(year: i32, month: u8) -> u8 {
-    match month {
-        1 | 3 | 5 | 7 | 8 | 10 | 12 => 31,
-        4 | 6 | 9 | 11 => 30,
-        2 if is_leap(year) => 29,
-        2 => 28,
-        _ => 0,
-    }
-}
-
 /// The WMM's warning zones around the magnetic poles (WMM2025 technical report §1.8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -493,16 +381,6 @@ pub struct FieldModel {
 }
 
 impl FieldModel {
-    /// Total intensity in mG (1 µT = 10 mG), the simulator's and the AGR datasheet's unit.
-    pub fn total_mg(&self) -> f64 {
-        self.total_ut * 10.0
-    }
-
-    /// True heading for a magnetic heading, with this model's declination.
-    pub fn true_heading_deg(&self, magnetic_deg: f64) -> f64 {
-        true_heading_deg(magnetic_deg, self.declination_deg)
-    }
-
     /// A warning for the user near a magnetic pole, where headings are unreliable.
     pub fn warning(&self) -> Option<String> {
         let h = fmt_fixed(self.horizontal_ut, 2);
@@ -540,18 +418,15 @@ impl fmt::Display for FieldModel {
 
 /// First and last day the bundled models cover (2020-01-01, 2029-12-31).
 pub fn validity() -> (Date, Date) {
-    (
-        Date {
-            year: 2020,
-            month: 1,
-            day: 1,
-        },
-        Date {
-            year: 2029,
-            month: 12,
-            day: 31,
-        },
-    )
+    const FIRST: Date = match Date::new(2020, 1, 1) {
+        Some(date) => date,
+        None => panic!("2020-01-01 is a date"),
+    };
+    const LAST: Date = match Date::new(2029, 12, 31) {
+        Some(date) => date,
+        None => panic!("2029-12-31 is a date"),
+    };
+    (FIRST, LAST)
 }
 
 /// The World Magnetic Model at `location` on `date`: WMM2025 from 2025, WMM2020 for 2020-2024,
@@ -562,7 +437,7 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
     if date < first || date > last {
         return Err(LocationError::DateOutOfRange { date, first, last });
     }
-    let wmm_date = world_magnetic_model::time::Date::from_ordinal_date(date.year, date.ordinal())
+    let wmm_date = world_magnetic_model::time::Date::from_ordinal_date(date.year(), date.ordinal())
         .map_err(|e| LocationError::Model(e.to_string()))?;
     let field = GeomagneticField::new(
         Length::new::<meter>(location.alt_m as f32),
@@ -584,7 +459,7 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
         f64::from(b.get::<nanotesla>()) / 1000.0
     };
     Ok(FieldModel {
-        model: if date.year >= 2025 {
+        model: if date.year() >= 2025 {
             "WMM2025"
         } else {
             "WMM2020"
@@ -604,59 +479,6 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
             WarningZone::CautionZone => Zone::Caution,
         }),
     })
-}
-
-/// True heading from a magnetic heading and a declination (east positive), in [0, 360).
-pub fn true_heading_deg(magnetic_deg: f64, declination_deg: f64) -> f64 {
-    let h = (magnetic_deg + declination_deg).rem_euclid(360.0);
-    // rem_euclid can round up to exactly 360 for tiny negative inputs.
-    if h >= 360.0 {
-        0.0
-    } else {
-        h
-    }
-}
-
-/// The dip one sample pair shows: `asin(a·m / |a||m|)` in degrees, `a` gravity-positive and
-/// `m` the calibrated field, both in body axes. `None` for a zero or non-finite vector.
-pub fn dip_deg(accel: [f64; 3], mag: [f64; 3]) -> Option<f64> {
-    let dot = accel[0] * mag[0] + accel[1] * mag[1] + accel[2] * mag[2];
-    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let n = norm(accel) * norm(mag);
-    (n > 0.0 && n.is_finite()).then(|| (dot / n).clamp(-1.0, 1.0).asin().to_degrees())
-}
-
-/// Mean and spread of the dip over sample pairs.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DipStats {
-    /// Mean dip, degrees.
-    pub mean_deg: f64,
-    /// Standard deviation of the per-sample dip, degrees.
-    pub spread_deg: f64,
-    /// Pairs used.
-    pub count: usize,
-}
-
-impl DipStats {
-    /// Over `(accel, mag)` pairs (gravity-positive g, calibrated field; body axes). Pairs with a
-    /// zero vector are skipped; `None` when none is left.
-    pub fn from_pairs(pairs: impl IntoIterator<Item = ([f64; 3], [f64; 3])>) -> Option<Self> {
-        let dips: Vec<f64> = pairs
-            .into_iter()
-            .filter_map(|(a, m)| dip_deg(a, m))
-            .collect();
-        if dips.is_empty() {
-            return None;
-        }
-        let n = dips.len() as f64;
-        let mean = dips.iter().sum::<f64>() / n;
-        let var = dips.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / n;
-        Some(DipStats {
-            mean_deg: mean,
-            spread_deg: var.sqrt(),
-            count: dips.len(),
-        })
-    }
 }
 
 /// Limits of the check (see the module docs for why these defaults).
@@ -790,28 +612,11 @@ pub struct Comparison {
     pub thresholds: Thresholds,
 }
 
-/// Compares a fitted dip (degrees) and, when the sensor scale is known, a fitted field strength
-/// (µT) with the model's; see the module docs for the rules and thresholds.
-pub fn compare(
-    model: &FieldModel,
-    fitted_dip_deg: f64,
-    fitted_field_ut: Option<f64>,
-    thresholds: &Thresholds,
-) -> Comparison {
-    compare_fitted(
-        model,
-        &Fitted {
-            dip_deg: fitted_dip_deg,
-            dip_spread_deg: None,
-            field_ut: fitted_field_ut,
-        },
-        thresholds,
-    )
-}
-
-/// As [`compare`], with the dip's spread over the samples when the fit knows it: a spread
-/// beyond [`Thresholds::axis_spread_deg`] is refused and names a wrong axis mapping, which a
-/// mean alone can miss (two swapped horizontal axes barely move the mean near level).
+/// Compares a fitted dip (degrees), its spread over the samples when the fit knows it, and,
+/// when the sensor scale is known, a fitted field strength (µT) with the model's; see the
+/// module docs for the rules and thresholds. A spread beyond [`Thresholds::axis_spread_deg`]
+/// is refused and names a wrong axis mapping, which a mean alone can miss (two swapped
+/// horizontal axes barely move the mean near level). The whole verdict is decided here.
 pub fn compare_fitted(model: &FieldModel, fitted: &Fitted, t: &Thresholds) -> Comparison {
     let model_dip = model.inclination_deg;
     let dip = fitted.dip_deg;
@@ -1016,13 +821,16 @@ impl Comparison {
             return Ok(());
         }
         let cause = self.cause.map_or("unknown", |c| c.name());
-        Err(CliError::new(format!(
+        Err(CliError::new(
+            ErrorKind::Refused,
+            format!(
             "the calibration disagrees with the {} field at {} on {}: {}; likely cause: {cause}",
             self.model,
             self.location,
             self.date,
             self.differences()
-        ))
+        ),
+        )
         .hint(format!(
             "{}; to keep this calibration anyway pass {OVERRIDE_FLAG}",
             self.explanation

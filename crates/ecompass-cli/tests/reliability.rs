@@ -595,7 +595,8 @@ fn sensor_dlhc_overflow_value() {
 
 #[test]
 fn sensor_dlhc_overflow_live() {
-    use ecompass_cli::capture::{DriverSource, Source};
+    use ecompass_cli::capture::DriverSource;
+    use ecompass_cli::source::Source;
     use lsm303_driver::sim::{from_fns, NoDelay, SimulatedLsm303};
     // A magnet arrives after 20 samples: the DLHC overflows (−4096) and the driver says so.
     let n = std::cell::Cell::new(0u32);
@@ -1115,7 +1116,8 @@ fn calibrate_into_an_unwritable_folder() {
 mod capture {
     use super::*;
     use clap::Parser;
-    use ecompass_cli::calibrate::{run_with, CalibrateArgs};
+    use ecompass_cli::args::CalibrateArgs;
+    use ecompass_cli::cmd::calibrate::run_with;
     use ecompass_cli::live::LiveSource;
     use ecompass_cli::simulate::{Fault, SimSource};
     use embedded_hal::i2c::{ErrorKind, NoAcknowledgeSource};
@@ -1198,7 +1200,7 @@ mod capture {
             "{dialogue}"
         );
         let file = calfile::read(&dir.path("calibration.json")).unwrap();
-        assert_eq!(file.quality.unwrap()["failed_reads"], 9);
+        assert_eq!(file.quality.unwrap().failed_reads, Some(9));
         assert!(saved_rows(&dir) > 1000);
     }
 
@@ -1270,7 +1272,8 @@ mod capture {
         thread.join().unwrap();
         let e = result.unwrap_err();
         assert_eq!(e.message, "interrupted (Ctrl-C)");
-        assert_eq!(e.exit_code, Some(130));
+        assert_eq!(e.kind, ecompass_cli::error::ErrorKind::Interrupted);
+        assert_eq!(e.exit_code(), 130);
         assert!(e
             .hint
             .unwrap_or_default()

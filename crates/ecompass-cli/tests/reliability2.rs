@@ -7,8 +7,9 @@
 //! Refusals are checked as in `reliability.rs`: exit code, the message, no file created in the
 //! folder and an existing output byte-identical.
 
+use ecompass_cli::args::FloatType;
 use ecompass_cli::calfile::{self, AxesRecord, CalibrationFile};
-use ecompass_cli::export::{to_c, to_rust, FloatType};
+use ecompass_cli::export::{to_c, to_rust};
 use ecompass_core::{AccelCalibration, MagCalibration};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -534,9 +535,9 @@ fn heading_applies_the_calibration_axes() {
             .unwrap();
     let mut unmapped = Vec::new();
     let identity = ecompass_core::AxisMap::IDENTITY;
-    ecompass_cli::heading::write_headings(
+    ecompass_cli::cmd::heading::write_headings(
         &mut unmapped,
-        &ecompass_cli::heading::compass_for(&file, None),
+        &ecompass_cli::cmd::heading::compass_for(&file, None),
         &rows,
         (identity, identity),
     )
@@ -877,7 +878,7 @@ fn signals_remove_the_temporary_file() {
         // The child: the real handler, and a write that stalls part way (a slow disk) until
         // the signal comes.
         ecompass_cli::signals::install();
-        let result = calfile::write_atomic_with(&child_arg(), true, |out| {
+        let result = ecompass_cli::atomic::write_atomic_with(&child_arg(), true, |out| {
             out.write_all(b"{\"partial\": ")?;
             out.flush()?;
             // Stall until the signal ends the process (a read of stdin could end early on an
@@ -996,7 +997,8 @@ fn numbered(id: u32, k: u32) -> CalibrationFile {
     file.field = Some(f64::from(id * 1000 + k + 1));
     file.dip_deg = Some(60.0);
     // Long enough that a write takes more than one system call.
-    file.quality = Some(serde_json::json!({ "padding": "x".repeat(200_000) }));
+    file.quality =
+        serde_json::from_value(serde_json::json!({ "padding": "x".repeat(200_000) })).unwrap();
     file
 }
 

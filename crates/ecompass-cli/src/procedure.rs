@@ -1,17 +1,18 @@
-//! `calibrate`: the guided, live procedure.
+//! The guided, live capture of `calibrate` on any [`Source`] with its [`Actor`]:
 //!
 //! 1. Six positions (seed Table 1): for each, which face goes down; the capture starts by
 //!    itself once the device is still, shows its progress, and checks the orientation seen.
 //! 2. Rotation: a live map of the field directions covered; ends when coverage suffices, on
 //!    Enter, or after a time limit.
-//! 3. Fit, quality report and verdict; the calibration JSON is written atomically and the raw
-//!    samples of the run are saved as CSV so `fit` can redo it offline.
+//! 3. Optional roll runs of [`crate::source::ROLL_STOPS`] stops each.
+//!
+//! The fit and the files are `calibrate`'s ([`crate::cmd::calibrate`]).
 
-use crate::capture::Source;
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
 use crate::guide;
 use crate::samples::Row;
+use crate::source::{Actor, Source, Step};
 use ecompass_core::fit::coverage::Coverage;
 use ecompass_core::fit::still::{StillConfig, StillDetector};
 use ecompass_core::fit::Position;
@@ -20,21 +21,6 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Exit code after Ctrl-C (128 + SIGINT), as shells report a process ended by it.
-pub const INTERRUPTED_EXIT_CODE: i32 = crate::signals::INTERRUPTED_EXIT_CODE;
-
-/// The error of a capture stopped by Ctrl-C.
-pub fn interrupted() -> CliError {
-    cli_err!("interrupted (Ctrl-C)").with_exit_code(INTERRUPTED_EXIT_CODE)
-}
-
-/// The stop flag Ctrl-C (or SIGTERM) sets, with the handler installed on first use. A second
-/// signal ends the process at once (exit 130, temporary files removed), for when the first one
-/// is not seen (a hung bus).
-pub fn ctrl_c_flag() -> Arc<AtomicBool> {
-    crate::signals::stop_flag()
-}
 
 /// How the procedure runs.
 #[derive(Debug, Clone)]
@@ -51,7 +37,8 @@ pub struct Procedure {
     pub axes: (AxisMap, AxisMap),
     /// Whether a person is watching a terminal (progress bars, Enter ends the rotation).
     pub interactive: bool,
-    /// Set (by Ctrl-C) to stop the capture: it ends with [`interrupted`] and the samples so far.
+    /// Set (by Ctrl-C) to stop the capture: it ends with [`CliError::interrupted`] and the
+    /// samples so far.
     pub stop: Arc<AtomicBool>,
     /// Wait this long per sample (a simulated chip played at its real rate).
     pub pace: Option<Duration>,
@@ -59,17 +46,6 @@ pub struct Procedure {
     pub roll_runs: usize,
     /// Stops per roll run.
     pub roll_stops: usize,
-}
-
-/// Something that can be told to perform a step (the simulated virtual user); for a real
-/// device the person reads the prompt.
-pub trait Actor {
-    /// Perform `step` (no-op for a real device).
-    fn act(&mut self, _step: crate::simulate::Step) {}
-    /// `true` when a scripted user has finished the current step.
-    fn idle(&self) -> bool {
-        false
-    }
 }
 
 /// What the capture collected.
@@ -96,7 +72,7 @@ struct Recorder<'a, S: Source + ?Sized> {
 impl<S: Source + ?Sized> Recorder<'_, S> {
     fn next(&mut self) -> CliResult<(Vector3<f64>, Vector3<f64>)> {
         if self.stop.load(Ordering::SeqCst) {
-            return Err(interrupted());
+            return Err(CliError::interrupted());
         }
         if let Some(pace) = self.pace {
             std::thread::sleep(pace);
@@ -117,7 +93,8 @@ impl<S: Source + ?Sized> Recorder<'_, S> {
     }
 }
 
-fn say(out: &mut dyn Write, text: &str) {
+/// Writes a line of the dialogue and flushes it; a failure is the writer's to keep.
+pub(crate) fn say(out: &mut dyn Write, text: &str) {
     let _ = writeln!(out, "{text}");
     let _ = out.flush();
 }
@@ -150,6 +127,7 @@ pub fn capture<S: Source + Actor + ?Sized>(
             attempts += 1;
             if attempts > 24 {
                 return Err(cli_err!(
+                    Device,
                     "the six positions could not be captured after {attempts} attempts"
                 ));
             }
@@ -162,7 +140,7 @@ pub fn capture<S: Source + Actor + ?Sized>(
                     guide::drawing(asked)
                 ),
             );
-            recorder.source.act(crate::simulate::Step::Position(asked));
+            recorder.source.act(Step::Position(asked));
             let block = capture_still_block(&mut recorder, procedure, out)?;
             let Some((seen, cos)) = Position::nearest(&block.0) else {
                 say(out, "  no acceleration measured; try again");
@@ -218,9 +196,9 @@ pub fn capture<S: Source + Actor + ?Sized>(
         if procedure.interactive {
             say(out, "  Press Enter to finish early.");
         }
-        recorder.source.act(crate::simulate::Step::Rotate);
+        recorder.source.act(Step::Rotate);
         let coverage = rotation_step(&mut recorder, procedure, out);
-        recorder.source.act(crate::simulate::Step::Stop);
+        recorder.source.act(Step::Stop);
         let coverage = coverage?;
         for run in 0..procedure.roll_runs {
             roll_run(&mut recorder, procedure, run, out)?;
@@ -266,9 +244,7 @@ fn roll_run<S: Source + Actor + ?Sized>(
             procedure.roll_stops
         ),
     );
-    recorder
-        .source
-        .act(crate::simulate::Step::RollRun { index: run as u8 });
+    recorder.source.act(Step::RollRun { index: run as u8 });
     let label = format!("roll{}", run + 1);
     let per_stop = (procedure.samples_per_position / 2).max(10);
     let block = Procedure {
@@ -286,7 +262,7 @@ fn roll_run<S: Source + Actor + ?Sized>(
             &format!("  stop {} of {} captured", stop + 1, procedure.roll_stops),
         );
     }
-    recorder.source.act(crate::simulate::Step::Stop);
+    recorder.source.act(Step::Stop);
     Ok(())
 }
 
@@ -317,6 +293,7 @@ fn capture_still_block<S: Source + Actor + ?Sized>(
         }
         if waited > budget || started.elapsed() > procedure.max_wait + Duration::from_secs(5) {
             return Err(cli_err!(
+                Device,
                 "the device did not keep still for {:.0} s",
                 procedure.max_wait.as_secs_f64()
             )
@@ -342,7 +319,7 @@ fn capture_still_block<S: Source + Actor + ?Sized>(
                 detector.push(&a, &m);
                 waited += 1;
                 if waited > budget {
-                    return Err(cli_err!("the device did not keep still"));
+                    return Err(cli_err!(Device, "the device did not keep still"));
                 }
             }
             continue;
@@ -461,216 +438,4 @@ fn spawn_enter_listener() -> std::sync::mpsc::Receiver<()> {
         }
     });
     rx
-}
-
-/// Options of `calibrate`.
-#[derive(Debug, clap::Args)]
-pub struct CalibrateArgs {
-    #[command(flatten)]
-    source: crate::live::SourceArgs,
-    /// Output calibration file.
-    #[arg(short, long, value_name = "FILE", default_value = "calibration.json")]
-    output: std::path::PathBuf,
-    /// Where to save the raw samples of the run (default: next to the output, NAME-samples.csv).
-    #[arg(long, value_name = "FILE")]
-    samples: Option<std::path::PathBuf>,
-    /// Samples captured in each position (10-10000).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u16).range(10..=10_000))]
-    samples_per_position: u16,
-    /// Expected field strength in µT, compared with the fit.
-    #[arg(long, value_name = "UT")]
-    field_ut: Option<f64>,
-    /// Print the quality report as JSON instead of text.
-    #[arg(long)]
-    json: bool,
-    /// No progress bars or live map, even on a terminal (plain lines, for logs and scripts).
-    #[arg(long)]
-    plain: bool,
-    /// Roll runs after the rotation (0-4): nose on a fixed mark, rolled through a whole turn;
-    /// they align the body x axis when the faces are not square to the board.
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=4))]
-    roll_runs: u8,
-    /// With --simulate: play the scripted user at the sensor's real rate (to watch the guide).
-    #[arg(long, requires = "simulate")]
-    realtime: bool,
-    #[command(flatten)]
-    location: crate::cli::LocationArgs,
-}
-
-/// The samples file next to the calibration: `calibration.json` → `calibration-samples.csv`.
-fn samples_path(output: &std::path::Path) -> std::path::PathBuf {
-    let stem = output
-        .file_stem()
-        .map_or("calibration".into(), |s| s.to_string_lossy().into_owned());
-    output.with_file_name(format!("{stem}-samples.csv"))
-}
-
-/// Runs `calibrate`. Ctrl-C stops the capture: the samples so far are saved, no calibration is
-/// written, and the error asks for exit code 130.
-pub fn run(args: &CalibrateArgs) -> CliResult<()> {
-    let stop = ctrl_c_flag();
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
-    run_with(args, None, &mut out, stop)
-}
-
-/// Runs `calibrate` on `source` (default: the one the arguments name), writing the dialogue to
-/// `out`; `stop` ends the capture as Ctrl-C does.
-pub fn run_with(
-    args: &CalibrateArgs,
-    source: Option<crate::live::LiveSource>,
-    out: &mut dyn Write,
-    stop: Arc<AtomicBool>,
-) -> CliResult<()> {
-    use crate::samples::{Recording, Scales};
-    let axes = args.source.axes()?;
-    // Checked before the procedure, so a bad --location or --date does not waste a capture.
-    let model = args.location.model()?;
-    let mut source = match source {
-        Some(source) => source,
-        None => args.source.open()?,
-    };
-    let interactive = !args.plain && std::io::IsTerminal::is_terminal(&std::io::stdout());
-    let procedure = Procedure {
-        samples_per_position: usize::from(args.samples_per_position),
-        target_coverage: 0.85,
-        max_rotation: Duration::from_secs(180),
-        max_wait: Duration::from_secs(60),
-        axes,
-        interactive,
-        stop: stop.clone(),
-        pace: args
-            .realtime
-            .then(|| Duration::from_secs_f64(1.0 / source.rate_hz())),
-        roll_runs: usize::from(args.roll_runs),
-        roll_stops: crate::simulate::ROLL_STOPS,
-    };
-    // The dialogue never fails; a failure to show it is checked before the calibration is written.
-    let mut out = crate::output::Dialogue::new(out);
-    say(
-        &mut out,
-        &format!(
-            "Calibrating {} (axes: accelerometer {}, magnetometer {}).",
-            source.describe(),
-            axes.0,
-            axes.1
-        ),
-    );
-    let captured = capture(&mut source, &procedure, &mut out);
-    let samples_file = args
-        .samples
-        .clone()
-        .unwrap_or_else(|| samples_path(&args.output));
-    let (capture, failure) = match captured {
-        // Ctrl-C after the last sample still means: no calibration.
-        Ok(c) if stop.load(Ordering::SeqCst) => (c, Some(interrupted())),
-        Ok(c) => (c, None),
-        Err((e, c)) => (c, Some(e)),
-    };
-    let dropped = source.dropped();
-    let mut bytes = Vec::new();
-    crate::samples::write_samples(&mut bytes, &capture.rows)?;
-    if let Err(e) = crate::calfile::write_atomic(&samples_file, &bytes, false) {
-        return Err(match failure {
-            Some(f) => e.add_hint(&format!(
-                "the capture had stopped: {}; no calibration was written",
-                f.message
-            )),
-            None => e.add_hint("no calibration was written"),
-        });
-    }
-    say(
-        &mut out,
-        &format!(
-            "\nSaved {} raw samples to {} ({dropped} reads failed on the bus and were retried).",
-            capture.rows.len(),
-            samples_file.display()
-        ),
-    );
-    if let Some(e) = failure {
-        return Err(e.add_hint(&format!(
-            "the {} samples captured were saved to {}; no calibration was written",
-            capture.rows.len(),
-            samples_file.display()
-        )));
-    }
-    say(&mut out, "\nStep 3 of 3: fit.");
-    // Fit in physical units (g, µT), then fold the sensor scales back so the calibration takes
-    // raw counts, as firmware reads them.
-    let (accel_scale, mag_scale) = source.scales();
-    let scaled: Vec<crate::samples::Row> = capture
-        .rows
-        .iter()
-        .map(|row| {
-            let mut row = row.clone();
-            row.accel = [0, 1, 2].map(|i| row.accel[i] * accel_scale[i]);
-            row.mag = row.mag.map(|m| [0, 1, 2].map(|i| m[i] * mag_scale[i]));
-            row
-        })
-        .collect();
-    let recording = Recording {
-        rows: scaled,
-        scales: Scales {
-            accel_to_g: Some(1.0),
-            mag_to_ut: Some(1.0),
-        },
-        skipped: Vec::new(),
-    };
-    let settings = crate::fitting::FitSettings {
-        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
-        accel_given: None,
-        field_ut: args.field_ut,
-        sensor: Some(source.describe()),
-        model,
-        accept_mismatch: args.location.accept_field_mismatch,
-        shots: false,
-        auto_axes: false,
-    };
-    let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
-    let mut file = outcome.file.clone();
-    // The body-axis counts were mapped by `axes`; record them for firmware.
-    file.axes = Some(crate::calfile::AxesRecord {
-        accel: axes.0.to_string(),
-        mag: axes.1.to_string(),
-    });
-    // The samples file is saved in body axes: `heading --input` applies no map to it.
-    file.input_axes = Some(crate::calfile::AxesRecord {
-        accel: AxisMap::IDENTITY.to_string(),
-        mag: AxisMap::IDENTITY.to_string(),
-    });
-    crate::fitting::fold_scales(&mut file, accel_scale, mag_scale);
-    if let Some(serde_json::Value::Object(quality)) = file.quality.as_mut() {
-        quality.insert("failed_reads".into(), dropped.into());
-    }
-    if args.json {
-        let _ = writeln!(
-            out,
-            "{}",
-            serde_json::to_string_pretty(&file.quality).unwrap_or_default()
-        );
-    } else {
-        let _ = write!(out, "{}", outcome.text);
-    }
-    if let Some(sim) = source.sim_mut() {
-        let _ = write!(out, "{}", crate::simulate::evaluate(sim, &file));
-    }
-    if !outcome.accepted {
-        return Err(cli_err!("the calibration is not trustworthy; nothing was written to {}", args.output.display())
-            .hint("see the reasons above; redo the rotation covering more orientations, away from steel and magnets"));
-    }
-    if stop.load(Ordering::SeqCst) {
-        return Err(interrupted().hint(format!(
-            "the samples were saved to {}; no calibration was written",
-            samples_file.display()
-        )));
-    }
-    if let Some(e) = out.failure() {
-        return Err(e.add_hint(&format!(
-            "the report could not be shown; the samples were saved to {}; no calibration was written",
-            samples_file.display()
-        )));
-    }
-    crate::calfile::write(&args.output, &file)?;
-    say(&mut out, &format!("Wrote {}.", args.output.display()));
-    Ok(())
 }

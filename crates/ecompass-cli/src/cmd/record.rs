@@ -1,31 +1,16 @@
 //! `record`: raw samples to CSV from the bus or the simulator.
 
-use crate::calfile::write_atomic_with;
-use crate::capture::Source;
+use crate::args::RecordArgs;
+use crate::atomic::write_atomic_with;
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::live::SourceArgs;
+use crate::live::LiveSource;
 use crate::samples::{write_samples, Row, MAX_ROWS};
-use crate::simulate::Step;
-use clap::Args;
+use crate::source::{Actor, Source, Step};
 use ecompass_core::fit::Position;
-use std::path::PathBuf;
 
 /// Longest recording, seconds: [`MAX_ROWS`] samples at 50 Hz (the most `fit` reads).
 pub const MAX_DURATION_S: f64 = 40_000.0;
-
-/// Options of `record`.
-#[derive(Debug, Args)]
-pub struct RecordArgs {
-    #[command(flatten)]
-    source: SourceArgs,
-    /// Seconds to record (at most 40000, the most rows `fit` reads at 50 Hz).
-    #[arg(long, default_value_t = 60.0)]
-    duration: f64,
-    /// Output CSV (raw counts in body axes: t,ax,ay,az,mx,my,mz).
-    #[arg(short, long, value_name = "FILE")]
-    output: PathBuf,
-}
 
 /// A number for a message, exponent form when plain digits would be long.
 fn short(x: f64) -> String {
@@ -41,6 +26,7 @@ fn short(x: f64) -> String {
 pub fn run(args: &RecordArgs) -> CliResult<()> {
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
         return Err(cli_err!(
+            Usage,
             "--duration {} is not a number of seconds in (0, {MAX_DURATION_S}]",
             short(args.duration)
         )
@@ -49,22 +35,21 @@ pub fn run(args: &RecordArgs) -> CliResult<()> {
         ));
     }
     let axes = args.source.axes()?;
-    let mut source = args.source.open()?;
+    let mut source = LiveSource::open(&args.source)?;
     let rate = source.rate_hz();
     let n = (args.duration * rate).round();
     if !(1.0..=MAX_ROWS as f64).contains(&n) {
         return Err(cli_err!(
+            Usage,
             "--duration {} s at {rate} Hz is {n} samples: give between one sample and {MAX_ROWS}",
             short(args.duration)
         ));
     }
     let n = n as usize;
-    if let Some(sim) = source.sim_mut() {
-        for position in Position::ALL {
-            sim.act(Step::Position(position));
-        }
-        sim.act(Step::Rotate);
+    for position in Position::ALL {
+        source.act(Step::Position(position));
     }
+    source.act(Step::Rotate);
     crate::output::note(&format!(
         "recording {n} samples ({:.0} s) from {}",
         args.duration,
