@@ -1,7 +1,7 @@
 //! Raw sample → calibrated attitude on the host, per reading (criterion).
 //!
 //! Routes (`ecompass_benches::heading`, shared with `heading_min`):
-//! - `compass_update_raw/{f32,f64}`: `Compass::update_raw`, the whole path (axis maps,
+//! - `compass_attitude_from_counts/{f32,f64}`: `Compass::attitude_from_counts`, the whole path (axis maps,
 //!   calibration, every validity check, vector route).
 //! - `trig/{f32,f64}`: axis maps and calibration applied by hand, then `heading_trig` (seed
 //!   eq. 15-18 in atan2 form, eq. 17 corrected); no validity checks.

@@ -38,8 +38,8 @@ pub mod heading {
 
     /// The names of [`Routes::run`]'s routes, in order.
     pub const ROUTES: [&str; 7] = [
-        "compass_update_raw/f32",
-        "compass_update_raw/f64",
+        "compass_attitude_from_counts/f32",
+        "compass_attitude_from_counts/f64",
         "trig/f32",
         "trig/f64",
         "vector/f32",
@@ -104,7 +104,7 @@ pub mod heading {
             let tau = std::f64::consts::TAU;
             let mut upright = 0;
             for r in &self.raw {
-                let att = self.compass64.update_raw(r.0, r.1).unwrap();
+                let att = self.compass64.attitude_from_counts(r.0, r.1).unwrap();
                 if att.roll.abs() < std::f64::consts::FRAC_PI_2 {
                     let (_, _, h) = seed_plain::attitude(&self.plain, r);
                     let d = (att.heading - h).rem_euclid(tau);
@@ -121,10 +121,10 @@ pub mod heading {
             let (a, m) = black_box(*r);
             match route {
                 0 => {
-                    black_box(self.compass32.update_raw(a, m)).ok();
+                    black_box(self.compass32.attitude_from_counts(a, m)).ok();
                 }
                 1 => {
-                    black_box(self.compass64.update_raw(a, m)).ok();
+                    black_box(self.compass64.attitude_from_counts(a, m)).ok();
                 }
                 2 => {
                     let (a, m) = calibrated(&self.cal32, self.axes, &(a, m));

@@ -24,7 +24,7 @@ fuzz_target!(|data: &[u8]| {
         ([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
         ([-3e4, 3e4, 3e4], [-3e4, 3e4, -3e4]),
     ] {
-        if let Ok(att) = compass.update(&Vector3::from(a), &Vector3::from(m)) {
+        if let Ok(att) = compass.attitude(&Vector3::from(a), &Vector3::from(m)) {
             assert!(att.roll.is_finite() && att.pitch.is_finite() && att.heading.is_finite());
             assert!(
                 (0.0..std::f64::consts::TAU).contains(&att.heading),

@@ -60,9 +60,9 @@ fn check<T: Real>(v: &[T], raw: [i16; 6]) {
         Compass::new(cal).with_declination(at(35)),
     ] {
         let results = [
-            compass.evaluate(&a, &m),
-            compass.update(&a, &m),
-            compass.update_raw([raw[0], raw[1], raw[2]], [raw[3], raw[4], raw[5]]),
+            compass.attitude_from_calibrated(&a, &m),
+            compass.attitude(&a, &m),
+            compass.attitude_from_counts([raw[0], raw[1], raw[2]], [raw[3], raw[4], raw[5]]),
         ];
         for att in results.into_iter().flatten() {
             assert!(

@@ -104,7 +104,7 @@ fn heading_error(data: &ScenarioData, calibration: Calibration<f64>) -> f64 {
                 .filter_map(|s| {
                     let (x, _) = to_sample::<f64>(s);
                     compass
-                        .update(&x.accel, &x.mag)
+                        .attitude(&x.accel, &x.mag)
                         .ok()
                         .map(|a| a.heading_deg())
                 })
@@ -159,7 +159,7 @@ fn heading_diff(data: &ScenarioData, a: Calibration<f64>, b: Calibration<f64>) -
     for pose in &data.test_poses {
         for s in &pose.samples {
             let (x, _) = to_sample::<f64>(s);
-            if let (Ok(p), Ok(q)) = (ca.update(&x.accel, &x.mag), cb.update(&x.accel, &x.mag)) {
+            if let (Ok(p), Ok(q)) = (ca.attitude(&x.accel, &x.mag), cb.attitude(&x.accel, &x.mag)) {
                 let d = (p.heading - q.heading).rem_euclid(std::f64::consts::TAU);
                 worst = worst.max(d.min(std::f64::consts::TAU - d));
                 n += 1;

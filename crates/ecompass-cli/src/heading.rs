@@ -92,7 +92,7 @@ pub fn write_headings<W: Write>(
         };
         let a = axes.0.apply(&Vector3::from(row.accel));
         let m = axes.1.apply(&Vector3::from(mag));
-        writeln!(out, "{}", format_row(&compass.update(&a, &m))).map_err(io)?;
+        writeln!(out, "{}", format_row(&compass.attitude(&a, &m))).map_err(io)?;
     }
     for bad in skipped {
         writeln!(out, ",,,{}", bad_row_status(bad.reason)).map_err(io)?;
@@ -199,7 +199,7 @@ pub fn live<W: Write>(
         let a = Vector3::from(axes.0.apply_array(&raw.accel).map(f64::from));
         let m = Vector3::from(axes.1.apply_array(&raw.mag).map(f64::from));
         let t = n as f64 / live.rate_hz();
-        writeln!(out, "{t:.2},{}", format_row(&compass.update(&a, &m))).map_err(io)?;
+        writeln!(out, "{t:.2},{}", format_row(&compass.attitude(&a, &m))).map_err(io)?;
         out.flush().map_err(io)?;
         rows += 1;
     }

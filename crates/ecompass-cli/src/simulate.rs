@@ -5,8 +5,8 @@ use crate::capture::{DriverSource, RawSample, Source};
 use crate::error::CliResult;
 use ecompass_core::fit::Position;
 use ecompass_sim::{
-    AxisMap as SimAxisMap, ChipCounts, Mounting, PositionOptions, Sample, Scenario, Simulator,
-    TestPose, TestPoseOptions, TruePose,
+    BodyToChip, ChipCounts, Mounting, PositionOptions, Sample, Scenario, Simulator, TestPose,
+    TestPoseOptions, TruePose,
 };
 use embedded_hal::i2c::{ErrorKind, ErrorType, I2c, Operation};
 use lsm303_driver::sim::{NoDelay, SimulatedLsm303, VectorSource};
@@ -41,7 +41,7 @@ pub const MOUNTING_AXES: &str = "+x-y-z";
 
 fn mounting() -> Mounting {
     // Body → chip: chip x = body x, chip y = −body y, chip z = −body z.
-    let map = SimAxisMap::new([0, 1, 2], [1, -1, -1]).unwrap_or(SimAxisMap::IDENTITY);
+    let map = BodyToChip::new([0, 1, 2], [1, -1, -1]).unwrap_or(BodyToChip::IDENTITY);
     Mounting {
         accel: map,
         mag: map,
@@ -383,7 +383,9 @@ pub fn evaluate(sim: &mut SimSource, file: &crate::calfile::CalibrationFile) -> 
                 .map(|samples| {
                     samples
                         .iter()
-                        .filter_map(|(a, m)| compass.update(a, m).ok().map(|att| att.heading_deg()))
+                        .filter_map(|(a, m)| {
+                            compass.attitude(a, m).ok().map(|att| att.heading_deg())
+                        })
                         .collect()
                 })
                 .unwrap_or_default();
@@ -416,7 +418,7 @@ pub fn evaluate(sim: &mut SimSource, file: &crate::calfile::CalibrationFile) -> 
                 let a = Vector3::from(s.accel.map(f64::from));
                 let m = Vector3::from(s.mag.map(f64::from));
                 true_compass
-                    .update(&a, &m)
+                    .attitude(&a, &m)
                     .ok()
                     .map(|att| att.heading_deg())
             })

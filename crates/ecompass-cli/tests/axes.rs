@@ -79,7 +79,7 @@ fn a_flipped_magnetometer_z_is_named_and_fixed_by_auto_axes() {
                     let a = Vector3::from(s.accel.map(f64::from));
                     let recorded = wrong.apply(&Vector3::from(s.mag.map(f64::from)));
                     compass
-                        .update(&a, &map.apply(&recorded))
+                        .attitude(&a, &map.apply(&recorded))
                         .ok()
                         .map(|x| x.heading_deg())
                 })

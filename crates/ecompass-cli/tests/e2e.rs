@@ -47,7 +47,7 @@ fn truth_score(cal: &Path, scenario: &Scenario) -> (f64, f64) {
                         (f64::from(c) * SIM_ACCEL_G_PER_LSB / AGR_ACCEL_G_PER_LSB).round()
                     }));
                     let m = Vector3::from(s.mag.map(f64::from));
-                    compass.update(&a, &m).ok().map(|att| att.heading_deg())
+                    compass.attitude(&a, &m).ok().map(|att| att.heading_deg())
                 })
                 .collect();
             if headings.is_empty() {

@@ -52,8 +52,8 @@ fn exported_const_holds_the_file_numbers_and_gives_the_same_heading() {
     // Same raw reading through both: headings agree to f32 precision.
     let raw_a = Vector3::new(12.0, -30.0, 950.0);
     let raw_m = Vector3::new(420.0, -250.0, 2300.0);
-    let h64 = Compass::new(f.calibration()).update(&raw_a, &raw_m);
-    let h32 = Compass::new(c).update(&raw_a.map(|x| x as f32), &raw_m.map(|x| x as f32));
+    let h64 = Compass::new(f.calibration()).attitude(&raw_a, &raw_m);
+    let h32 = Compass::new(c).attitude(&raw_a.map(|x| x as f32), &raw_m.map(|x| x as f32));
     match (h64, h32) {
         (Ok(a), Ok(b)) => assert!((a.heading_deg() - b.heading_deg() as f64).abs() < 1e-3),
         (a, b) => assert_eq!(

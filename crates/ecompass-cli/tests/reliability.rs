@@ -431,7 +431,7 @@ fn heading_error(file: &CalibrationFile, data: &ScenarioData) -> f64 {
                 .filter_map(|x| {
                     let a = Vector3::from(x.accel.map(f64::from));
                     let m = Vector3::from(x.mag.map(f64::from));
-                    compass.update(&a, &m).ok().map(|att| att.heading_deg())
+                    compass.attitude(&a, &m).ok().map(|att| att.heading_deg())
                 })
                 .collect();
             if h.is_empty() {

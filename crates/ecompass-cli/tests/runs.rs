@@ -39,7 +39,7 @@ fn heading_rms(poses: &[TestPose], calibration: Calibration<f64>) -> f64 {
                 .filter_map(|s| {
                     let a = Vector3::from(s.accel.map(f64::from));
                     let m = Vector3::from(s.mag.map(f64::from));
-                    compass.update(&a, &m).ok().map(|x| x.heading_deg())
+                    compass.attitude(&a, &m).ok().map(|x| x.heading_deg())
                 })
                 .collect();
             angle_diff_deg(circular_mean_deg(&h), pose.truth.heading_deg)

@@ -68,7 +68,7 @@ fn score(poses: &[TestPose], calibration: Calibration<f64>) -> (f64, f64) {
                 .filter_map(|s| {
                     let (x, _) = to_sample(s);
                     compass
-                        .update(&x.accel, &x.mag)
+                        .attitude(&x.accel, &x.mag)
                         .ok()
                         .map(|a| a.heading_deg())
                 })

@@ -1,6 +1,6 @@
 //! The compass: raw readings in, attitude or a typed reason out.
 
-use crate::attitude::{atan2, attitude_vector, pitch_beyond, sin_cos, sqrt, wrap_two_pi, Attitude};
+use crate::attitude::{attitude_vector, pitch_beyond, wrap_two_pi, Attitude};
 use crate::{c, AxisMap, Calibration, Real};
 use core::fmt;
 use nalgebra::Vector3;
@@ -223,6 +223,12 @@ impl<T: Real> RawModel<T> {
 /// A calibrated compass: applies the axis maps and the calibration to raw readings and returns
 /// roll, pitch and heading, or the reason they cannot be trusted.
 ///
+/// Three entry points, by what the readings are: raw chip counts
+/// ([`Compass::attitude_from_counts`], through the axis maps), raw readings in body axes
+/// ([`Compass::attitude`]) and calibrated vectors ([`Compass::attitude_from_calibrated`]). Each is
+/// a pure function of one reading (`&self`): the compass keeps no state between readings, and
+/// filters nothing.
+///
 /// The heading is magnetic unless a declination was set with [`Compass::with_declination`].
 ///
 /// In `f32` the angles come from a polynomial `atan2` (largest error 2.0·10⁻⁷ rad against
@@ -256,7 +262,7 @@ impl<T: Real> Compass<T> {
     }
 
     /// The same compass with chip-to-body axis maps for the raw readings of
-    /// [`Compass::update_raw`] (see [`AxisMap`] for the accelerometer's sign).
+    /// [`Compass::attitude_from_counts`] (see [`AxisMap`] for the accelerometer's sign).
     #[inline]
     pub fn with_axes(mut self, accel: AxisMap, mag: AxisMap) -> Self {
         self.accel_axes = accel;
@@ -289,7 +295,7 @@ impl<T: Real> Compass<T> {
     }
 
     fn thresholds(calibration: &Calibration<T>, limits: &Limits<T>) -> Thresholds<T> {
-        let (sin_p, cos_p) = sin_cos(limits.max_pitch);
+        let (sin_p, cos_p) = limits.max_pitch.fast_sin_cos();
         let magnetic = calibration.reference.map(|r| {
             let lo = r.field * (T::one() - limits.field_tolerance);
             let hi = r.field * (T::one() + limits.field_tolerance);
@@ -297,8 +303,8 @@ impl<T: Real> Compass<T> {
             (
                 lo * lo,
                 hi * hi,
-                sin_cos(clamp(r.dip - limits.dip_tolerance)).0,
-                sin_cos(clamp(r.dip + limits.dip_tolerance)).0,
+                clamp(r.dip - limits.dip_tolerance).fast_sin_cos().0,
+                clamp(r.dip + limits.dip_tolerance).fast_sin_cos().0,
             )
         });
         Thresholds {
@@ -310,31 +316,46 @@ impl<T: Real> Compass<T> {
         }
     }
 
-    /// Raw chip counts in: maps axes, applies the calibration, evaluates.
+    /// The attitude from raw chip counts: maps the axes, applies the calibration and checks every
+    /// validity condition ([`Compass::attitude_from_calibrated`]). The firmware's call.
     #[inline]
-    pub fn update_raw(&self, accel: [i16; 3], mag: [i16; 3]) -> Result<Attitude<T>, Invalid<T>> {
+    pub fn attitude_from_counts(
+        &self,
+        accel: [i16; 3],
+        mag: [i16; 3],
+    ) -> Result<Attitude<T>, Invalid<T>> {
         let (a, m) = self.raw.apply(&accel, &mag);
-        self.evaluate_inline(&a, &m)
+        self.checked_attitude(&a, &m)
     }
 
-    /// Raw readings already in body axes (any unit the calibration expects) in: applies the
-    /// calibration and evaluates.
+    /// The attitude from raw readings already in body axes (any unit the calibration expects):
+    /// applies the calibration and checks every validity condition
+    /// ([`Compass::attitude_from_calibrated`]). The axis maps of [`Compass::with_axes`] are not
+    /// used.
     #[inline]
-    pub fn update(&self, accel: &Vector3<T>, mag: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
+    pub fn attitude(
+        &self,
+        accel: &Vector3<T>,
+        mag: &Vector3<T>,
+    ) -> Result<Attitude<T>, Invalid<T>> {
         let a = self.calibration.accel.apply(accel);
         let m = self.calibration.mag.apply(mag);
-        self.evaluate(&a, &m)
+        self.attitude_from_calibrated(&a, &m)
     }
 
-    /// Calibrated vectors in (A in g, gravity-positive; M in the calibrated unit): checks every
-    /// validity condition and computes the attitude.
-    pub fn evaluate(&self, a: &Vector3<T>, m: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
-        self.evaluate_inline(a, m)
+    /// The attitude from calibrated vectors (A in g, gravity-positive; M in the calibrated unit):
+    /// checks every validity condition and computes roll, pitch and heading.
+    pub fn attitude_from_calibrated(
+        &self,
+        a: &Vector3<T>,
+        m: &Vector3<T>,
+    ) -> Result<Attitude<T>, Invalid<T>> {
+        self.checked_attitude(a, m)
     }
 
-    /// [`Compass::evaluate`], inlined into [`Compass::update_raw`].
+    /// [`Compass::attitude_from_calibrated`], inlined into [`Compass::attitude_from_counts`].
     #[inline(always)]
-    fn evaluate_inline(&self, a: &Vector3<T>, m: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
+    fn checked_attitude(&self, a: &Vector3<T>, m: &Vector3<T>) -> Result<Attitude<T>, Invalid<T>> {
         let all_finite = || a.iter().chain(m.iter()).all(|x| x.is_finite());
         let th = &self.thresholds;
         let a2 = a.norm_squared();
@@ -346,7 +367,7 @@ impl<T: Real> Compass<T> {
                 return Err(Invalid::NonFinite);
             }
             return Err(Invalid::Acceleration {
-                magnitude: sqrt(a2),
+                magnitude: a2.fast_sqrt(),
             });
         }
         let m2 = m.norm_squared();
@@ -355,10 +376,10 @@ impl<T: Real> Compass<T> {
         }
         if pitch_beyond(a, th.sin2_max_pitch, th.cos2_max_pitch) {
             return Err(Invalid::NearVertical {
-                pitch: atan2(-a.x, sqrt(a.y * a.y + a.z * a.z)),
+                pitch: (-a.x).fast_atan2((a.y * a.y + a.z * a.z).fast_sqrt()),
             });
         }
-        let norm_a = sqrt(a2);
+        let norm_a = a2.fast_sqrt();
         let mut attitude = attitude_vector(a, m, norm_a);
         let (roll, pitch) = (attitude.roll, attitude.pitch);
         let east2 = a.cross(m).norm_squared();
@@ -371,18 +392,18 @@ impl<T: Real> Compass<T> {
         {
             if !(m2 >= f_lo2 && m2 <= f_hi2) {
                 return Err(Invalid::FieldStrength {
-                    ratio: sqrt(m2) / reference.field,
+                    ratio: m2.fast_sqrt() / reference.field,
                     roll,
                     pitch,
                 });
             }
-            let sin_dip = a.dot(m) / (norm_a * sqrt(m2));
+            let sin_dip = a.dot(m) / (norm_a * m2.fast_sqrt());
             if !(sin_dip >= sin_lo && sin_dip <= sin_hi) {
                 return Err(Invalid::Dip {
                     // asin by atan2 (no libm asin in firmware): clamped, so 1 − s² ≥ 0.
                     dip: {
                         let s = sin_dip.max(-T::one()).min(T::one());
-                        atan2(s, sqrt((T::one() - s) * (T::one() + s)))
+                        s.fast_atan2(((T::one() - s) * (T::one() + s)).fast_sqrt())
                     },
                     roll,
                     pitch,

@@ -43,6 +43,9 @@
 //! ## Features
 //! - `serde`: `Serialize`/`Deserialize` for the calibration types (no_std serde), producing the
 //!   JSON of the project's design (`{"matrix": [[..],[..],[..]], "offset": [..]}`, row-major).
+//! - `baseline`: `fit::seed`, the seed paper's calibration as printed (eq. 5-6 and a plain
+//!   ellipsoid), kept only to measure what the project's fits gain over it; not for calibrating a
+//!   compass. Off by default.
 //!
 //! ## Example
 //! ```
@@ -55,7 +58,7 @@
 //! );
 //! let compass = Compass::new(CAL);
 //! // Raw counts in body axes: level, nose pointing to magnetic north-east.
-//! let attitude = compass.update_raw([0, 0, 1000], [232, -224, 655]).unwrap();
+//! let attitude = compass.attitude_from_counts([0, 0, 1000], [232, -224, 655]).unwrap();
 //! assert!(attitude.roll_deg().abs() < 0.1 && attitude.pitch_deg().abs() < 0.1);
 //! assert!((attitude.heading_deg() - 45.0).abs() < 1.0);
 //! ```
@@ -77,6 +80,7 @@ pub mod attitude;
 pub mod axes;
 pub mod compass;
 pub mod fit;
+mod math;
 pub mod model;
 
 pub use attitude::{
@@ -88,13 +92,43 @@ pub use compass::{Compass, Invalid, Limits};
 pub use model::{AccelCalibration, Calibration, MagCalibration, Reference};
 pub use nalgebra::{Matrix3, Vector3};
 
-/// The float type every public item is generic over: `f32` or `f64`.
+/// The float type every public item is generic over: `f32` or `f64`, and no other (the trait is
+/// sealed).
 ///
-/// Anything nalgebra calls a real field, that is `Copy` and converts losslessly from the `i16`
-/// counts a sensor produces.
-pub trait Real: nalgebra::RealField + Copy + From<i16> {}
+/// A real field for nalgebra, `Copy`, converting losslessly from the `i16` counts a sensor
+/// produces, and carrying the math kernels of the [`Compass`]: for `f32` a polynomial `atan2` and
+/// `sin`/`cos` and, on hard-float ARM, the FPU's square root; for `f64` libm. Each kernel gives
+/// the same bits on the host and on the firmware.
+pub trait Real: nalgebra::RealField + Copy + From<i16> + sealed::Sealed {
+    /// `√self`, correctly rounded for both types (error ≤ 0.5 ulp).
+    ///
+    /// `f32`: the FPU's `vsqrt.f32` on hard-float ARM (one instruction, against about 55 for
+    /// libm's `sqrtf` on a Cortex-M4F), libm's `sqrtf` elsewhere; both correctly rounded, so the
+    /// result is the same bit for bit. `f64`: libm's `sqrt`.
+    fn fast_sqrt(self) -> Self;
 
-impl<T: nalgebra::RealField + Copy + From<i16>> Real for T {}
+    /// The four-quadrant arctangent `atan2(self, x)` (`self` is `y`), in [−π, π].
+    ///
+    /// `f32`: a degree-8 polynomial, error at most 2.0·10⁻⁷ rad (1.75 ulp; a C library's
+    /// `atan2f`: 2.5·10⁻⁷ rad), measured against `f64` over 2·10⁷ random pairs; about 40
+    /// instructions on a Cortex-M4F against libm's 90. Signed zeros, ±π/2, ±π and NaN as IEEE 754
+    /// gives them. `f64`: libm's `atan2`.
+    fn fast_atan2(self, x: Self) -> Self;
+
+    /// `(sin self, cos self)`.
+    ///
+    /// `f32`: Cody–Waite reduction and short polynomials, error at most 1.2·10⁻⁷ absolute for
+    /// |x| ≤ 100 (a C library's pair: 6·10⁻⁸), measured against `f64` on a grid of step 10⁻³;
+    /// a few hundred bytes of flash where libm's `sinf`/`cosf` bring about 8 KiB. NaN and
+    /// infinities give NaN. `f64`: libm's `sin` and `cos`.
+    fn fast_sin_cos(self) -> (Self, Self);
+}
+
+/// [`Real`] is implemented for `f32` and `f64` only (in `math`).
+mod sealed {
+    /// The supertrait no other crate can implement.
+    pub trait Sealed {}
+}
 
 /// Converts an `f64` constant into `T` (exact for `f64`, rounded to nearest for `f32`).
 #[inline(always)]

@@ -245,7 +245,7 @@ fn test_pose_rms(poses: &[TestPose], cal: &Calibration<f64>) -> f64 {
                 .filter_map(|s| {
                     let a = Vector3::from(s.accel.map(f64::from));
                     let m = Vector3::from(s.mag.map(f64::from));
-                    compass.update(&a, &m).ok().map(|att| att.heading_deg())
+                    compass.attitude(&a, &m).ok().map(|att| att.heading_deg())
                 })
                 .collect();
             angle_diff_deg(circular_mean_deg(&headings), pose.truth.heading_deg)
@@ -264,7 +264,7 @@ fn run_heading_spread<T: Real>(shots: &[Shot<T>], run: Run, cal: &Calibration<f6
         .map(|s| {
             let a = s.accel.map(|x| nalgebra::try_convert(x).unwrap());
             let m = s.mag.map(|x| nalgebra::try_convert(x).unwrap());
-            compass.update(&a, &m).unwrap().heading_deg()
+            compass.attitude(&a, &m).unwrap().heading_deg()
         })
         .collect();
     let mean = circular_mean_deg(&headings);

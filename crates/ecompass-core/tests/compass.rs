@@ -48,7 +48,7 @@ fn raw_readings_round_trip_through_the_calibration() {
             1.0,
         );
         let (ra, rm) = raw(&a, &m);
-        let att = compass.update(&ra, &rm).unwrap();
+        let att = compass.attitude(&ra, &rm).unwrap();
         assert!((att.roll_deg() - roll).abs() < 1e-9);
         assert!((att.pitch_deg() - pitch).abs() < 1e-9);
         assert!(angle_diff(att.heading, heading.to_radians()).abs() < 1e-9);
@@ -81,7 +81,7 @@ fn axis_maps_apply_to_raw_counts() {
     );
     let compass = Compass::new(cal).with_axes(accel_map, mag_map);
     let att = compass
-        .update_raw(body_to_chip(accel_map, &a), body_to_chip(mag_map, &m))
+        .attitude_from_counts(body_to_chip(accel_map, &a), body_to_chip(mag_map, &m))
         .unwrap();
     assert!(
         (att.heading_deg() - 90.0).abs() < 0.2,
@@ -91,7 +91,7 @@ fn axis_maps_apply_to_raw_counts() {
     // Without the maps the same counts give a heading (the chip z still reads +1 g, so the
     // device looks level), but the wrong one: x and y of the field are swapped.
     let unmapped = Compass::new(cal)
-        .update_raw(body_to_chip(accel_map, &a), body_to_chip(mag_map, &m))
+        .attitude_from_counts(body_to_chip(accel_map, &a), body_to_chip(mag_map, &m))
         .expect("level without the maps too");
     assert!(
         (unmapped.heading_deg() - 90.0).abs() > 10.0,
@@ -105,7 +105,7 @@ fn declination_gives_true_heading() {
     let compass =
         Compass::new(Calibration::<f64>::identity()).with_declination(-10f64.to_radians());
     let (a, m) = synth(0.0, 0.0, 5f64.to_radians(), 1.0, 50.0, 1.0);
-    let att = compass.evaluate(&a, &m).unwrap();
+    let att = compass.attitude_from_calibrated(&a, &m).unwrap();
     assert!((att.heading_deg() - 355.0).abs() < 1e-9);
 }
 
@@ -114,38 +114,38 @@ fn every_reason_is_reported() {
     let cal = Calibration::<f64>::identity().with_reference(50.0, 60f64.to_radians());
     let compass = Compass::new(cal);
     let (a, m) = synth(0.1, 0.2, 1.0, 60f64.to_radians(), 50.0, 1.0);
-    assert!(compass.evaluate(&a, &m).is_ok());
+    assert!(compass.attitude_from_calibrated(&a, &m).is_ok());
 
     assert_eq!(
-        compass.evaluate(&Vector3::new(f64::NAN, 0.0, 1.0), &m),
+        compass.attitude_from_calibrated(&Vector3::new(f64::NAN, 0.0, 1.0), &m),
         Err(Invalid::NonFinite)
     );
     assert_eq!(
-        compass.evaluate(&a, &Vector3::new(0.0, f64::INFINITY, 1.0)),
+        compass.attitude_from_calibrated(&a, &Vector3::new(0.0, f64::INFINITY, 1.0)),
         Err(Invalid::NonFinite)
     );
 
-    let free_fall = compass.evaluate(&(a * 0.1), &m);
+    let free_fall = compass.attitude_from_calibrated(&(a * 0.1), &m);
     assert!(
         matches!(free_fall, Err(Invalid::Acceleration { magnitude }) if (magnitude - 0.1).abs() < 1e-12)
     );
     assert!(matches!(
-        compass.evaluate(&(a * 2.0), &m),
+        compass.attitude_from_calibrated(&(a * 2.0), &m),
         Err(Invalid::Acceleration { .. })
     ));
     assert!(matches!(
-        compass.evaluate(&(a * 1e200), &m),
+        compass.attitude_from_calibrated(&(a * 1e200), &m),
         Err(Invalid::Acceleration { .. })
     ));
 
     let (av, mv) = synth(0.3, 87f64.to_radians(), 1.0, 60f64.to_radians(), 50.0, 1.0);
     assert!(
-        matches!(compass.evaluate(&av, &mv), Err(Invalid::NearVertical { pitch }) if (pitch.to_degrees() - 87.0).abs() < 1e-9)
+        matches!(compass.attitude_from_calibrated(&av, &mv), Err(Invalid::NearVertical { pitch }) if (pitch.to_degrees() - 87.0).abs() < 1e-9)
     );
     let (av, mv) = synth(0.3, 84f64.to_radians(), 1.0, 60f64.to_radians(), 50.0, 1.0);
-    assert!(compass.evaluate(&av, &mv).is_ok());
+    assert!(compass.attitude_from_calibrated(&av, &mv).is_ok());
 
-    let strong = compass.evaluate(&a, &(m * 1.3));
+    let strong = compass.attitude_from_calibrated(&a, &(m * 1.3));
     assert!(
         matches!(strong, Err(Invalid::FieldStrength { ratio, .. }) if (ratio - 1.3).abs() < 1e-9)
     );
@@ -156,18 +156,18 @@ fn every_reason_is_reported() {
 
     let (a2, m2) = synth(0.1, 0.2, 1.0, 70f64.to_radians(), 50.0, 1.0);
     assert!(
-        matches!(compass.evaluate(&a2, &m2), Err(Invalid::Dip { dip, .. }) if (dip.to_degrees() - 70.0).abs() < 1e-9)
+        matches!(compass.attitude_from_calibrated(&a2, &m2), Err(Invalid::Dip { dip, .. }) if (dip.to_degrees() - 70.0).abs() < 1e-9)
     );
 
     let (a3, _) = synth(0.1, 0.2, 1.0, 0.0, 50.0, 1.0);
     let parallel = a3 * 50.0;
     let plain = Compass::new(Calibration::<f64>::identity());
     assert!(matches!(
-        plain.evaluate(&a3, &parallel),
+        plain.attitude_from_calibrated(&a3, &parallel),
         Err(Invalid::NoHorizontalField { .. })
     ));
     assert!(matches!(
-        plain.evaluate(&a3, &Vector3::zeros()),
+        plain.attitude_from_calibrated(&a3, &Vector3::zeros()),
         Err(Invalid::NoHorizontalField { .. })
     ));
 
@@ -178,7 +178,7 @@ fn every_reason_is_reported() {
         ..Limits::default()
     });
     assert!(matches!(
-        strict.evaluate(&(a3 * 1.02), &m),
+        strict.attitude_from_calibrated(&(a3 * 1.02), &m),
         Err(Invalid::Acceleration { .. })
     ));
 
@@ -240,9 +240,9 @@ fn f32_compass_matches_f64() {
     );
     let (a, m) = synth(0.3, -0.4, 4.0, 66f64.to_radians(), 48.0, 1.0);
     let (ra, rm) = raw(&a, &m);
-    let att64 = Compass::new(cal).update(&ra, &rm).unwrap();
+    let att64 = Compass::new(cal).attitude(&ra, &rm).unwrap();
     let att32 = Compass::new(cal32)
-        .update(&ra.map(|x| x as f32), &rm.map(|x| x as f32))
+        .attitude(&ra.map(|x| x as f32), &rm.map(|x| x as f32))
         .unwrap();
     assert!(angle_diff(att32.heading as f64, att64.heading).abs() < 1e-4);
     assert!((att32.roll as f64 - att64.roll).abs() < 1e-4);

@@ -166,9 +166,9 @@ fn check_compass<T: Real>(x: &[T], raw: [i16; 6], maps: (AxisMap, AxisMap)) {
     ];
     for compass in &compasses {
         let results = [
-            compass.evaluate(&a, &m),
-            compass.update(&a, &m),
-            compass.update_raw([raw[0], raw[1], raw[2]], [raw[3], raw[4], raw[5]]),
+            compass.attitude_from_calibrated(&a, &m),
+            compass.attitude(&a, &m),
+            compass.attitude_from_counts([raw[0], raw[1], raw[2]], [raw[3], raw[4], raw[5]]),
         ];
         for att in results.into_iter().flatten() {
             assert!(
@@ -553,13 +553,13 @@ fn a_non_finite_declination_is_no_heading() {
     for d in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
         let compass = Compass::new(Calibration::identity()).with_declination(d);
         assert_eq!(
-            compass.evaluate(&a, &m),
+            compass.attitude_from_calibrated(&a, &m),
             Err(ecompass_core::Invalid::NonFinite)
         );
     }
     let compass = Compass::new(Calibration::<f64>::identity()).with_declination(f64::NAN);
     assert!(compass
-        .update(&Vector3::z(), &Vector3::new(0.3, 0.0, 0.5))
+        .attitude(&Vector3::z(), &Vector3::new(0.3, 0.0, 0.5))
         .is_err());
 }
 

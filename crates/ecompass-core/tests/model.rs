@@ -30,9 +30,9 @@ fn const_reference_drives_the_disturbance_check() {
     // Level, nose north, a 48 µT field dipping 1.15 rad (down is +z in the body frame).
     let a = Vector3::new(0.0, 0.0, 1.0);
     let m = Vector3::new(48.0 * 1.15f32.cos(), 0.0, 48.0 * 1.15f32.sin());
-    assert!(compass.update(&a, &m).is_ok());
+    assert!(compass.attitude(&a, &m).is_ok());
     assert!(matches!(
-        compass.update(&a, &(m * 1.3)),
+        compass.attitude(&a, &(m * 1.3)),
         Err(Invalid::FieldStrength { .. })
     ));
 }

@@ -35,7 +35,7 @@ fn heading_error(data: &ScenarioData, compass: &Compass<f64>) -> (f64, f64) {
                 .filter_map(|s| {
                     let (sample, _) = to_sample(s);
                     compass
-                        .update(&sample.accel, &sample.mag)
+                        .attitude(&sample.accel, &sample.mag)
                         .ok()
                         .map(|a| a.heading_deg())
                 })

@@ -162,7 +162,7 @@ fn score(samples: &[Truthed], compass: &Compass<f64>) -> Score {
         if pitch.abs() >= 70.0 {
             continue;
         }
-        match compass.update(&s.accel, &s.mag) {
+        match compass.attitude(&s.accel, &s.mag) {
             Ok(att) => errors.push(wrap_deg(att.heading_deg() - s.truth_deg)),
             Err(_) => refused += 1,
         }
@@ -468,7 +468,7 @@ fn broad_session_fit_is_accepted_and_no_worse_than_the_factory() {
             continue;
         }
         considered += 1;
-        if let Ok(att) = ours.update(&s.accel, &s.mag) {
+        if let Ok(att) = ours.attitude(&s.accel, &s.mag) {
             ok.push(wrap_deg(att.heading_deg() - s.truth_deg));
         }
     }

@@ -4,15 +4,18 @@ use crate::sim::Sample;
 
 /// A signed permutation from body axes to chip axes: chip component i = signs\[i\] · body
 /// component axes\[i\].
+///
+/// The direction of a mounting, as the simulator needs it to produce chip counts; the opposite of
+/// `ecompass_core::AxisMap`, which maps chip axes to body axes for the compass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct AxisMap {
+pub struct BodyToChip {
     axes: [u8; 3],
     signs: [i8; 3],
 }
 
-impl AxisMap {
+impl BodyToChip {
     /// Chip axes equal body axes.
-    pub const IDENTITY: AxisMap = AxisMap {
+    pub const IDENTITY: BodyToChip = BodyToChip {
         axes: [0, 1, 2],
         signs: [1, 1, 1],
     };
@@ -30,7 +33,7 @@ impl AxisMap {
         if signs.iter().any(|&s| s != 1 && s != -1) {
             return None;
         }
-        Some(AxisMap { axes, signs })
+        Some(BodyToChip { axes, signs })
     }
 
     /// The body→chip axis indices.
@@ -75,9 +78,9 @@ impl AxisMap {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Mounting {
     /// Body → accelerometer chip axes.
-    pub accel: AxisMap,
+    pub accel: BodyToChip,
     /// Body → magnetometer chip axes.
-    pub mag: AxisMap,
+    pub mag: BodyToChip,
 }
 
 /// Raw counts as the physical chips would output them.

@@ -48,7 +48,7 @@ mod scenario;
 mod score;
 mod sim;
 
-pub use chip::{AxisMap, ChipCounts, Mounting};
+pub use chip::{BodyToChip, ChipCounts, Mounting};
 pub use math::dcm;
 pub use params::{AccelParams, EarthField, MagParams, SensorParams, TrueCalibration};
 pub use rng::{splitmix64, Rng};

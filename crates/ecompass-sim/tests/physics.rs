@@ -623,19 +623,19 @@ fn chip_mapping_negates_gravity_and_permutes() {
     assert_eq!(s.accel, [0, 0, 1000]);
     // Identity mounting: the chip's z points down, so it reads −1 g on z.
     let id = Mounting {
-        accel: AxisMap::IDENTITY,
-        mag: AxisMap::IDENTITY,
+        accel: BodyToChip::IDENTITY,
+        mag: BodyToChip::IDENTITY,
     };
     assert_eq!(s.to_chip(&id).accel, [0, 0, -1000]);
     assert_eq!(s.to_chip(&id).mag, s.mag);
     // Chip x forward, y left, z up: reads +1 g on z.
-    let up = AxisMap::new([0, 1, 2], [1, -1, -1]).unwrap();
+    let up = BodyToChip::new([0, 1, 2], [1, -1, -1]).unwrap();
     let m = Mounting { accel: up, mag: up };
     let c = s.to_chip(&m);
     assert_eq!(c.accel, [0, 0, 1000]);
     assert_eq!(c.mag, [s.mag[0], -s.mag[1], -s.mag[2]]);
     // A rotated chip: chip x = body y, chip y = −body x, chip z = body z.
-    let rot = AxisMap::new([1, 0, 2], [1, -1, 1]).unwrap();
+    let rot = BodyToChip::new([1, 0, 2], [1, -1, 1]).unwrap();
     let m2 = Mounting {
         accel: rot,
         mag: rot,
@@ -649,8 +649,8 @@ fn chip_mapping_negates_gravity_and_permutes() {
     assert_eq!(c2.accel, [-2, 1, -3]);
     assert_eq!(c2.mag, [5, -4, 6]);
     assert_eq!(c2.to_body(&m2), ([1, 2, 3], [4, 5, 6]));
-    assert!(AxisMap::new([0, 0, 2], [1, 1, 1]).is_none());
-    assert!(AxisMap::new([0, 1, 2], [1, 0, 1]).is_none());
+    assert!(BodyToChip::new([0, 0, 2], [1, 1, 1]).is_none());
+    assert!(BodyToChip::new([0, 1, 2], [1, 0, 1]).is_none());
 }
 
 #[test]

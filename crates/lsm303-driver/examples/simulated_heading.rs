@@ -67,7 +67,7 @@ fn main() {
         let mag_axes: AxisMap = "+x-y-z".parse().expect("a rotation");
         let compass = Compass::new(cal).with_axes(mag_axes.gravity_positive(), mag_axes);
         let attitude = compass
-            .update_raw(sample.accel, sample.mag)
+            .attitude_from_counts(sample.accel, sample.mag)
             .expect("valid attitude");
 
         println!(

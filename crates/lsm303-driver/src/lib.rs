@@ -71,7 +71,7 @@
 //!     let accel_mg = sensor.accel_sensitivity().to_mg(sample.accel);
 //!     let mag_nt = sensor.mag_sensitivity().to_nt(sample.mag);
 //!     let celsius = sample.temperature.and_then(|t| t.degrees_celsius());
-//!     match compass.update_raw(sample.accel, sample.mag) {
+//!     match compass.attitude_from_counts(sample.accel, sample.mag) {
 //!         Ok(attitude) => {
 //!             let _ = (attitude.heading_deg(), attitude.roll_deg(), attitude.pitch_deg());
 //!         }

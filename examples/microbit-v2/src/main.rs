@@ -73,7 +73,7 @@ fn main() -> ! {
                 continue;
             }
         };
-        match compass.update_raw(sample.accel, sample.mag) {
+        match compass.attitude_from_counts(sample.accel, sample.mag) {
             Ok(a) => rprintln!(
                 "heading {:6.1}  roll {:6.1}  pitch {:6.1}",
                 a.heading_deg(),

@@ -123,7 +123,7 @@ fn main() -> ! {
         if !calibrated {
             info!("accel {} mag {}", sample.accel, sample.mag);
         } else {
-            match compass.update_raw(sample.accel, sample.mag) {
+            match compass.attitude_from_counts(sample.accel, sample.mag) {
                 Ok(a) => info!(
                     "heading {=f32}  roll {=f32}  pitch {=f32}",
                     a.heading_deg(),

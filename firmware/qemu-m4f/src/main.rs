@@ -1,4 +1,4 @@
-//! The QEMU test: every embedded raw reading through `Compass::update_raw` (f32), compared with
+//! The QEMU test: every embedded raw reading through `Compass::attitude_from_counts` (f32), compared with
 //! the host's results, then instruction counts of the heading path. Exits with failure (QEMU's
 //! exit status 1) on any mismatch, panic or fault.
 #![no_std]
@@ -59,7 +59,7 @@ fn check_headings(out: &mut Out) -> bool {
     let (mut bit_exact, mut within) = (0u32, 0u32);
     let mut max_diff = 0f64;
     for (i, case) in HEADING_CASES.iter().enumerate() {
-        let (code, values) = encode(&compass.update_raw(case.accel, case.mag));
+        let (code, values) = encode(&compass.attitude_from_counts(case.accel, case.mag));
         counts[code as usize] += 1;
         let same_bits = code == case.code
             && values
@@ -186,13 +186,15 @@ fn costs(out: &mut Out, ticks: &Ticks) {
     }
     report(
         out,
-        "Compass::update_raw (raw i16 -> roll, pitch, heading, all checks)",
-        per_call(ticks, &raw, |(a, m)| compass.update_raw(a, m)),
+        "Compass::attitude_from_counts (raw i16 -> roll, pitch, heading, all checks)",
+        per_call(ticks, &raw, |(a, m)| compass.attitude_from_counts(a, m)),
     );
     report(
         out,
-        "Compass::evaluate (calibrated A, M -> attitude, all checks)",
-        per_call(ticks, &cal, |(a, m)| compass.evaluate(&a, &m)),
+        "Compass::attitude_from_calibrated (calibrated A, M -> attitude, all checks)",
+        per_call(ticks, &cal, |(a, m)| {
+            compass.attitude_from_calibrated(&a, &m)
+        }),
     );
     report(
         out,
@@ -320,8 +322,8 @@ mod on_device {
         let (mut worst, mut n) = (0f64, 0u32);
         for case in HEADING_CASES.iter() {
             if let (Ok(p), Ok(q)) = (
-                ca.update_raw(case.accel, case.mag),
-                cb.update_raw(case.accel, case.mag),
+                ca.attitude_from_counts(case.accel, case.mag),
+                cb.attitude_from_counts(case.accel, case.mag),
             ) {
                 worst = worst.max(abs(angle_diff(f64::from(p.heading), q.heading)));
                 n += 1;

@@ -24,6 +24,7 @@ pub mod coverage;
 pub mod ellipsoid;
 pub mod misalignment;
 pub mod procrustes;
+#[cfg(feature = "baseline")]
 pub mod seed;
 pub mod session;
 pub mod still;

@@ -5,6 +5,9 @@
 //! path is [`accel`](super::accel) (eq. 6 refined by the sphere constraint and Procrustes),
 //! [`ellipsoid`](super::ellipsoid) (robust) and [`misalignment`](super::misalignment).
 //!
+//! Built only with the crate's `baseline` feature (off by default), so that a firmware or an
+//! application cannot pick it up by accident.
+//!
 //! - [`accel_eq6`]: accelerometer, seed eq. 5-6. Plain least squares `Y = w·X` over every sample
 //!   of the six positions of Table 1 (each row `w = [Rx Ry Rz 1]`, `Y` the Table 1 gravity), no
 //!   refinement.

@@ -31,7 +31,7 @@ fn main() -> ! {
     let bits = match run(black_box(&SESSION[..]), 25.0) {
         Ok(report) => {
             let compass = Compass::new(report.calibration).with_axes(ACCEL_AXES, MAG_AXES);
-            match compass.update_raw(accel, mag) {
+            match compass.attitude_from_counts(accel, mag) {
                 Ok(a) => a.roll.to_bits() ^ a.pitch.to_bits() ^ a.heading.to_bits(),
                 Err(_) => 1,
             }

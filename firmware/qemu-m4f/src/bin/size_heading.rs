@@ -1,5 +1,5 @@
 //! Size probe, heading path: `size-base` plus the exported calibration, the axis maps parsed
-//! as constants, `Compass::new` and `Compass::update_raw` (f32).
+//! as constants, `Compass::new` and `Compass::attitude_from_counts` (f32).
 #![no_std]
 #![no_main]
 
@@ -11,7 +11,7 @@ use qemu_m4f::probe::{finish, INPUT};
 #[entry]
 fn main() -> ! {
     let (accel, mag) = black_box(INPUT);
-    let bits = match qemu_m4f::compass().update_raw(accel, mag) {
+    let bits = match qemu_m4f::compass().attitude_from_counts(accel, mag) {
         Ok(a) => a.roll.to_bits() ^ a.pitch.to_bits() ^ a.heading.to_bits(),
         Err(_) => 1,
     };

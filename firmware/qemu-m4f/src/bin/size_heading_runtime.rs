@@ -16,7 +16,7 @@ use qemu_m4f::{calibration::CALIBRATION, ACCEL_AXES, MAG_AXES};
 fn main() -> ! {
     let (accel, mag) = black_box(INPUT);
     let compass = Compass::new(black_box(CALIBRATION)).with_axes(ACCEL_AXES, MAG_AXES);
-    let bits = match compass.update_raw(accel, mag) {
+    let bits = match compass.attitude_from_counts(accel, mag) {
         Ok(a) => a.roll.to_bits() ^ a.pitch.to_bits() ^ a.heading.to_bits(),
         Err(_) => 1,
     };
