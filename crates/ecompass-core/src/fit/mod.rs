@@ -23,6 +23,7 @@ pub mod axis_search;
 pub mod coverage;
 pub mod ellipsoid;
 pub mod misalignment;
+pub(crate) mod numeric;
 pub mod procrustes;
 pub mod seed;
 pub mod session;
