@@ -3,8 +3,8 @@
 //! and the rejection passes that refit it on the inliers.
 
 use super::{
-    finite9, symmetric_sqrt, to_input_units, valid_point, Ellipsoid, EllipsoidModel, FitError,
-    Frame, Params, Points, Projected, Strided, M9, V9,
+    finite9, model_basis, symmetric_sqrt, to_input_units, valid_point, Ellipsoid, EllipsoidModel,
+    FitError, Frame, Layout, Params, Points, Projected, Strided, M9, V9,
 };
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::{Histogram, Normal};
@@ -178,55 +178,6 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     })
 }
 
-/// Columns spanning the model's quadric coefficients `[A00, A11, A22, A01, A02, A12, b0, b1, b2]`
-/// (first `k` columns used, the rest zero).
-pub(super) fn algebraic_basis<T: Real>(model: EllipsoidModel, axes: &Matrix3<T>) -> (M9<T>, usize) {
-    let mut b = M9::zeros();
-    let e = |i: usize| V9::<T>::ith(i, T::one());
-    let trace = V9::from([
-        T::one(),
-        T::one(),
-        T::one(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-    ]);
-    let linear = |v: Vector3<T>| {
-        let mut out = V9::zeros();
-        out.fixed_rows_mut::<3>(6).copy_from(&v);
-        out
-    };
-    let k = match model {
-        EllipsoidModel::Full => {
-            b = M9::identity();
-            9
-        }
-        EllipsoidModel::Diagonal => {
-            for (j, i) in [0, 1, 2, 6, 7, 8].into_iter().enumerate() {
-                b.set_column(j, &e(i));
-            }
-            6
-        }
-        EllipsoidModel::Sphere => {
-            b.set_column(0, &trace);
-            for j in 0..3 {
-                b.set_column(j + 1, &e(6 + j));
-            }
-            4
-        }
-        EllipsoidModel::Circle => {
-            b.set_column(0, &trace);
-            b.set_column(1, &linear(axes.column(2).into_owned()));
-            b.set_column(2, &linear(axes.column(1).into_owned()));
-            3
-        }
-    };
-    (b, k)
-}
-
 /// Largest semi-axis ratio to the rough radius accepted from the algebraic fit (both ways).
 const AXIS_LIMIT: f64 = 1e3;
 
@@ -272,7 +223,7 @@ pub(super) fn solve_algebraic<T: Real>(
     model: EllipsoidModel,
     axes: &Matrix3<T>,
 ) -> Result<(Params<T>, T), FitError> {
-    let (basis, k) = algebraic_basis(model, axes);
+    let (basis, k) = model_basis(model, axes, Layout::QUADRIC);
     let v = Projected::new(h, g, &basis, k)?.solve(T::zero());
     if !finite9(&v) {
         return Err(FitError::Singular);

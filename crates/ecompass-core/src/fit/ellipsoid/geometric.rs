@@ -2,63 +2,10 @@
 //! Levenberg-Marquardt on `|W(y − c)| − 1` with a truncated Huber loss at a fixed σ, σ
 //! refreshed at the solution.
 
-use super::{
-    finite9, valid_point, EllipsoidModel, FitError, FitOptions, Frame, Params, Points, Projected,
-    M9, V9,
-};
+use super::{finite9, valid_point, FitError, FitOptions, Frame, Params, Points, Projected, M9, V9};
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::{Histogram, Normal};
 use crate::{c, Real};
-use nalgebra::{Matrix3, Vector3};
-
-/// Columns spanning the model's geometric parameters `[c0, c1, c2, W00, W11, W22, W01, W02,
-/// W12]` (first `k` used).
-pub(super) fn geometric_basis<T: Real>(model: EllipsoidModel, axes: &Matrix3<T>) -> (M9<T>, usize) {
-    let mut b = M9::zeros();
-    let e = |i: usize| V9::<T>::ith(i, T::one());
-    let trace = V9::from([
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::one(),
-        T::one(),
-        T::one(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-    ]);
-    let centre = |v: Vector3<T>| {
-        let mut out = V9::zeros();
-        out.fixed_rows_mut::<3>(0).copy_from(&v);
-        out
-    };
-    let k = match model {
-        EllipsoidModel::Full => {
-            b = M9::identity();
-            9
-        }
-        EllipsoidModel::Diagonal => {
-            for j in 0..6 {
-                b.set_column(j, &e(j));
-            }
-            6
-        }
-        EllipsoidModel::Sphere => {
-            for j in 0..3 {
-                b.set_column(j, &e(j));
-            }
-            b.set_column(3, &trace);
-            4
-        }
-        EllipsoidModel::Circle => {
-            b.set_column(0, &centre(axes.column(2).into_owned()));
-            b.set_column(1, &centre(axes.column(1).into_owned()));
-            b.set_column(2, &trace);
-            3
-        }
-    };
-    (b, k)
-}
 
 pub(super) struct GeometricPass<T> {
     pub(super) h: M9<T>,

@@ -154,7 +154,7 @@ mod choice;
 mod geometric;
 
 use algebraic::{algebraic_pass, check_model, prepare, solve_algebraic, Prepared};
-use geometric::{geometric_basis, geometric_pass, refine, significance, Accepted, Geometry};
+use geometric::{geometric_pass, refine, significance, Accepted, Geometry};
 
 pub use algebraic::fit_algebraic;
 pub use choice::{
@@ -742,6 +742,114 @@ impl<T: Real> Frame<T> {
 // Model subspaces and the damped solve
 // ---------------------------------------------------------------------------------------------
 
+/// Where a 9-parameter vector keeps its three blocks of three, and which comes first among the
+/// columns of a model's basis.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    /// First index of the diagonal of the matrix (quadric `A` or `W`).
+    diagonal: usize,
+    /// First index of the linear part (quadric `b` or the centre `c`).
+    linear: usize,
+    /// The linear columns before the matrix columns.
+    linear_first: bool,
+}
+
+impl Layout {
+    /// The quadric coefficients `[A00, A11, A22, A01, A02, A12, b0, b1, b2]`, matrix columns
+    /// first.
+    const QUADRIC: Layout = Layout {
+        diagonal: 0,
+        linear: 6,
+        linear_first: false,
+    };
+    /// The geometric parameters `[c0, c1, c2, W00, W11, W22, W01, W02, W12]`, centre columns
+    /// first.
+    const GEOMETRIC: Layout = Layout {
+        diagonal: 3,
+        linear: 0,
+        linear_first: true,
+    };
+}
+
+/// Columns spanning the model's subset of a parameter vector laid out as `layout` says (first
+/// `k` columns used, the rest zero): all nine for [`EllipsoidModel::Full`]; the diagonal and
+/// the linear part for `Diagonal`; the trace direction (equal diagonal) and the linear part for
+/// `Sphere`; for `Circle` the trace and the linear part along `axes` columns 2 and 1 (the data
+/// plane; column 0 is its normal). The entries are exact copies of 0, 1 and `axes`, so the
+/// basis is the same, bit for bit, however it is assembled; its column order is part of the
+/// result (it orders the projected normal matrix).
+fn model_basis<T: Real>(
+    model: EllipsoidModel,
+    axes: &Matrix3<T>,
+    layout: Layout,
+) -> (M9<T>, usize) {
+    if model == EllipsoidModel::Full {
+        return (M9::identity(), 9);
+    }
+    let e = |i: usize| V9::<T>::ith(i, T::one());
+    let mut trace = V9::zeros();
+    trace.fixed_rows_mut::<3>(layout.diagonal).fill(T::one());
+    let linear = |v: Vector3<T>| {
+        let mut out = V9::zeros();
+        out.fixed_rows_mut::<3>(layout.linear).copy_from(&v);
+        out
+    };
+    // At most three columns of each kind.
+    let none = (V9::zeros(), 0usize);
+    let (quadratic, linear) = match model {
+        EllipsoidModel::Diagonal => (
+            (
+                [
+                    e(layout.diagonal),
+                    e(layout.diagonal + 1),
+                    e(layout.diagonal + 2),
+                ],
+                3,
+            ),
+            (
+                [e(layout.linear), e(layout.linear + 1), e(layout.linear + 2)],
+                3,
+            ),
+        ),
+        EllipsoidModel::Sphere => (
+            ([trace, none.0, none.0], 1),
+            (
+                [e(layout.linear), e(layout.linear + 1), e(layout.linear + 2)],
+                3,
+            ),
+        ),
+        // Circle (Full returned above).
+        _ => (
+            ([trace, none.0, none.0], 1),
+            (
+                [
+                    linear(axes.column(2).into_owned()),
+                    linear(axes.column(1).into_owned()),
+                    none.0,
+                ],
+                2,
+            ),
+        ),
+    };
+    let (first, second) = if layout.linear_first {
+        (linear, quadratic)
+    } else {
+        (quadratic, linear)
+    };
+    let mut b = M9::zeros();
+    let columns = first
+        .0
+        .iter()
+        .take(first.1)
+        .chain(second.0.iter().take(second.1));
+    let mut k = 0;
+    for (j, column) in columns.enumerate() {
+        b.set_column(j, column);
+        k = j + 1;
+    }
+    (b, k)
+}
+
 /// A normal matrix projected onto a model subspace and Jacobi-scaled, decomposed once so that
 /// damped solves `(S + λI)⁻¹` cost no further factorisation.
 struct Projected<T> {
@@ -973,7 +1081,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
 
     // Step 4: Levenberg-Marquardt with truncated Huber weights at a fixed σ, σ refreshed at
     // the solution; on the subsample, then one Newton step on all points.
-    let (basis, k) = geometric_basis(model, axes);
+    let (basis, k) = model_basis(model, axes, Layout::GEOMETRIC);
     let geometry = Geometry {
         frame,
         basis: &basis,
