@@ -52,8 +52,9 @@
 //! The mean of a still stretch is biased by only ~v/(2n), far below the noise.
 
 use crate::fit::ellipsoid::{self, EllipsoidModel, FitError, FitOptions, FromFn};
+use crate::fit::numeric::{rcond, Welford};
 use crate::fit::procrustes::{polar, Procrustes, ProcrustesError, ProcrustesFit};
-use crate::fit::still::{Assignment, Event, Segment, StillConfig, StillReport, Welford};
+use crate::fit::still::{Assignment, Event, Segment, StillConfig, StillReport};
 use crate::fit::{Position, Samples};
 use crate::{c, AccelCalibration, Real};
 use core::fmt;
@@ -405,29 +406,6 @@ fn rel_var<T: Real>(s: &Welford<T>) -> T {
     }
 }
 
-/// Reciprocal condition number of a symmetric positive semi-definite matrix (0 if not PSD or
-/// the eigen-decomposition fails).
-fn rcond<T: Real, const D: usize>(m: &SMatrix<T, D, D>) -> T
-where
-    nalgebra::Const<D>: nalgebra::DimSub<nalgebra::U1>,
-    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<nalgebra::Const<D>>
-        + nalgebra::allocator::Allocator<nalgebra::DimDiff<nalgebra::Const<D>, nalgebra::U1>>,
-{
-    if !m.iter().all(|x| x.is_finite()) {
-        return T::zero();
-    }
-    let Some(eig) = SymmetricEigen::try_new(*m, T::default_epsilon(), 500) else {
-        return T::zero();
-    };
-    let max = eig.eigenvalues.max();
-    let min = eig.eigenvalues.min();
-    if max > T::zero() && min >= T::zero() {
-        min / max
-    } else {
-        T::zero()
-    }
-}
-
 /// Distinct directions (none within `angle` of another, up to 64) and the smallest eigenvalue
 /// of the covariance of the unit directions, accumulated one point at a time.
 struct DirectionSpread<T> {
@@ -709,12 +687,11 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         if !finite || segment.count == 0 {
             return Err(AccelError::NonFinite);
         }
-        let n = c::<T>(segment.count as f64);
-        Ok(Welford {
-            n: segment.count,
-            mean: segment.accel,
-            m2: segment.accel_std.component_mul(&segment.accel_std) * n,
-        })
+        Ok(Welford::from_std(
+            segment.count,
+            &segment.accel,
+            &segment.accel_std,
+        ))
     }
 
     /// Adds a static pose of unknown orientation: the mean raw reading of `count` samples with
@@ -729,12 +706,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         if !finite || count == 0 {
             return Err(AccelError::NonFinite);
         }
-        let n = c::<T>(count as f64);
-        let stats = Welford {
-            n: count,
-            mean: *mean,
-            m2: std.component_mul(std) * n,
-        };
+        let stats = Welford::from_std(count, mean, std);
         match self.poses.get_mut(self.pose_count) {
             Some(slot) => {
                 *slot = stats;

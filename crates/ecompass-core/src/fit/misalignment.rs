@@ -69,6 +69,7 @@
 //! [`gravity_weight`], a biweight of `| |a| − 1 g |` ([`GravityWeighted`], [`Corrected`]).
 //! Pairs with a non-finite or zero vector, or a non-finite, zero or negative weight, are skipped.
 
+use crate::fit::numeric::{eigen_ratio, LogHistogram};
 use crate::fit::{procrustes, Sample, Samples};
 use crate::{c, degrees, AccelCalibration, MagCalibration, Real};
 use nalgebra::{
@@ -469,45 +470,8 @@ impl<T: core::fmt::Display> core::fmt::Display for MisalignmentError<T> {
     }
 }
 
-/// Block size of the two-level sums.
-const BLOCK: u32 = 256;
-
-/// A sum accumulated in blocks (see the module documentation, "Bounds").
-#[derive(Clone, Copy)]
-pub(crate) struct Sum<S> {
-    total: S,
-    block: S,
-    zero: S,
-    n: u32,
-}
-
-impl<S: Copy + core::ops::AddAssign> Sum<S> {
-    pub(crate) fn new(zero: S) -> Self {
-        Self {
-            total: zero,
-            block: zero,
-            zero,
-            n: 0,
-        }
-    }
-
-    #[inline(always)]
-    pub(crate) fn add(&mut self, x: S) {
-        self.block += x;
-        self.n += 1;
-        if self.n >= BLOCK {
-            self.total += self.block;
-            self.block = self.zero;
-            self.n = 0;
-        }
-    }
-
-    pub(crate) fn value(&self) -> S {
-        let mut t = self.total;
-        t += self.block;
-        t
-    }
-}
+/// The two-level sum (see the module documentation, "Bounds"); also used by `seed`.
+pub(crate) use crate::fit::numeric::Sum;
 
 /// The symmetric part of `v vᵀ`: (xx, yy, zz, xy, xz, yz).
 #[inline(always)]
@@ -654,67 +618,11 @@ impl<T: Real> Linear<T> {
 }
 
 /// Logarithmic histogram of |r| for a robust scale without storing residuals: four bins per
-/// octave from 2⁻²⁴ (6·10⁻⁸) to 4, indexed straight from the bits of the `f64` value (exponent
-/// and two leading mantissa bits), so adding a value costs a conversion and a shift.
-struct Histogram<T> {
-    /// Weight per bin: below the range, the `BINS` bins, above the range.
-    bins: [T; BINS + 2],
-}
-
-/// `bits >> 50` of the lowest edge, 2⁻²⁴.
-const HIST_LO_INDEX: u64 = (1023 - 24) * 4;
-/// Bins: 26 octaves × 4.
-const BINS: usize = 26 * 4;
+/// octave from 2⁻²⁴ (6·10⁻⁸) to 4, plus an underflow bin and a last bin (from 4) for anything
+/// larger, which |r| ≤ 2 never reaches (`s` is kept in [−1, 1]).
+type Histogram<T> = LogHistogram<T, -24, { 2 + 26 * 4 }>;
 /// Smallest residual scale used (below the histogram's resolution).
 const SIGMA_FLOOR: f64 = 1e-7;
-
-impl<T: Real> Histogram<T> {
-    fn new() -> Self {
-        Self {
-            bins: [T::zero(); BINS + 2],
-        }
-    }
-
-    /// The lower edge of bin `i` (1..=BINS+1), as `f64`.
-    fn edge(i: usize) -> f64 {
-        f64::from_bits((HIST_LO_INDEX + i as u64 - 1) << 50)
-    }
-
-    #[inline(always)]
-    fn add(&mut self, abs_r: T, w: T) {
-        let x: f64 = abs_r.to_subset().unwrap_or(0.0);
-        let raw = x.to_bits() >> 50;
-        let i = if raw < HIST_LO_INDEX {
-            0
-        } else {
-            ((raw - HIST_LO_INDEX) as usize + 1).min(BINS + 1)
-        };
-        if let Some(b) = self.bins.get_mut(i) {
-            *b += w;
-        }
-    }
-
-    /// Approximate weighted median, interpolated linearly inside its bin (bins are 12-25 %
-    /// wide, so a few per cent).
-    fn median(&self) -> T {
-        let total = self.bins.iter().fold(T::zero(), |s, &b| s + b);
-        let half = total * c(0.5);
-        let mut cum = T::zero();
-        for (i, &b) in self.bins.iter().enumerate() {
-            if b > T::zero() && cum + b >= half {
-                let f = ((half - cum) / b).max(T::zero()).min(T::one());
-                let (lo, hi) = match i {
-                    0 => (0.0, Self::edge(1)),
-                    i if i > BINS => (Self::edge(BINS + 1), Self::edge(BINS + 1)),
-                    i => (Self::edge(i), Self::edge(i + 1)),
-                };
-                return c::<T>(lo) + f * c::<T>(hi - lo);
-            }
-            cum += b;
-        }
-        T::zero()
-    }
-}
 
 /// Number of sums of a Gauss-Newton pass: 10 (upper triangle of H), 4 (g), `Σwψr²`, prior
 /// weight, outlier weight.
@@ -857,17 +765,12 @@ fn conditioning<T: Real>(h: &Matrix4<T>) -> Option<Conditioning<T>> {
     let eig = SymmetricEigen::try_new(schur, T::default_epsilon(), 200)?;
     let lambda_min = eig.eigenvalues.min().max(T::zero());
     let eig4 = SymmetricEigen::try_new(*h, T::default_epsilon(), 200)?;
-    let (lmin4, lmax4) = (eig4.eigenvalues.min(), eig4.eigenvalues.max());
     let observability = if trace > T::zero() {
         (c::<T>(3.0) * lambda_min / trace).min(T::one())
     } else {
         T::zero()
     };
-    let condition = if lmax4 > T::zero() {
-        lmin4.max(T::zero()) / lmax4
-    } else {
-        T::zero()
-    };
+    let condition = eigen_ratio(&eig4.eigenvalues);
     let out = Conditioning {
         observability,
         mean_cos2: trace / hss,
@@ -987,7 +890,7 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
         // small, then stays fixed so that the re-weighting converges.
         let final_loss = matches!(options.loss, Loss::LeastSquares) || iterations > 2;
         if !frozen {
-            sigma = (c::<T>(1.4826) * pass.hist.median()).max(floor);
+            sigma = (c::<T>(1.4826) * pass.hist.median().unwrap_or(T::zero())).max(floor);
             frozen = final_loss && last_step < freeze_below;
         }
         let converged = final_loss && last_step < options.tolerance;
@@ -1000,7 +903,7 @@ pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
             return Err(MisalignmentError::NotConverged { last_step });
         }
     };
-    let sigma = (c::<T>(1.4826) * pass.hist.median()).max(floor);
+    let sigma = (c::<T>(1.4826) * pass.hist.median().unwrap_or(T::zero())).max(floor);
 
     // Re-orthonormalise through a unit quaternion, which also gives axis and angle.
     let uq = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(q));

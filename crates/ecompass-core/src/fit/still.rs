@@ -20,6 +20,7 @@
 //! rounding cannot accumulate (error ≤ ~`window`·ε·(deviation)² between rebuilds, relative to the
 //! sums). The window statistics are centred on a recent sample before squaring, so f32 is fine.
 
+use crate::fit::numeric::Welford;
 use crate::fit::{Position, Samples};
 use crate::{c, Real};
 use core::fmt;
@@ -148,66 +149,6 @@ pub fn stillness_weight<T: Real>(rel_std: T, threshold: T) -> T {
     let r = rel_std / threshold;
     let r2 = r * r;
     T::one() / (T::one() + r2 * r2)
-}
-
-/// Welford accumulator of mean and per-axis sum of squared deviations (stable in f32: no
-/// large sums are formed).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct Welford<T> {
-    pub(crate) n: usize,
-    pub(crate) mean: Vector3<T>,
-    pub(crate) m2: Vector3<T>,
-}
-
-impl<T: Real> Welford<T> {
-    pub(crate) fn new() -> Self {
-        Welford {
-            n: 0,
-            mean: Vector3::zeros(),
-            m2: Vector3::zeros(),
-        }
-    }
-
-    pub(crate) fn add(&mut self, x: &Vector3<T>) {
-        self.n += 1;
-        let delta = x - self.mean;
-        self.mean += delta / c::<T>(self.n as f64);
-        self.m2 += delta.component_mul(&(x - self.mean));
-    }
-
-    /// Merges another accumulator (Chan et al.'s pairwise update).
-    pub(crate) fn merge(&mut self, other: &Welford<T>) {
-        if other.n == 0 {
-            return;
-        }
-        if self.n == 0 {
-            *self = *other;
-            return;
-        }
-        let n = self.n + other.n;
-        let (na, nb, nf) = (
-            c::<T>(self.n as f64),
-            c::<T>(other.n as f64),
-            c::<T>(n as f64),
-        );
-        let delta = other.mean - self.mean;
-        self.mean += delta * (nb / nf);
-        self.m2 += other.m2 + delta.component_mul(&delta) * (na * nb / nf);
-        self.n = n;
-    }
-
-    /// Per-axis population variance.
-    pub(crate) fn var(&self) -> Vector3<T> {
-        if self.n == 0 {
-            return Vector3::zeros();
-        }
-        let n = c::<T>(self.n as f64);
-        (self.m2 / n).map(|v| v.max(T::zero()))
-    }
-
-    pub(crate) fn std(&self) -> Vector3<T> {
-        self.var().map(|v| v.sqrt())
-    }
 }
 
 /// Running window sums of deviations from a reference point.

@@ -4,10 +4,10 @@
 
 use super::{
     finite9, model_basis, symmetric_sqrt, to_input_units, valid_point, Ellipsoid, EllipsoidModel,
-    FitError, Frame, Layout, Params, Points, Projected, Strided, M9, V9,
+    FitError, Frame, Histogram, Layout, Params, Points, Projected, Strided, M9, V9,
 };
 use crate::fit::coverage::Coverage;
-use crate::fit::numeric::{Histogram, Normal};
+use crate::fit::numeric::Normal;
 use crate::{c, Real};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 

@@ -2,9 +2,11 @@
 //! Levenberg-Marquardt on `|W(y − c)| − 1` with a truncated Huber loss at a fixed σ, σ
 //! refreshed at the solution.
 
-use super::{finite9, valid_point, FitError, FitOptions, Frame, Params, Points, Projected, M9, V9};
+use super::{
+    finite9, valid_point, FitError, FitOptions, Frame, Histogram, Params, Points, Projected, M9, V9,
+};
 use crate::fit::coverage::Coverage;
-use crate::fit::numeric::{Histogram, Normal};
+use crate::fit::numeric::Normal;
 use crate::{c, Real};
 
 pub(super) struct GeometricPass<T> {

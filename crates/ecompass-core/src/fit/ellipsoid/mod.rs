@@ -144,6 +144,7 @@
 //! ```
 
 use crate::fit::coverage::Coverage;
+use crate::fit::numeric::{eigen_ratio, LogHistogram};
 use crate::fit::{Sample, Samples};
 use crate::{c, AccelCalibration, MagCalibration, Real};
 use core::fmt;
@@ -163,6 +164,9 @@ pub use choice::{
 };
 
 type M9<T> = SMatrix<T, 9, 9>;
+/// Histogram of standardised residuals relative to the unit radius: 4 bins per octave over
+/// `[2⁻³², 2⁸)`.
+type Histogram<T> = LogHistogram<T, -32, { 1 + 4 * 40 }>;
 type V9<T> = SVector<T, 9>;
 
 // ---------------------------------------------------------------------------------------------
@@ -891,7 +895,7 @@ impl<T: Real> Projected<T> {
             return Err(FitError::Singular);
         }
         let eigen = SymmetricEigen::new(sm);
-        let (lo, hi) = min_max(&eigen.eigenvalues);
+        let (lo, hi) = (eigen.eigenvalues.min(), eigen.eigenvalues.max());
         if !(lo > hi * T::default_epsilon() * c(100.0)) {
             return Err(FitError::Singular);
         }
@@ -925,8 +929,8 @@ impl<T: Real> Projected<T> {
 
     /// λmin/λmax of the scaled matrix.
     fn ratio(&self) -> T {
-        let (lo, hi) = min_max(&self.values);
-        lo / hi
+        // `new` established 0 < λmin ≤ λmax, so this is λmin/λmax exactly.
+        eigen_ratio(&self.values)
     }
 
     /// `B·(H_B)⁻¹·Bᵀ`.
@@ -937,10 +941,6 @@ impl<T: Real> Projected<T> {
         let d = M9::from_diagonal(&self.scale);
         self.basis * d * inv * d * self.basis.transpose()
     }
-}
-
-fn min_max<T: Real>(v: &V9<T>) -> (T, T) {
-    (v.min(), v.max())
 }
 
 /// Ellipsoid parameters in the rough frame `y`.
