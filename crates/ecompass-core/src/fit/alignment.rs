@@ -166,7 +166,7 @@ use crate::fit::procrustes::{rotation_angle, Procrustes};
 use crate::fit::session::{self, Acceptance, Problem, Quality, Verdict};
 use crate::{c, degrees, radians, AccelCalibration, Calibration, MagCalibration, Real};
 use core::fmt;
-use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3};
+use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
 
 /// Largest number of runs [`fit_runs`] holds.
 pub const MAX_RUNS: usize = 16;
@@ -817,66 +817,7 @@ fn triad<T: Real>(a: &Vector3<T>, m: &Vector3<T>, min_sin: T) -> Option<Triad<T>
     Some(Triad { t, d, m: mu, g })
 }
 
-fn skew<T: Real>(v: &Vector3<T>) -> Matrix3<T> {
-    let o = T::zero();
-    Matrix3::new(o, -v.z, v.y, v.z, o, -v.x, -v.y, v.x, o)
-}
-
-/// `exp([v]×)`.
-fn exp_so3<T: Real>(v: &Vector3<T>) -> Matrix3<T> {
-    Rotation3::new(*v).into_inner()
-}
-
-/// Angle between two non-zero vectors, radians (accurate near 0).
-fn angle_between<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> T {
-    a.cross(b).norm().atan2(a.dot(b))
-}
-
-/// Wraps an angle to (−π, π].
-fn wrap_pi<T: Real>(x: T) -> T {
-    let pi = T::pi();
-    let two_pi = T::two_pi();
-    let mut y = x;
-    if y > pi {
-        y -= two_pi;
-    } else if y <= -pi {
-        y += two_pi;
-    }
-    y
-}
-
-/// Eigenpairs of a symmetric 3×3 matrix, ascending.
-fn eigen_sorted<T: Real>(m: &Matrix3<T>) -> Option<[(T, Vector3<T>); 3]> {
-    let sym = (m + m.transpose()) * c::<T>(0.5);
-    let eigen = SymmetricEigen::new(sym);
-    let mut pairs: [(T, Vector3<T>); 3] = core::array::from_fn(|i| {
-        (
-            eigen.eigenvalues.get(i).copied().unwrap_or_else(T::zero),
-            eigen.eigenvectors.column(i).into_owned(),
-        )
-    });
-    if !pairs
-        .iter()
-        .all(|(l, v)| l.is_finite() && v.iter().all(|x| x.is_finite()))
-    {
-        return None;
-    }
-    pairs.sort_unstable_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(core::cmp::Ordering::Equal));
-    Some(pairs)
-}
-
-/// The angle and axis of a rotation matrix.
-fn angle_axis<T: Real>(r: &Matrix3<T>) -> (T, Vector3<T>) {
-    let angle = rotation_angle(r);
-    let w = Vector3::new(r.m32 - r.m23, r.m13 - r.m31, r.m21 - r.m12);
-    let n = w.norm();
-    let axis = if n > T::zero() && n.is_finite() {
-        w / n
-    } else {
-        Vector3::zeros()
-    };
-    (angle, axis)
-}
+use crate::fit::rotation::{angle_axis, angle_between, eigen_sorted, exp_so3, skew, wrap_pi};
 
 // ---------------------------------------------------------------------------------------------
 // First pass: per-run sums

@@ -25,6 +25,7 @@ pub mod ellipsoid;
 pub mod misalignment;
 pub(crate) mod numeric;
 pub mod procrustes;
+pub(crate) mod rotation;
 pub mod seed;
 pub mod session;
 pub mod still;

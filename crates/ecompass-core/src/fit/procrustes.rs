@@ -25,6 +25,8 @@ use crate::{c, Real};
 use core::fmt;
 use nalgebra::{Matrix3, Vector3, SVD};
 
+pub use crate::fit::rotation::rotation_angle;
+
 /// Why no rotation could be found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ProcrustesError {
@@ -260,13 +262,4 @@ where
         acc.add_weighted(&from, &to, w);
     }
     acc.solve()
-}
-
-/// The rotation angle of a rotation matrix, in radians, in [0, π]: `acos((tr Q − 1)/2)`,
-/// computed as `atan2(|axis|, cos)` for accuracy near 0 and π.
-pub fn rotation_angle<T: Real>(q: &Matrix3<T>) -> T {
-    let two = c::<T>(2.0);
-    let cos = (q.trace() - T::one()) / two;
-    let axis = Vector3::new(q.m32 - q.m23, q.m13 - q.m31, q.m21 - q.m12);
-    (axis.norm() / two).atan2(cos)
 }
