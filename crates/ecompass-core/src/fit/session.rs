@@ -1093,7 +1093,6 @@ pub(crate) fn judge<T: Real>(
         }
         Ok(_) => {}
     }
-    let _ = Vector3::<T>::zeros;
     verdict
 }
 

@@ -9,7 +9,7 @@
 //! ```text
 //! pub trait Points<T> { fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F); }   // (point, weight)
 //!     impl for [Vector3<T>], [Vector3<T>; N], [(Vector3<T>, T)], [(Vector3<T>, T); N], &P,
-//!     FromFn<F: Fn(&mut dyn FnMut(Vector3<T>, T))>, MagOf<'_, S: Samples<T>>, AccelOf<'_, S>
+//!     FromFn<F: Fn(&mut dyn FnMut(Vector3<T>, T))>, MagOf<'_, S: Samples<T>>
 //! pub enum EllipsoidModel { Full, Diagonal, Sphere, Circle }
 //! pub struct Ellipsoid<T> { pub centre: Vector3<T>, pub matrix: Matrix3<T> }   // W, symmetric PD
 //!     fn apply(&self, x: &Vector3<T>) -> Vector3<T>          // W·(x − c), unit length on the surface
@@ -244,16 +244,6 @@ pub struct MagOf<'a, S: ?Sized>(pub &'a S);
 impl<T: Real, S: Samples<T> + ?Sized> Points<T> for MagOf<'_, S> {
     fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
         self.0.for_each(|s: &Sample<T>| f(s.mag, T::one()));
-    }
-}
-
-/// The accelerometer vectors of a [`Samples`] set, weight 1.
-#[derive(Debug, Clone, Copy)]
-pub struct AccelOf<'a, S: ?Sized>(pub &'a S);
-
-impl<T: Real, S: Samples<T> + ?Sized> Points<T> for AccelOf<'_, S> {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
-        self.0.for_each(|s: &Sample<T>| f(s.accel, T::one()));
     }
 }
 
