@@ -798,12 +798,9 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         Position::ALL.into_iter().find(|p| self.count(*p) == 0)
     }
 
-    fn solve_eq6(&self) -> Result<(Matrix3<T>, Vector3<T>), AccelError<T>> {
-        if self.slot_count < 6 {
-            return Err(AccelError::MissingPosition(
-                self.missing().unwrap_or(Position::ZDown),
-            ));
-        }
+    /// The normalisation of eq. 6, `x = (R − centre) / scale`: the mean of the labelled means
+    /// and their rms distance from it. `None` when that scale is zero or not finite.
+    fn normalisation(&self) -> Option<(Vector3<T>, T)> {
         let nf = c::<T>(self.slot_count as f64);
         let centre = self.slots().fold(Vector3::zeros(), |a, s| a + s.stats.mean) / nf;
         let scale = (self
@@ -812,9 +809,18 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             .fold(T::zero(), |a, b| a + b)
             / nf)
             .sqrt();
-        if !(scale > T::zero() && scale.is_finite()) {
-            return Err(AccelError::Degenerate { rcond: T::zero() });
+        (scale > T::zero() && scale.is_finite()).then_some((centre, scale))
+    }
+
+    fn solve_eq6(&self) -> Result<(Matrix3<T>, Vector3<T>), AccelError<T>> {
+        if self.slot_count < 6 {
+            return Err(AccelError::MissingPosition(
+                self.missing().unwrap_or(Position::ZDown),
+            ));
         }
+        let Some((centre, scale)) = self.normalisation() else {
+            return Err(AccelError::Degenerate { rcond: T::zero() });
+        };
         let mut n = Matrix4::<T>::zeros();
         let mut b = Matrix4x3::<T>::zeros();
         for s in self.slots() {
@@ -1103,16 +1109,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         let kf = c::<T>(k as f64);
         let scatter = (ss / c::<T>((3 * k - 12) as f64) - noise / kf).max(T::zero());
         // Normalised raw readings, as in eq. 6: x = (R − centre) / scale.
-        let centre = self.slots().fold(Vector3::zeros(), |a, s| a + s.stats.mean) / kf;
-        let scale = (self
-            .slots()
-            .map(|s| (s.stats.mean - centre).norm_squared())
-            .fold(T::zero(), |a, b| a + b)
-            / kf)
-            .sqrt();
-        if !(scale > T::zero() && scale.is_finite()) {
-            return None;
-        }
+        let (centre, scale) = self.normalisation()?;
         let opts = &self.options;
         let floor = opts.pose_floor * opts.pose_floor;
         let block_limit = opts.max_block_rel_std * opts.max_block_rel_std;
