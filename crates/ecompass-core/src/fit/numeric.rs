@@ -26,6 +26,7 @@ pub(crate) struct Normal<T> {
 }
 
 impl<T: Real> Normal<T> {
+    /// Empty normal equations.
     pub(crate) fn new() -> Self {
         Normal {
             h: M9::zeros(),
@@ -64,6 +65,7 @@ impl<T: Real> Normal<T> {
         }
     }
 
+    /// Adds the open block to the totals and empties it.
     fn flush(&mut self) {
         self.h += M9::from_fn(|i, j| {
             self.block_h
@@ -78,6 +80,7 @@ impl<T: Real> Normal<T> {
         self.in_block = 0;
     }
 
+    /// `(H, g)` over every point added.
     pub(crate) fn finish(mut self) -> (M9<T>, V9<T>) {
         self.flush();
         (self.h, self.g)
@@ -142,6 +145,7 @@ impl<T: Real, const MIN_EXP: i64, const BINS: usize> LogHistogram<T, MIN_EXP, BI
             .filter(|s| s.is_finite())
     }
 
+    /// The bin of a non-negative value (see the type's documentation).
     fn bin(v: f64) -> usize {
         if v.is_nan() || v < pow2(MIN_EXP) {
             return 0;
@@ -156,6 +160,8 @@ impl<T: Real, const MIN_EXP: i64, const BINS: usize> LogHistogram<T, MIN_EXP, BI
         (1 + 4 * octave + quarter).min(BINS - 1)
     }
 
+    /// The lower and upper edge of `bin` (bin 0: from 0; the last bin: its own quarter octave,
+    /// though it also holds everything above).
     fn edges(bin: usize) -> (f64, f64) {
         if bin == 0 {
             return (0.0, pow2(MIN_EXP));
