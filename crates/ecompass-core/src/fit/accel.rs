@@ -52,8 +52,9 @@
 //! The mean of a still stretch is biased by only ~v/(2n), far below the noise.
 
 use crate::fit::ellipsoid::{self, EllipsoidModel, FitError, FitOptions, FromFn};
+use crate::fit::numeric::{rcond, Welford};
 use crate::fit::procrustes::{polar, Procrustes, ProcrustesError, ProcrustesFit};
-use crate::fit::still::{Assignment, Event, Segment, StillConfig, StillReport, Welford};
+use crate::fit::still::{Assignment, Event, Segment, StillConfig, StillReport};
 use crate::fit::{Position, Samples};
 use crate::{c, AccelCalibration, Real};
 use core::fmt;
@@ -405,29 +406,6 @@ fn rel_var<T: Real>(s: &Welford<T>) -> T {
     }
 }
 
-/// Reciprocal condition number of a symmetric positive semi-definite matrix (0 if not PSD or
-/// the eigen-decomposition fails).
-fn rcond<T: Real, const D: usize>(m: &SMatrix<T, D, D>) -> T
-where
-    nalgebra::Const<D>: nalgebra::DimSub<nalgebra::U1>,
-    nalgebra::DefaultAllocator: nalgebra::allocator::Allocator<nalgebra::Const<D>>
-        + nalgebra::allocator::Allocator<nalgebra::DimDiff<nalgebra::Const<D>, nalgebra::U1>>,
-{
-    if !m.iter().all(|x| x.is_finite()) {
-        return T::zero();
-    }
-    let Some(eig) = SymmetricEigen::try_new(*m, T::default_epsilon(), 500) else {
-        return T::zero();
-    };
-    let max = eig.eigenvalues.max();
-    let min = eig.eigenvalues.min();
-    if max > T::zero() && min >= T::zero() {
-        min / max
-    } else {
-        T::zero()
-    }
-}
-
 /// Distinct directions (none within `angle` of another, up to 64) and the smallest eigenvalue
 /// of the covariance of the unit directions, accumulated one point at a time.
 struct DirectionSpread<T> {
@@ -709,12 +687,11 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         if !finite || segment.count == 0 {
             return Err(AccelError::NonFinite);
         }
-        let n = c::<T>(segment.count as f64);
-        Ok(Welford {
-            n: segment.count,
-            mean: segment.accel,
-            m2: segment.accel_std.component_mul(&segment.accel_std) * n,
-        })
+        Ok(Welford::from_std(
+            segment.count,
+            &segment.accel,
+            &segment.accel_std,
+        ))
     }
 
     /// Adds a static pose of unknown orientation: the mean raw reading of `count` samples with
@@ -729,12 +706,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         if !finite || count == 0 {
             return Err(AccelError::NonFinite);
         }
-        let n = c::<T>(count as f64);
-        let stats = Welford {
-            n: count,
-            mean: *mean,
-            m2: std.component_mul(std) * n,
-        };
+        let stats = Welford::from_std(count, mean, std);
         match self.poses.get_mut(self.pose_count) {
             Some(slot) => {
                 *slot = stats;
@@ -826,12 +798,9 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         Position::ALL.into_iter().find(|p| self.count(*p) == 0)
     }
 
-    fn solve_eq6(&self) -> Result<(Matrix3<T>, Vector3<T>), AccelError<T>> {
-        if self.slot_count < 6 {
-            return Err(AccelError::MissingPosition(
-                self.missing().unwrap_or(Position::ZDown),
-            ));
-        }
+    /// The normalisation of eq. 6, `x = (R − centre) / scale`: the mean of the labelled means
+    /// and their rms distance from it. `None` when that scale is zero or not finite.
+    fn normalisation(&self) -> Option<(Vector3<T>, T)> {
         let nf = c::<T>(self.slot_count as f64);
         let centre = self.slots().fold(Vector3::zeros(), |a, s| a + s.stats.mean) / nf;
         let scale = (self
@@ -840,9 +809,18 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             .fold(T::zero(), |a, b| a + b)
             / nf)
             .sqrt();
-        if !(scale > T::zero() && scale.is_finite()) {
-            return Err(AccelError::Degenerate { rcond: T::zero() });
+        (scale > T::zero() && scale.is_finite()).then_some((centre, scale))
+    }
+
+    fn solve_eq6(&self) -> Result<(Matrix3<T>, Vector3<T>), AccelError<T>> {
+        if self.slot_count < 6 {
+            return Err(AccelError::MissingPosition(
+                self.missing().unwrap_or(Position::ZDown),
+            ));
         }
+        let Some((centre, scale)) = self.normalisation() else {
+            return Err(AccelError::Degenerate { rcond: T::zero() });
+        };
         let mut n = Matrix4::<T>::zeros();
         let mut b = Matrix4x3::<T>::zeros();
         for s in self.slots() {
@@ -1131,16 +1109,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         let kf = c::<T>(k as f64);
         let scatter = (ss / c::<T>((3 * k - 12) as f64) - noise / kf).max(T::zero());
         // Normalised raw readings, as in eq. 6: x = (R − centre) / scale.
-        let centre = self.slots().fold(Vector3::zeros(), |a, s| a + s.stats.mean) / kf;
-        let scale = (self
-            .slots()
-            .map(|s| (s.stats.mean - centre).norm_squared())
-            .fold(T::zero(), |a, b| a + b)
-            / kf)
-            .sqrt();
-        if !(scale > T::zero() && scale.is_finite()) {
-            return None;
-        }
+        let (centre, scale) = self.normalisation()?;
         let opts = &self.options;
         let floor = opts.pose_floor * opts.pose_floor;
         let block_limit = opts.max_block_rel_std * opts.max_block_rel_std;

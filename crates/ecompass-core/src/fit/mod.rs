@@ -25,7 +25,9 @@ pub mod axis_search;
 pub mod coverage;
 pub mod ellipsoid;
 pub mod misalignment;
+pub(crate) mod numeric;
 pub mod procrustes;
+pub(crate) mod rotation;
 #[cfg(feature = "baseline")]
 pub mod seed;
 pub mod session;

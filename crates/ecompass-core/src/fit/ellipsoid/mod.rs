@@ -9,7 +9,7 @@
 //! ```text
 //! pub trait Points<T> { fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F); }   // (point, weight)
 //!     impl for [Vector3<T>], [Vector3<T>; N], [(Vector3<T>, T)], [(Vector3<T>, T); N], &P,
-//!     FromFn<F: Fn(&mut dyn FnMut(Vector3<T>, T))>, MagOf<'_, S: Samples<T>>, AccelOf<'_, S>
+//!     FromFn<F: Fn(&mut dyn FnMut(Vector3<T>, T))>, MagOf<'_, S: Samples<T>>
 //! pub enum EllipsoidModel { Full, Diagonal, Sphere, Circle }
 //! pub struct Ellipsoid<T> { pub centre: Vector3<T>, pub matrix: Matrix3<T> }   // W, symmetric PD
 //!     fn apply(&self, x: &Vector3<T>) -> Vector3<T>          // W·(x − c), unit length on the surface
@@ -144,12 +144,29 @@
 //! ```
 
 use crate::fit::coverage::Coverage;
+use crate::fit::numeric::{eigen_ratio, LogHistogram};
 use crate::fit::{Sample, Samples};
 use crate::{c, AccelCalibration, MagCalibration, Real};
 use core::fmt;
 use nalgebra::{Matrix3, SMatrix, SVector, SymmetricEigen, Vector3};
 
+mod algebraic;
+mod choice;
+mod geometric;
+
+use algebraic::{algebraic_pass, check_model, prepare, solve_algebraic, Prepared};
+use geometric::{geometric_pass, refine, significance, Accepted, Geometry};
+
+pub use algebraic::fit_algebraic;
+pub use choice::{
+    choose_model, fit_auto, AutoFit, ModelReason, DIAGONAL_MIN_RATIO, FULL_MIN_FRACTION,
+    FULL_MIN_RATIO, SPHERE_MAX_FRACTION, SPHERE_MAX_SPREAD, SPHERE_MIN_RATIO,
+};
+
 type M9<T> = SMatrix<T, 9, 9>;
+/// Histogram of standardised residuals relative to the unit radius: 4 bins per octave over
+/// `[2⁻³², 2⁸)`.
+type Histogram<T> = LogHistogram<T, -32, { 1 + 4 * 40 }>;
 type V9<T> = SVector<T, 9>;
 
 // ---------------------------------------------------------------------------------------------
@@ -227,16 +244,6 @@ pub struct MagOf<'a, S: ?Sized>(pub &'a S);
 impl<T: Real, S: Samples<T> + ?Sized> Points<T> for MagOf<'_, S> {
     fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
         self.0.for_each(|s: &Sample<T>| f(s.mag, T::one()));
-    }
-}
-
-/// The accelerometer vectors of a [`Samples`] set, weight 1.
-#[derive(Debug, Clone, Copy)]
-pub struct AccelOf<'a, S: ?Sized>(pub &'a S);
-
-impl<T: Real, S: Samples<T> + ?Sized> Points<T> for AccelOf<'_, S> {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
-        self.0.for_each(|s: &Sample<T>| f(s.accel, T::one()));
     }
 }
 
@@ -697,183 +704,6 @@ fn finite9<T: Real>(v: &V9<T>) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-/// The nine terms of the general quadric for a point: `[x², y², z², 2xy, 2xz, 2yz, 2x, 2y, 2z]`.
-#[inline]
-fn quadric_row<T: Real>(y: &Vector3<T>) -> [T; 9] {
-    let two = y * c::<T>(2.0);
-    [
-        y.x * y.x,
-        y.y * y.y,
-        y.z * y.z,
-        two.x * y.y,
-        two.x * y.z,
-        two.y * y.z,
-        two.x,
-        two.y,
-        two.z,
-    ]
-}
-
-/// Normal equations `Σ w·a·aᵀ`, `Σ w·t·a` accumulated in blocks of 512 points, so rounding
-/// grows like `(512 + n/512)·ε` instead of `n·ε` (matters for f32 over 10⁵ points). The block
-/// sums are plain arrays updated with zipped iterators, which the compiler unrolls and
-/// vectorises (a 9×9 rank-1 update is the inner loop of every pass).
-struct Normal<T> {
-    h: M9<T>,
-    g: V9<T>,
-    block_h: [[T; 9]; 9],
-    block_g: [T; 9],
-    in_block: u32,
-}
-
-impl<T: Real> Normal<T> {
-    fn new() -> Self {
-        Normal {
-            h: M9::zeros(),
-            g: V9::zeros(),
-            block_h: [[T::zero(); 9]; 9],
-            block_g: [T::zero(); 9],
-            in_block: 0,
-        }
-    }
-
-    /// `H += weight·a·aᵀ`, `g += weight·target·a`.
-    #[inline]
-    fn add(&mut self, a: &[T; 9], weight: T, target: T) {
-        self.add_split(a, weight, weight * target);
-    }
-
-    /// `H += h_weight·a·aᵀ`, `g += g_weight·a`.
-    #[inline]
-    fn add_split(&mut self, a: &[T; 9], h_weight: T, g_weight: T) {
-        if h_weight != T::zero() {
-            // The full 81 multiply-adds: fixed trip counts, unrolled and vectorised (an
-            // upper-triangle loop is half the arithmetic but does not vectorise).
-            for (row, &ai) in self.block_h.iter_mut().zip(a.iter()) {
-                let wi = h_weight * ai;
-                for (e, &aj) in row.iter_mut().zip(a.iter()) {
-                    *e += wi * aj;
-                }
-            }
-        }
-        for (e, &ai) in self.block_g.iter_mut().zip(a.iter()) {
-            *e += g_weight * ai;
-        }
-        self.in_block += 1;
-        if self.in_block == 512 {
-            self.flush();
-        }
-    }
-
-    fn flush(&mut self) {
-        self.h += M9::from_fn(|i, j| {
-            self.block_h
-                .get(i)
-                .and_then(|row| row.get(j))
-                .copied()
-                .unwrap_or(T::zero())
-        });
-        self.g += V9::from(self.block_g);
-        self.block_h = [[T::zero(); 9]; 9];
-        self.block_g = [T::zero(); 9];
-        self.in_block = 0;
-    }
-
-    fn finish(mut self) -> (M9<T>, V9<T>) {
-        self.flush();
-        (self.h, self.g)
-    }
-}
-
-/// Weighted histogram of |r| with 4 bins per octave over `[2⁻³², 2⁸)`, plus an underflow bin
-/// (bin 0) and the last bin catching everything above. The bin is read from the exponent and
-/// top two mantissa bits of the `f64` value, so filling costs no logarithm.
-struct Histogram<T> {
-    bins: [T; HIST_BINS],
-    total: T,
-}
-
-const HIST_MIN_EXP: i64 = -32;
-const HIST_OCTAVES: usize = 40;
-const HIST_BINS: usize = 1 + 4 * HIST_OCTAVES;
-
-impl<T: Real> Histogram<T> {
-    fn new() -> Self {
-        Histogram {
-            bins: [T::zero(); HIST_BINS],
-            total: T::zero(),
-        }
-    }
-
-    #[inline]
-    fn add(&mut self, value: T, weight: T) {
-        let v: f64 = nalgebra::try_convert::<T, f64>(value.abs()).unwrap_or(f64::INFINITY);
-        if let Some(bin) = self.bins.get_mut(hist_bin(v)) {
-            *bin += weight;
-        }
-        self.total += weight;
-    }
-
-    /// The weighted median, interpolated linearly inside its bin; `None` when empty.
-    fn median(&self) -> Option<T> {
-        if self.total <= T::zero() {
-            return None;
-        }
-        let half = self.total * c::<T>(0.5);
-        let mut below = T::zero();
-        for (i, &w) in self.bins.iter().enumerate() {
-            if w > T::zero() && below + w >= half {
-                let (lo, hi) = hist_edges(i);
-                let frac = ((half - below) / w).min(T::one()).max(T::zero());
-                return Some(c::<T>(lo) + frac * c::<T>(hi - lo));
-            }
-            below += w;
-        }
-        None
-    }
-
-    /// `1.4826 · median`, at least `floor`; `None` when empty.
-    fn sigma(&self, floor: T) -> Option<T> {
-        self.median()
-            .map(|m| (m * c::<T>(1.4826)).max(floor))
-            .filter(|s| s.is_finite())
-    }
-}
-
-fn hist_bin(v: f64) -> usize {
-    if v.is_nan() || v < pow2(HIST_MIN_EXP) {
-        return 0;
-    }
-    if !v.is_finite() {
-        return HIST_BINS - 1;
-    }
-    let bits = v.to_bits();
-    let exponent = ((bits >> 52) & 0x7ff) as i64 - 1023;
-    let quarter = ((bits >> 50) & 3) as usize;
-    let octave = (exponent - HIST_MIN_EXP).max(0) as usize;
-    (1 + 4 * octave + quarter).min(HIST_BINS - 1)
-}
-
-/// `2^e` for a normal exponent.
-fn pow2(e: i64) -> f64 {
-    f64::from_bits(((e + 1023) as u64) << 52)
-}
-
-fn hist_edges(bin: usize) -> (f64, f64) {
-    if bin == 0 {
-        return (0.0, pow2(HIST_MIN_EXP));
-    }
-    let octave = (bin - 1) / 4;
-    let quarter = (bin - 1) % 4;
-    let base = pow2(HIST_MIN_EXP + octave as i64);
-    let lo = base * (1.0 + quarter as f64 / 4.0);
-    (lo, lo + base / 4.0)
-}
-
-// ---------------------------------------------------------------------------------------------
-// Preparation: rough pass and the algebraic normal equations
-// ---------------------------------------------------------------------------------------------
-
 /// `y = (x − centre) / scale`, and the mean weight that standardises residuals.
 #[derive(Debug, Clone, Copy)]
 struct Frame<T> {
@@ -902,255 +732,115 @@ impl<T: Real> Frame<T> {
     }
 }
 
-/// Below this ratio of smallest to largest covariance eigenvalue (out-of-plane rms under 1% of
-/// the spread), the points are planar for the 3-D models.
-const PLANAR_RATIO: f64 = 1e-4;
+// ---------------------------------------------------------------------------------------------
+// Model subspaces and the damped solve
+// ---------------------------------------------------------------------------------------------
 
+/// Where a 9-parameter vector keeps its three blocks of three, and which comes first among the
+/// columns of a model's basis.
 #[derive(Debug, Clone, Copy)]
-struct Prepared<T> {
-    frame: Frame<T>,
-    valid: usize,
-    skipped: usize,
-    /// Pass 2 and the fits before the final step use every `stride`-th point.
-    stride: usize,
-    /// Σw over the valid points of the subsample.
-    weight: T,
-    /// Covariance eigenvalues over the largest, ascending.
-    relative_eigenvalues: Vector3<T>,
-    /// Covariance eigenvectors, columns in ascending eigenvalue order (column 0: plane normal).
-    axes: Matrix3<T>,
-    normal: M9<T>,
-    rhs: V9<T>,
-    input_coverage: Coverage<T>,
+struct Layout {
+    /// First index of the diagonal of the matrix (quadric `A` or `W`).
+    diagonal: usize,
+    /// First index of the linear part (quadric `b` or the centre `c`).
+    linear: usize,
+    /// The linear columns before the matrix columns.
+    linear_first: bool,
 }
 
-fn prepare<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    with_coverage: bool,
-    subsample: usize,
-) -> Result<Prepared<T>, FitError> {
-    // Pass 1: weighted mean and covariance, shifted by the first valid point.
-    let mut shift: Option<Vector3<T>> = None;
-    let (mut valid, mut skipped) = (0usize, 0usize);
-    let mut sw = T::zero();
-    let mut s1 = Vector3::<T>::zeros();
-    let mut s2 = [T::zero(); 6];
-    points.for_each(|x, w| {
-        if !valid_point(&x, w) {
-            skipped += 1;
-            return;
-        }
-        let origin = *shift.get_or_insert(x);
-        let d = x - origin;
-        valid += 1;
-        sw += w;
-        let wd = d * w;
-        s1 += wd;
-        let [xx, yy, zz, xy, xz, yz] = &mut s2;
-        *xx += wd.x * d.x;
-        *yy += wd.y * d.y;
-        *zz += wd.z * d.z;
-        *xy += wd.x * d.y;
-        *xz += wd.x * d.z;
-        *yz += wd.y * d.z;
-    });
-    let [xx, yy, zz, xy, xz, yz] = s2;
-    let s2 = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
-    let Some(origin) = shift else {
-        return Err(FitError::TooFewPoints { valid, needed: 1 });
+impl Layout {
+    /// The quadric coefficients `[A00, A11, A22, A01, A02, A12, b0, b1, b2]`, matrix columns
+    /// first.
+    const QUADRIC: Layout = Layout {
+        diagonal: 0,
+        linear: 6,
+        linear_first: false,
     };
-    if !(sw.is_finite() && sw > T::zero()) {
-        return Err(FitError::Singular);
-    }
-    let delta = s1 / sw;
-    let mean = origin + delta;
-    let cov = s2 / sw - delta * delta.transpose();
-    let cov = (cov + cov.transpose()) * c::<T>(0.5);
-    let spread2 = cov.trace();
-    if !(spread2.is_finite() && mean.iter().all(|v| v.is_finite())) {
-        return Err(FitError::Singular);
-    }
-    let eps = T::default_epsilon();
-    let spread = spread2.max(T::zero()).sqrt();
-    if spread <= eps * c(100.0) * (mean.norm() + spread) || valid < 2 {
-        return Err(FitError::Identical);
-    }
-    let eigen = SymmetricEigen::new(cov);
-    let mut order = [0usize, 1, 2];
-    let ev = eigen.eigenvalues;
-    let value = |i: usize| match i {
-        0 => ev.x,
-        1 => ev.y,
-        _ => ev.z,
+    /// The geometric parameters `[c0, c1, c2, W00, W11, W22, W01, W02, W12]`, centre columns
+    /// first.
+    const GEOMETRIC: Layout = Layout {
+        diagonal: 3,
+        linear: 0,
+        linear_first: true,
     };
-    order.sort_unstable_by(|&a, &b| {
-        value(a)
-            .partial_cmp(&value(b))
-            .unwrap_or(core::cmp::Ordering::Equal)
-    });
-    let [i0, i1, i2] = order;
-    let largest = value(i2);
-    let relative = Vector3::new(value(i0), value(i1), largest) / largest;
-    let axes = Matrix3::from_columns(&[
-        eigen.eigenvectors.column(i0).into_owned(),
-        eigen.eigenvectors.column(i1).into_owned(),
-        eigen.eigenvectors.column(i2).into_owned(),
-    ]);
-    // Rounding of the coordinates alone gives relative eigenvalues ~ (ε·|x|/spread)².
-    let rounding = eps * c(100.0) * (T::one() + mean.norm() / spread);
-    let degenerate = c::<T>(1e-8) + rounding * rounding;
-    if relative.y < degenerate {
-        return Err(FitError::Collinear);
-    }
-    let mean_weight = sw / c::<T>(valid as f64);
-    let frame = Frame {
-        centre: mean,
-        scale: spread,
-        inv_scale: spread.recip(),
-        mean_weight,
-        inv_mean_weight: mean_weight.recip(),
-    };
-
-    // Pass 2: the algebraic normal equations and the coverage of the raw directions (on the
-    // subsample).
-    let total = valid + skipped;
-    let stride = if subsample > 0 && total > subsample {
-        total / subsample
-    } else {
-        1
-    };
-    let mut normal = Normal::new();
-    let mut sub_weight = T::zero();
-    let mut input_coverage = Coverage::new();
-    Strided {
-        inner: points,
-        stride,
-    }
-    .for_each(|x, w| {
-        if !valid_point(&x, w) {
-            return;
-        }
-        let y = frame.map(&x);
-        normal.add(&quadric_row(&y), w, T::one());
-        sub_weight += w;
-        if with_coverage {
-            input_coverage.add_weighted(&y, w);
-        }
-    });
-    let (normal, rhs) = normal.finish();
-    Ok(Prepared {
-        frame,
-        valid,
-        skipped,
-        stride,
-        weight: sub_weight,
-        relative_eigenvalues: relative,
-        axes,
-        normal,
-        rhs,
-        input_coverage,
-    })
 }
 
-// ---------------------------------------------------------------------------------------------
-// Model subspaces
-// ---------------------------------------------------------------------------------------------
-
-/// Columns spanning the model's quadric coefficients `[A00, A11, A22, A01, A02, A12, b0, b1, b2]`
-/// (first `k` columns used, the rest zero).
-fn algebraic_basis<T: Real>(model: EllipsoidModel, axes: &Matrix3<T>) -> (M9<T>, usize) {
-    let mut b = M9::zeros();
+/// Columns spanning the model's subset of a parameter vector laid out as `layout` says (first
+/// `k` columns used, the rest zero): all nine for [`EllipsoidModel::Full`]; the diagonal and
+/// the linear part for `Diagonal`; the trace direction (equal diagonal) and the linear part for
+/// `Sphere`; for `Circle` the trace and the linear part along `axes` columns 2 and 1 (the data
+/// plane; column 0 is its normal). The entries are exact copies of 0, 1 and `axes`, so the
+/// basis is the same, bit for bit, however it is assembled; its column order is part of the
+/// result (it orders the projected normal matrix).
+fn model_basis<T: Real>(
+    model: EllipsoidModel,
+    axes: &Matrix3<T>,
+    layout: Layout,
+) -> (M9<T>, usize) {
+    if model == EllipsoidModel::Full {
+        return (M9::identity(), 9);
+    }
     let e = |i: usize| V9::<T>::ith(i, T::one());
-    let trace = V9::from([
-        T::one(),
-        T::one(),
-        T::one(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-    ]);
+    let mut trace = V9::zeros();
+    trace.fixed_rows_mut::<3>(layout.diagonal).fill(T::one());
     let linear = |v: Vector3<T>| {
         let mut out = V9::zeros();
-        out.fixed_rows_mut::<3>(6).copy_from(&v);
+        out.fixed_rows_mut::<3>(layout.linear).copy_from(&v);
         out
     };
-    let k = match model {
-        EllipsoidModel::Full => {
-            b = M9::identity();
-            9
-        }
-        EllipsoidModel::Diagonal => {
-            for (j, i) in [0, 1, 2, 6, 7, 8].into_iter().enumerate() {
-                b.set_column(j, &e(i));
-            }
-            6
-        }
-        EllipsoidModel::Sphere => {
-            b.set_column(0, &trace);
-            for j in 0..3 {
-                b.set_column(j + 1, &e(6 + j));
-            }
-            4
-        }
-        EllipsoidModel::Circle => {
-            b.set_column(0, &trace);
-            b.set_column(1, &linear(axes.column(2).into_owned()));
-            b.set_column(2, &linear(axes.column(1).into_owned()));
-            3
-        }
+    // At most three columns of each kind.
+    let none = (V9::zeros(), 0usize);
+    let (quadratic, linear) = match model {
+        EllipsoidModel::Diagonal => (
+            (
+                [
+                    e(layout.diagonal),
+                    e(layout.diagonal + 1),
+                    e(layout.diagonal + 2),
+                ],
+                3,
+            ),
+            (
+                [e(layout.linear), e(layout.linear + 1), e(layout.linear + 2)],
+                3,
+            ),
+        ),
+        EllipsoidModel::Sphere => (
+            ([trace, none.0, none.0], 1),
+            (
+                [e(layout.linear), e(layout.linear + 1), e(layout.linear + 2)],
+                3,
+            ),
+        ),
+        // Circle (Full returned above).
+        _ => (
+            ([trace, none.0, none.0], 1),
+            (
+                [
+                    linear(axes.column(2).into_owned()),
+                    linear(axes.column(1).into_owned()),
+                    none.0,
+                ],
+                2,
+            ),
+        ),
     };
-    (b, k)
-}
-
-/// Columns spanning the model's geometric parameters `[c0, c1, c2, W00, W11, W22, W01, W02,
-/// W12]` (first `k` used).
-fn geometric_basis<T: Real>(model: EllipsoidModel, axes: &Matrix3<T>) -> (M9<T>, usize) {
+    let (first, second) = if layout.linear_first {
+        (linear, quadratic)
+    } else {
+        (quadratic, linear)
+    };
     let mut b = M9::zeros();
-    let e = |i: usize| V9::<T>::ith(i, T::one());
-    let trace = V9::from([
-        T::zero(),
-        T::zero(),
-        T::zero(),
-        T::one(),
-        T::one(),
-        T::one(),
-        T::zero(),
-        T::zero(),
-        T::zero(),
-    ]);
-    let centre = |v: Vector3<T>| {
-        let mut out = V9::zeros();
-        out.fixed_rows_mut::<3>(0).copy_from(&v);
-        out
-    };
-    let k = match model {
-        EllipsoidModel::Full => {
-            b = M9::identity();
-            9
-        }
-        EllipsoidModel::Diagonal => {
-            for j in 0..6 {
-                b.set_column(j, &e(j));
-            }
-            6
-        }
-        EllipsoidModel::Sphere => {
-            for j in 0..3 {
-                b.set_column(j, &e(j));
-            }
-            b.set_column(3, &trace);
-            4
-        }
-        EllipsoidModel::Circle => {
-            b.set_column(0, &centre(axes.column(2).into_owned()));
-            b.set_column(1, &centre(axes.column(1).into_owned()));
-            b.set_column(2, &trace);
-            3
-        }
-    };
+    let columns = first
+        .0
+        .iter()
+        .take(first.1)
+        .chain(second.0.iter().take(second.1));
+    let mut k = 0;
+    for (j, column) in columns.enumerate() {
+        b.set_column(j, column);
+        k = j + 1;
+    }
     (b, k)
 }
 
@@ -1195,7 +885,7 @@ impl<T: Real> Projected<T> {
             return Err(FitError::Singular);
         }
         let eigen = SymmetricEigen::new(sm);
-        let (lo, hi) = min_max(&eigen.eigenvalues);
+        let (lo, hi) = (eigen.eigenvalues.min(), eigen.eigenvalues.max());
         if !(lo > hi * T::default_epsilon() * c(100.0)) {
             return Err(FitError::Singular);
         }
@@ -1229,8 +919,8 @@ impl<T: Real> Projected<T> {
 
     /// λmin/λmax of the scaled matrix.
     fn ratio(&self) -> T {
-        let (lo, hi) = min_max(&self.values);
-        lo / hi
+        // `new` established 0 < λmin ≤ λmax, so this is λmin/λmax exactly.
+        eigen_ratio(&self.values)
     }
 
     /// `B·(H_B)⁻¹·Bᵀ`.
@@ -1242,14 +932,6 @@ impl<T: Real> Projected<T> {
         self.basis * d * inv * d * self.basis.transpose()
     }
 }
-
-fn min_max<T: Real>(v: &V9<T>) -> (T, T) {
-    (v.min(), v.max())
-}
-
-// ---------------------------------------------------------------------------------------------
-// Parameters and the algebraic solution
-// ---------------------------------------------------------------------------------------------
 
 /// Ellipsoid parameters in the rough frame `y`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1285,191 +967,6 @@ impl<T: Real> Params<T> {
     }
 }
 
-/// Largest semi-axis ratio to the rough radius accepted from the algebraic fit (both ways).
-const AXIS_LIMIT: f64 = 1e3;
-
-/// The ellipsoid of a quadric `v`, and its normalisation `k = 1 + cᵀAc`.
-fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<(Params<T>, T), FitError> {
-    let [a00, a11, a22, a01, a02, a12, b0, b1, b2]: [T; 9] = (*v).into();
-    let a = Matrix3::new(a00, a01, a02, a01, a11, a12, a02, a12, a22);
-    let b = Vector3::new(b0, b1, b2);
-    let a_inv = a.try_inverse().ok_or(FitError::NotAnEllipsoid)?;
-    let centre = -(a_inv * b);
-    let k = T::one() + centre.dot(&(a * centre));
-    if !(k.is_finite() && k != T::zero()) {
-        return Err(FitError::NotAnEllipsoid);
-    }
-    let an = a / k;
-    let eigen = SymmetricEigen::new(an);
-    let (lo, hi): (T, T) = (
-        c(1.0 / (AXIS_LIMIT * AXIS_LIMIT)),
-        c(AXIS_LIMIT * AXIS_LIMIT),
-    );
-    if !eigen
-        .eigenvalues
-        .iter()
-        .all(|&l| l.is_finite() && l > lo && l < hi)
-    {
-        return Err(FitError::NotAnEllipsoid);
-    }
-    let w = symmetric_sqrt(&an).ok_or(FitError::NotAnEllipsoid)?;
-    if !centre.iter().all(|x| x.is_finite()) {
-        return Err(FitError::NotAnEllipsoid);
-    }
-    Ok((Params { centre, w }, k))
-}
-
-/// The algebraic solution, and the RMS of its residual estimated from the normal equations
-/// alone: `Σw(Dv − 1)² = vᵀHv − 2vᵀg + Σw`, and `Dv − 1 = k·((1 + r)² − 1) ≈ 2k·r` near the
-/// surface, with `k = 1 + cᵀAc` the normalisation. Not robust (outliers inflate it): used only
-/// as the first rejection threshold.
-fn solve_algebraic<T: Real>(
-    h: &M9<T>,
-    g: &V9<T>,
-    weight: T,
-    model: EllipsoidModel,
-    axes: &Matrix3<T>,
-) -> Result<(Params<T>, T), FitError> {
-    let (basis, k) = algebraic_basis(model, axes);
-    let v = Projected::new(h, g, &basis, k)?.solve(T::zero());
-    if !finite9(&v) {
-        return Err(FitError::Singular);
-    }
-    let (params, norm) = ellipsoid_from_quadric(&v)?;
-    let sum = (v.dot(&(h * v)) - (v.dot(g) * c(2.0)) + weight).max(T::zero());
-    let rms = (sum / weight).sqrt() / (norm.abs() * c(2.0));
-    Ok((params, rms))
-}
-
-/// One pass: the algebraic normal equations over the points whose residual w.r.t. `current`
-/// is within `threshold`, and the histogram of all residuals.
-fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    frame: &Frame<T>,
-    current: &Params<T>,
-    threshold: T,
-) -> (M9<T>, V9<T>, T, Histogram<T>) {
-    let mut normal = Normal::new();
-    let mut hist = Histogram::new();
-    let mut weight = T::zero();
-    points.for_each(|x, w| {
-        if !valid_point(&x, w) {
-            return;
-        }
-        let y = frame.map(&x);
-        let z = current.residual(&y) * frame.standardise(w);
-        hist.add(z, T::one());
-        if z.abs() <= threshold {
-            normal.add(&quadric_row(&y), w, T::one());
-            weight += w;
-        }
-    });
-    let (h, g) = normal.finish();
-    (h, g, weight, hist)
-}
-
-// ---------------------------------------------------------------------------------------------
-// Geometric refinement
-// ---------------------------------------------------------------------------------------------
-
-struct GeometricPass<T> {
-    h: M9<T>,
-    g: V9<T>,
-    cost: T,
-    sum_r2: T,
-    sum_w: T,
-    /// Σ|∂r/∂c|² over the points used: `1/|∂r/∂c|` is the local radius, which turns the
-    /// relative residual into a distance from the surface.
-    sum_grad2: T,
-    used: usize,
-    rejected: usize,
-    hist: Histogram<T>,
-    coverage: Coverage<T>,
-}
-
-fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    frame: &Frame<T>,
-    params: &Params<T>,
-    huber: T,
-    reject: T,
-) -> GeometricPass<T> {
-    let mut normal = Normal::new();
-    let mut out = GeometricPass {
-        h: M9::zeros(),
-        g: V9::zeros(),
-        cost: T::zero(),
-        sum_r2: T::zero(),
-        sum_w: T::zero(),
-        sum_grad2: T::zero(),
-        used: 0,
-        rejected: 0,
-        hist: Histogram::new(),
-        coverage: Coverage::new(),
-    };
-    let half: T = c(0.5);
-    let huber = huber.min(reject);
-    let capped = huber * (reject - half * huber);
-    let w_mat = params.w;
-    points.for_each(|x, weight| {
-        if !valid_point(&x, weight) {
-            return;
-        }
-        let d = frame.map(&x) - params.centre;
-        let u = w_mat * d;
-        let n = u.norm();
-        if !(n.is_finite() && n > T::zero()) {
-            out.rejected += 1;
-            return;
-        }
-        let r = n - T::one();
-        // The standardised residual z = r·√(w/w̄) carries the loss.
-        let root = frame.standardise(weight);
-        let z = r * root;
-        let za = z.abs();
-        out.hist.add(za, T::one());
-        if za > reject {
-            out.rejected += 1;
-            out.cost += capped;
-            return;
-        }
-        // Newton weights of the Huber loss in z: ψ'(z)·(w/w̄) (or 0) in H, ψ(z)·√(w/w̄) in g,
-        // ψ(z) = clamp(z, ±huber).
-        let (curvature, influence) = if za <= huber {
-            out.cost += half * z * z;
-            (root * root, root * z)
-        } else {
-            out.cost += huber * (za - half * huber);
-            (T::zero(), root * huber * z.signum())
-        };
-        out.used += 1;
-        out.sum_r2 += weight * r * r;
-        out.sum_w += weight;
-        // dr/dc = −W·u/n; dr/dW_ij = (u_i d_j + u_j d_i)/n for i ≠ j, u_i d_i/n on the diagonal.
-        let inv = n.recip();
-        let un = u * inv;
-        let _ = out.coverage.add_unit(&un, weight);
-        let jc = -(w_mat * un);
-        out.sum_grad2 += jc.norm_squared();
-        let j = [
-            jc.x,
-            jc.y,
-            jc.z,
-            un.x * d.x,
-            un.y * d.y,
-            un.z * d.z,
-            un.x * d.y + un.y * d.x,
-            un.x * d.z + un.z * d.x,
-            un.y * d.z + un.z * d.y,
-        ];
-        normal.add_split(&j, curvature, influence);
-    });
-    let (h, g) = normal.finish();
-    out.h = h;
-    out.g = g;
-    out
-}
-
 // ---------------------------------------------------------------------------------------------
 // The fit
 // ---------------------------------------------------------------------------------------------
@@ -1491,41 +988,6 @@ pub fn fit<T: Real, P: Points<T> + ?Sized>(
     fit_prepared(points, &prepared, model, options)
 }
 
-/// The plain algebraic fit of step 2 alone (two passes, no rejection, no refinement): the
-/// classic least-squares quadric, for comparison and as a cheap estimate.
-///
-/// # Errors
-/// As [`fit`].
-pub fn fit_algebraic<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    model: EllipsoidModel,
-) -> Result<Ellipsoid<T>, FitError> {
-    let prepared = prepare(points, false, 0)?;
-    check_model(&prepared, model)?;
-    let (params, _) = solve_algebraic(
-        &prepared.normal,
-        &prepared.rhs,
-        prepared.weight,
-        model,
-        &prepared.axes,
-    )?;
-    to_input_units(&prepared.frame, &params)
-}
-
-fn check_model<T: Real>(prepared: &Prepared<T>, model: EllipsoidModel) -> Result<(), FitError> {
-    let needed = model.parameters();
-    if prepared.valid < needed {
-        return Err(FitError::TooFewPoints {
-            valid: prepared.valid,
-            needed,
-        });
-    }
-    if model != EllipsoidModel::Circle && prepared.relative_eigenvalues.x < c(PLANAR_RATIO) {
-        return Err(FitError::Planar);
-    }
-    Ok(())
-}
-
 fn to_input_units<T: Real>(frame: &Frame<T>, params: &Params<T>) -> Result<Ellipsoid<T>, FitError> {
     let centre = frame.centre + params.centre * frame.scale;
     let mut w = params.w * frame.inv_scale;
@@ -1542,122 +1004,6 @@ fn to_input_units<T: Real>(frame: &Frame<T>, params: &Params<T>) -> Result<Ellip
         return Err(FitError::Singular);
     }
     Ok(Ellipsoid { centre, matrix: w })
-}
-
-struct Accepted<T> {
-    params: Params<T>,
-    pass: GeometricPass<T>,
-    projected: Projected<T>,
-}
-
-/// What the refinement needs besides the points.
-struct Geometry<'a, T> {
-    frame: &'a Frame<T>,
-    basis: &'a M9<T>,
-    k: usize,
-    floor: T,
-}
-
-struct Refined<T> {
-    state: Accepted<T>,
-    iterations: u32,
-    converged: bool,
-    sigma: T,
-}
-
-/// `δᵀHδ / σ²`: the squared length of the damped step in standard errors.
-fn significance<T: Real>(
-    pass: &GeometricPass<T>,
-    projected: &Projected<T>,
-    damping: T,
-    sigma: T,
-    floor: T,
-) -> T {
-    let scale = pass.hist.sigma(floor).unwrap_or(sigma);
-    projected.predicted(damping) / (scale * scale)
-}
-
-/// Levenberg-Marquardt from `start` at a fixed σ, one pass per iteration; σ re-estimated at
-/// the solution (at most `sigma_updates` times) and the refinement restarted when it moved by
-/// more than 25%.
-fn refine<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    geometry: &Geometry<'_, T>,
-    start: Params<T>,
-    mut sigma: T,
-    options: &FitOptions<T>,
-) -> Result<Refined<T>, FitError> {
-    let Geometry {
-        frame,
-        basis,
-        k,
-        floor,
-    } = *geometry;
-    let mut updates_left = options.sigma_updates;
-    let mut candidate = start;
-    let mut accepted: Option<Accepted<T>> = None;
-    let mut damping: T = c(1e-4);
-    let mut iterations = 0u32;
-    let mut converged = false;
-    loop {
-        if iterations >= u32::from(options.max_iterations.max(1)) {
-            break;
-        }
-        iterations += 1;
-        let pass = geometric_pass(
-            points,
-            frame,
-            &candidate,
-            options.huber * sigma,
-            options.reject * sigma,
-        );
-        let better = accepted.as_ref().is_none_or(|a| pass.cost <= a.pass.cost);
-        if better {
-            let projected = Projected::new(&pass.h, &pass.g, basis, k)?;
-            accepted = Some(Accepted {
-                params: candidate,
-                pass,
-                projected,
-            });
-            damping = (damping * c(0.1)).max(c(1e-12));
-        } else {
-            damping *= c(10.0);
-        }
-        let Some(state) = accepted.as_ref() else {
-            return Err(FitError::Singular);
-        };
-        let step = -state.projected.solve(damping);
-        let stalled = damping > c(1e8);
-        if !finite9(&step) {
-            return Err(FitError::Singular);
-        }
-        // The step in units of the parameters' standard errors: below 1% it changes nothing
-        // that the data can tell.
-        let significance = significance(&state.pass, &state.projected, damping, sigma, floor);
-        if step.norm() <= options.tolerance || significance < c(1e-4) || stalled {
-            converged = true;
-            let fresh = state.pass.hist.sigma(floor).unwrap_or(sigma);
-            let moved = fresh > sigma * c(1.25) || fresh < sigma * c(0.8);
-            if updates_left > 0 && moved {
-                updates_left -= 1;
-                sigma = fresh;
-                candidate = state.params;
-                accepted = None;
-                damping = c(1e-4);
-                converged = false;
-                continue;
-            }
-            break;
-        }
-        candidate = Params::from_vector(&(state.params.to_vector() + step));
-    }
-    let state = accepted.ok_or(FitError::Singular)?;
-    Ok(Refined {
-        state,
-        iterations,
-        converged,
-        sigma,
-    })
 }
 
 fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
@@ -1725,7 +1071,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
 
     // Step 4: Levenberg-Marquardt with truncated Huber weights at a fixed σ, σ refreshed at
     // the solution; on the subsample, then one Newton step on all points.
-    let (basis, k) = geometric_basis(model, axes);
+    let (basis, k) = model_basis(model, axes, Layout::GEOMETRIC);
     let geometry = Geometry {
         frame,
         basis: &basis,
@@ -1821,274 +1167,4 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
         coverage: pass.coverage,
         undetermined,
     })
-}
-
-// ---------------------------------------------------------------------------------------------
-// Model choice
-// ---------------------------------------------------------------------------------------------
-
-/// Smallest [`Conditioning::ratio`] of a full fit that [`choose_model`] trusts.
-pub const FULL_MIN_RATIO: f64 = 0.02;
-/// Smallest covered fraction of the sphere for a full fit.
-pub const FULL_MIN_FRACTION: f64 = 0.6;
-/// Below this covered fraction, or [`SPHERE_MAX_SPREAD`] spread, only a sphere is fitted.
-pub const SPHERE_MAX_FRACTION: f64 = 0.2;
-/// Below this [`Coverage::spread`] (and above the planar limit), only a sphere is fitted.
-pub const SPHERE_MAX_SPREAD: f64 = 0.05;
-/// Smallest [`Conditioning::ratio`] of a diagonal fit that [`fit_auto`] trusts.
-pub const DIAGONAL_MIN_RATIO: f64 = 0.02;
-/// Smallest [`Conditioning::ratio`] of a sphere fit that [`fit_auto`] trusts (a sphere fit on a
-/// cap 60° across is near it; on planar data it is ~10⁻⁴).
-pub const SPHERE_MIN_RATIO: f64 = 0.001;
-
-/// Why [`choose_model`] or [`fit_auto`] chose a model. Fractions are of the sphere's area,
-/// spreads as [`Coverage::spread`], ratios as [`Conditioning::ratio`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum ModelReason<T> {
-    /// Coverage and conditioning support the full ellipsoid.
-    WellConditioned {
-        /// Covered fraction.
-        fraction: T,
-        /// Conditioning ratio of the full fit.
-        ratio: T,
-    },
-    /// The full fit is ill-conditioned (partial coverage): offset and diagonal scale only.
-    IllConditioned {
-        /// Covered fraction.
-        fraction: T,
-        /// Conditioning ratio of the full fit.
-        ratio: T,
-    },
-    /// Too little of the sphere is covered for the full fit.
-    PartialCoverage {
-        /// Covered fraction.
-        fraction: T,
-    },
-    /// No full fit was available to judge (it was not attempted).
-    NoFullFit,
-    /// The full fit failed.
-    FullFailed(FitError),
-    /// The diagonal fit failed or was ill-conditioned too (`None`: failed): offset only.
-    DiagonalUnreliable(Option<T>),
-    /// The directions cover a small part of the sphere: offset and radius only.
-    SparseCoverage {
-        /// Covered fraction.
-        fraction: T,
-        /// Spread in the worst direction.
-        spread: T,
-    },
-    /// The directions are planar: only a circle in the plane; the offset along its normal is
-    /// not determined.
-    Planar {
-        /// Spread in the worst direction.
-        spread: T,
-    },
-}
-
-impl<T: Real + fmt::Display> fmt::Display for ModelReason<T> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ModelReason::WellConditioned { fraction, ratio } => write!(
-                f,
-                "{:.0}% of the sphere covered, conditioning {ratio:.3}: full ellipsoid",
-                *fraction * c(100.0)
-            ),
-            ModelReason::IllConditioned { fraction, ratio } => write!(
-                f,
-                "full ellipsoid ill-conditioned ({ratio:.4} with {:.0}% of the sphere covered): \
-                 offset and axis scales only",
-                *fraction * c(100.0)
-            ),
-            ModelReason::PartialCoverage { fraction } => write!(
-                f,
-                "only {:.0}% of the sphere covered: offset and axis scales only",
-                *fraction * c(100.0)
-            ),
-            ModelReason::NoFullFit => f.write_str("no full fit to judge: offset and axis scales"),
-            ModelReason::FullFailed(e) => {
-                write!(
-                    f,
-                    "full ellipsoid failed ({e}): offset and axis scales only"
-                )
-            }
-            ModelReason::DiagonalUnreliable(Some(ratio)) => write!(
-                f,
-                "axis-scale fit ill-conditioned ({ratio:.4}): offset and radius only"
-            ),
-            ModelReason::DiagonalUnreliable(None) => {
-                f.write_str("axis-scale fit failed: offset and radius only")
-            }
-            ModelReason::SparseCoverage { fraction, spread } => write!(
-                f,
-                "only {:.0}% of the sphere covered (spread {spread:.3}): offset and radius only",
-                *fraction * c(100.0)
-            ),
-            ModelReason::Planar { spread } => write!(
-                f,
-                "planar data (spread {spread:.4}): circle in the plane; the offset along the \
-                 normal is not determined"
-            ),
-        }
-    }
-}
-
-/// Chooses the richest model the data support, from the coverage of the directions and the
-/// conditioning of a full fit (`None` when no full fit is available):
-///
-/// | condition | model |
-/// |---|---|
-/// | [`Coverage::is_planar`] | [`Circle`](EllipsoidModel::Circle) |
-/// | fraction < [`SPHERE_MAX_FRACTION`] or spread < [`SPHERE_MAX_SPREAD`] | [`Sphere`](EllipsoidModel::Sphere) |
-/// | no full fit, fraction < [`FULL_MIN_FRACTION`] or ratio < [`FULL_MIN_RATIO`] | [`Diagonal`](EllipsoidModel::Diagonal) |
-/// | otherwise | [`Full`](EllipsoidModel::Full) |
-pub fn choose_model<T: Real>(
-    coverage: &Coverage<T>,
-    full: Option<&Conditioning<T>>,
-) -> (EllipsoidModel, ModelReason<T>) {
-    let fraction = coverage.fraction();
-    let spread = coverage.spread();
-    if coverage.is_planar() {
-        return (EllipsoidModel::Circle, ModelReason::Planar { spread });
-    }
-    if fraction < c(SPHERE_MAX_FRACTION) || spread < c(SPHERE_MAX_SPREAD) {
-        return (
-            EllipsoidModel::Sphere,
-            ModelReason::SparseCoverage { fraction, spread },
-        );
-    }
-    let Some(conditioning) = full else {
-        return (EllipsoidModel::Diagonal, ModelReason::NoFullFit);
-    };
-    let ratio = conditioning.ratio;
-    if ratio < c(FULL_MIN_RATIO) {
-        return (
-            EllipsoidModel::Diagonal,
-            ModelReason::IllConditioned { fraction, ratio },
-        );
-    }
-    if fraction < c(FULL_MIN_FRACTION) {
-        return (
-            EllipsoidModel::Diagonal,
-            ModelReason::PartialCoverage { fraction },
-        );
-    }
-    (
-        EllipsoidModel::Full,
-        ModelReason::WellConditioned { fraction, ratio },
-    )
-}
-
-/// The result of [`fit_auto`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AutoFit<T> {
-    /// The fit of the chosen model (`fit.model`).
-    pub fit: EllipsoidFit<T>,
-    /// Why that model.
-    pub reason: ModelReason<T>,
-    /// Coverage of the raw directions `x − mean` (all valid points, outliers included).
-    pub input_coverage: Coverage<T>,
-}
-
-/// Fits the richest trustworthy model and says why ([`AutoFit::reason`]):
-///
-/// 1. planar raw directions ([`Coverage::is_planar`] about the mean) or planar points: the
-///    circle (if the points are a ring; a small cap also looks planar from its centroid, and
-///    goes on to step 2);
-/// 2. otherwise the full ellipsoid, then [`choose_model`] on the coverage of its inliers'
-///    calibrated directions and its conditioning;
-/// 3. a diagonal choice falls to the sphere when the diagonal fit fails or its ratio is below
-///    [`DIAGONAL_MIN_RATIO`]; a sphere whose ratio is below [`SPHERE_MIN_RATIO`] falls to the
-///    circle when the raw spread is below [`SPHERE_MAX_SPREAD`] (nearly planar) and the points
-///    are a ring, and is refused ([`FitError::Singular`]) otherwise.
-///
-/// Costs one full fit plus one fit per fallback (the rough and algebraic passes are shared).
-///
-/// # Errors
-/// As [`fit`]: data errors ([`FitError::Identical`], [`FitError::TooFewPoints`], ...) at once,
-/// or when not even the last fallback can be fitted.
-pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
-    points: &P,
-    options: &FitOptions<T>,
-) -> Result<AutoFit<T>, FitError> {
-    let prepared = prepare(points, true, options.subsample)?;
-    let input_coverage = prepared.input_coverage;
-    let done = |fit, reason| {
-        Ok(AutoFit {
-            fit,
-            reason,
-            input_coverage,
-        })
-    };
-    // Planar directions about the mean: a ring (a turn in place), or a small cap seen from its
-    // own centroid. The circle fits the first; on the second it fails (the points are a disc,
-    // not a ring), and the 3-D models are tried.
-    let planar_points = prepared.relative_eigenvalues.x < c(PLANAR_RATIO);
-    if planar_points || input_coverage.is_planar() {
-        let circle = fit_prepared(points, &prepared, EllipsoidModel::Circle, options);
-        let spread = input_coverage.spread();
-        match circle {
-            Ok(fit) => return done(fit, ModelReason::Planar { spread }),
-            Err(e) if planar_points => return Err(e),
-            Err(_) => {}
-        }
-    }
-    let full = fit_prepared(points, &prepared, EllipsoidModel::Full, options);
-    if let Err(FitError::ShortArc { .. }) = full {
-        // The arc as seen from a sphere's centre: four parameters place it better than the
-        // full model's nine on a short arc.
-        return Err(
-            match fit_prepared(points, &prepared, EllipsoidModel::Sphere, options) {
-                Err(e @ FitError::ShortArc { .. }) => e,
-                _ => full.err().unwrap_or(FitError::Identical),
-            },
-        );
-    }
-    if let Err(e @ (FitError::Identical | FitError::TooFewPoints { .. })) = full {
-        return Err(e);
-    }
-    let (model, reason) = match &full {
-        Ok(f) => choose_model(&f.coverage, Some(&f.conditioning)),
-        Err(e) => {
-            let (model, reason) = choose_model(&input_coverage, None);
-            (
-                model,
-                match reason {
-                    ModelReason::NoFullFit => ModelReason::FullFailed(*e),
-                    other => other,
-                },
-            )
-        }
-    };
-    let mut model = model;
-    let mut reason = reason;
-    if model == EllipsoidModel::Full {
-        let fit = full?;
-        return done(fit, reason);
-    }
-    if model == EllipsoidModel::Diagonal {
-        match fit_prepared(points, &prepared, EllipsoidModel::Diagonal, options) {
-            Ok(d) if d.conditioning.ratio >= c(DIAGONAL_MIN_RATIO) => return done(d, reason),
-            Ok(d) => reason = ModelReason::DiagonalUnreliable(Some(d.conditioning.ratio)),
-            Err(_) => reason = ModelReason::DiagonalUnreliable(None),
-        }
-        model = EllipsoidModel::Sphere;
-    }
-    if model == EllipsoidModel::Sphere {
-        let sphere = fit_prepared(points, &prepared, EllipsoidModel::Sphere, options);
-        match sphere {
-            Ok(s) if s.conditioning.ratio >= c(SPHERE_MIN_RATIO) => return done(s, reason),
-            Ok(_) if input_coverage.spread() < c(SPHERE_MAX_SPREAD) => {
-                // A sphere through nearly planar data slides along the normal: a circle, if
-                // the points are a ring.
-                let spread = input_coverage.spread();
-                let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)
-                    .map_err(|_| FitError::Singular)?;
-                return done(fit, ModelReason::Planar { spread });
-            }
-            Ok(_) => return Err(FitError::Singular),
-            Err(e) => return Err(e),
-        }
-    }
-    let fit = fit_prepared(points, &prepared, model, options)?;
-    done(fit, reason)
 }
