@@ -5,8 +5,8 @@
 
 use ecompass_core::fit::coverage::Coverage;
 use ecompass_core::fit::ellipsoid::{
-    choose_model, fit, fit_algebraic, fit_auto, symmetric_sqrt, EllipsoidModel, FitError,
-    FitOptions, FromFn, MagOf, ModelReason, FULL_MIN_RATIO,
+    choose_model, fit, fit_algebraic, fit_auto, mag_of, symmetric_sqrt, EllipsoidModel, FitError,
+    FitOptions, ModelReason, FULL_MIN_RATIO,
 };
 use ecompass_core::fit::Sample;
 use ecompass_core::{Matrix3, Vector3};
@@ -475,8 +475,11 @@ fn closures_and_samples_are_point_sources() {
     let points = truth.sample(&mut rng, 300, 0.002, |r| r.unit());
     let opts = FitOptions::default();
     let direct = fit(points.as_slice(), EllipsoidModel::Full, &opts).unwrap();
-    let from_fn =
-        FromFn(|f: &mut dyn FnMut(Vector3<f64>, f64)| points.iter().for_each(|p| f(*p, 1.0)));
+    let from_fn = ecompass_core::fit::source::from_fn(
+        |f: &mut dyn FnMut(&ecompass_core::fit::ellipsoid::Weighted<f64>)| {
+            points.iter().for_each(|p| f(&(*p, 1.0)))
+        },
+    );
     assert_eq!(fit(&from_fn, EllipsoidModel::Full, &opts).unwrap(), direct);
     let samples: Vec<Sample<f64>> = points
         .iter()
@@ -486,7 +489,7 @@ fn closures_and_samples_are_point_sources() {
         })
         .collect();
     assert_eq!(
-        fit(&MagOf(samples.as_slice()), EllipsoidModel::Full, &opts).unwrap(),
+        fit(&mag_of(samples.as_slice()), EllipsoidModel::Full, &opts).unwrap(),
         direct
     );
 }
@@ -1032,9 +1035,9 @@ fn print_timing_300k() {
         (cpu_time() - t) / 10
     };
     let passes = std::cell::Cell::new(0);
-    let counting = FromFn(|f: &mut dyn FnMut(Vector3<f64>, f64)| {
+    let counting = ecompass_core::fit::source::from_fn(|f: &mut dyn FnMut(&Vector3<f64>)| {
         passes.set(passes.get() + 1);
-        points.iter().for_each(|p| f(*p, 1.0))
+        points.iter().for_each(&mut *f)
     });
     let f = fit(&counting, EllipsoidModel::Full, &FitOptions::default()).unwrap();
     println!("passes: {} ({} iterations)", passes.get(), f.iterations);

@@ -8,7 +8,7 @@
 
 use ecompass_core::fit::accel::AccelCalibrator;
 use ecompass_core::fit::coverage::{cell_centre, cell_of, Coverage};
-use ecompass_core::fit::ellipsoid::{self, EllipsoidModel, FitOptions, MagOf};
+use ecompass_core::fit::ellipsoid::{self, mag_of, EllipsoidModel, FitOptions};
 use ecompass_core::fit::misalignment::{self, fit_misalignment, gravity_weight};
 use ecompass_core::fit::procrustes::{nearest_rotation, polar, procrustes, rotation_angle};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
@@ -243,7 +243,7 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) -> Vec<u32> {
             assert!(e.mag_calibration().is_valid(), "{e:?}");
         }
     }
-    if let Ok(auto) = ellipsoid::fit_auto(&MagOf(plain.as_slice()), &options) {
+    if let Ok(auto) = ellipsoid::fit_auto(&mag_of(plain.as_slice()), &options) {
         reached.push(line!());
         assert!(auto.fit.ellipsoid.mag_calibration().is_valid(), "{auto:?}");
     }

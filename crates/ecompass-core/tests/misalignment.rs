@@ -6,8 +6,8 @@
 mod synth;
 
 use ecompass_core::fit::misalignment::{
-    fit_misalignment, gravity_weight, Corrected, FromFn, GravityWeighted, Loss, Misalignment,
-    MisalignmentError, Options, Pairs, Start, Visitor,
+    fit_misalignment, gravity_weight, Corrected, GravityWeighted, Loss, Misalignment,
+    MisalignmentError, Options, Pairs, Start,
 };
 use ecompass_core::fit::still::{self, StillConfig};
 use ecompass_core::fit::Sample;
@@ -617,11 +617,13 @@ fn weights_select_the_samples() {
     assert!(error_deg(&a.rotation, &c.rotation) < 1e-9);
     assert!((a.dip - c.dip).abs() < 1e-12);
     // A closure visitor too.
-    let visit = FromFn(|f: &mut Visitor<'_, f64>| {
-        for s in &data {
-            f(&s.accel, &s.mag, gravity_weight(&s.accel, 0.05));
-        }
-    });
+    let visit = ecompass_core::fit::source::from_fn(
+        |f: &mut dyn FnMut(&ecompass_core::fit::misalignment::Pair<f64>)| {
+            for s in &data {
+                f(&(s.accel, s.mag, gravity_weight(&s.accel, 0.05)));
+            }
+        },
+    );
     let d = fit_misalignment(&visit, &Options::default()).unwrap();
     assert!(error_deg(&a.rotation, &d.rotation) < 1e-9);
     // Arrays work as pair sets.

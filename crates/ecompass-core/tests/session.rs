@@ -214,12 +214,12 @@ fn diagnose() {
 #[test]
 #[ignore]
 fn diagnose_harsh_full() {
-    use ecompass_core::fit::ellipsoid::{fit, EllipsoidModel, FitOptions, MagOf};
+    use ecompass_core::fit::ellipsoid::{fit, mag_of, EllipsoidModel, FitOptions};
     for seed in [1, 2, 3, 4] {
         let (data, report) = run(&Scenario::harsh(seed));
         let samples: Vec<Sample<f64>> = session(&data).into_iter().map(|(s, _)| s).collect();
         let full = fit(
-            &MagOf(samples.as_slice()),
+            &mag_of(samples.as_slice()),
             EllipsoidModel::Full,
             &FitOptions::default(),
         )

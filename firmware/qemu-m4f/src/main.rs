@@ -248,7 +248,7 @@ mod on_device {
     use core::hint::black_box;
     use ecompass_core::fit::accel::AccelCalibrator;
     use ecompass_core::fit::coverage::Coverage;
-    use ecompass_core::fit::ellipsoid::{self, FitOptions, MagOf};
+    use ecompass_core::fit::ellipsoid::{self, mag_of, FitOptions};
     use ecompass_core::fit::session::Report;
     use ecompass_core::fit::still::StillConfig;
     use ecompass_core::fit::still::StillDetector;
@@ -409,7 +409,7 @@ mod on_device {
         let per_sample =
             |ticks: u32| u64::from(ticks) * u64::from(INSTRUCTIONS_PER_TICK) / u64::from(samples);
         let ellipsoid = ticks.measure(|| {
-            black_box(ellipsoid::fit_auto(&MagOf(&samples_only), &FitOptions::default())).ok();
+            black_box(ellipsoid::fit_auto(&mag_of(&samples_only), &FitOptions::default())).ok();
         });
         let still = ticks.measure(|| {
             let mut detector: StillDetector<f32> =

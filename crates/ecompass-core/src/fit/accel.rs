@@ -51,9 +51,10 @@
 //! makes the mean of a moving stretch shorter (rotation) or longer (acceleration) than 1 g.
 //! The mean of a still stretch is biased by only ~v/(2n), far below the noise.
 
-use crate::fit::ellipsoid::{self, EllipsoidModel, FitError, FitOptions, FromFn};
+use crate::fit::ellipsoid::{self, EllipsoidModel, FitError, FitOptions};
 use crate::fit::numeric::{rcond, Welford};
 use crate::fit::procrustes::{polar, Procrustes, ProcrustesError, ProcrustesFit};
+use crate::fit::source::from_fn;
 use crate::fit::still::{Assignment, Event, Segment, StillConfig, StillReport};
 use crate::fit::{Position, Samples};
 use crate::{c, AccelCalibration, Real};
@@ -874,14 +875,14 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         };
         // Blocks weigh `block_scale / (floor + rel_var)`; `block_scale` is refined below.
         let points_with = |block_scale: T| {
-            FromFn(move |f: &mut dyn FnMut(Vector3<T>, T)| {
+            from_fn(move |f: &mut dyn FnMut(&ellipsoid::Weighted<T>)| {
                 for s in self.slots() {
-                    f(s.stats.mean, weight(&s.stats));
+                    f(&(s.stats.mean, weight(&s.stats)));
                 }
                 for p in self.used_poses() {
-                    f(p.mean, weight(p));
+                    f(&(p.mean, weight(p)));
                 }
-                each_block(&mut |b| f(b.mean, block_scale / (floor + rel_var(b))));
+                each_block(&mut |b| f(&(b.mean, block_scale / (floor + rel_var(b)))));
             })
         };
         let fit_options = FitOptions {

@@ -70,78 +70,43 @@
 //! Pairs with a non-finite or zero vector, or a non-finite, zero or negative weight, are skipped.
 
 use crate::fit::numeric::{eigen_ratio, LogHistogram};
-use crate::fit::{procrustes, Sample, Samples};
+use crate::fit::{procrustes, Samples, Source};
 use crate::{c, degrees, AccelCalibration, MagCalibration, Real};
 use nalgebra::{
     Cholesky, Matrix3, Matrix4, Matrix6, Rotation3, SMatrix, SVector, SymmetricEigen,
     UnitQuaternion, Vector3, Vector4, Vector6,
 };
 
+/// One `(a, m, w)` triple of the dip fit: see [`Pairs`].
+pub type Pair<T> = (Vector3<T>, Vector3<T>, T);
+
 /// A set of (accelerometer, magnetometer, weight) triples that a fit may visit more than once,
-/// in the same order each time.
+/// in the same order each time: any [`Source`] of `(a, m, w)`.
 ///
 /// `a` is the calibrated, gravity-positive accelerometer vector (in g), `m` the magnetometer
 /// vector after the ellipsoid correction `W·(R − c)` (any scale), `w ≥ 0` the weight.
-/// Implemented for slices and arrays of `(a, m, w)` tuples; [`GravityWeighted`] and
-/// [`Corrected`] adapt a [`Samples`] set, [`FromFn`] a closure.
-pub trait Pairs<T> {
+/// Slices and arrays of `(a, m, w)` tuples are pairs; [`GravityWeighted`] and [`Corrected`]
+/// adapt a [`Samples`] set, [`from_fn`](crate::fit::source::from_fn) a closure.
+pub trait Pairs<T>: Source<Item = Pair<T>> {
     /// Calls `f(a, m, w)` for every pair, in order.
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F);
+    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F)
+    where
+        T: Copy,
+    {
+        self.for_each(|(a, m, w)| f(a, m, *w));
+    }
 
-    /// Calls `f(a, m, w)` for pairs 0, `stride`, 2·`stride`, … (`stride` ≥ 1). The default skips
-    /// inside [`for_each_pair`](Self::for_each_pair); implementations may skip cheaper (before
-    /// applying a calibration or computing a weight).
-    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
-        let mut skip = 0usize;
-        self.for_each_pair(|a, m, w| {
-            if skip > 0 {
-                skip -= 1;
-            } else {
-                skip = stride.max(1) - 1;
-                f(a, m, w);
-            }
-        });
+    /// Calls `f(a, m, w)` for pairs 0, `stride`, 2·`stride`, … (`stride` ≥ 1), skipping as
+    /// cheaply as the source can ([`Source::for_each_every`]).
+    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F)
+    where
+        T: Copy,
+    {
+        self.for_each_every(stride, |(a, m, w)| f(a, m, *w));
     }
 }
 
-impl<T: Copy> Pairs<T> for [(Vector3<T>, Vector3<T>, T)] {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F) {
-        self.iter().for_each(|(a, m, w)| f(a, m, *w));
-    }
-
-    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
-        self.iter()
-            .step_by(stride.max(1))
-            .for_each(|(a, m, w)| f(a, m, *w));
-    }
-}
-
-impl<T: Copy, const N: usize> Pairs<T> for [(Vector3<T>, Vector3<T>, T); N] {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F) {
-        self.as_slice().for_each_pair(f);
-    }
-
-    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, f: F) {
-        self.as_slice().for_each_pair_every(stride, f);
-    }
-}
-
-/// Calls `f` on every `stride`-th sample of `samples`.
-fn samples_every<T, S: Samples<T> + ?Sized, F: FnMut(&Sample<T>)>(
-    samples: &S,
-    stride: usize,
-    mut f: F,
-) {
-    let mut skip = 0usize;
-    samples.for_each(|s| {
-        if skip > 0 {
-            skip -= 1;
-        } else {
-            skip = stride.max(1) - 1;
-            f(s);
-        }
-    });
-}
+impl<T, P: Source<Item = Pair<T>> + ?Sized> Pairs<T> for P {}
 
 /// The default stillness weight of a calibrated accelerometer vector (in g): a biweight of the
 /// deviation of its norm from 1 g,
@@ -184,15 +149,17 @@ impl<'a, S: ?Sized, T: Real> GravityWeighted<'a, S, T> {
     }
 }
 
-impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for GravityWeighted<'_, S, T> {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F) {
-        self.for_each_pair_every(1, f);
+impl<S: Samples<T> + ?Sized, T: Real> Source for GravityWeighted<'_, S, T> {
+    type Item = Pair<T>;
+
+    fn for_each<F: FnMut(&Self::Item)>(&self, f: F) {
+        self.for_each_every(1, f);
     }
 
-    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
+    fn for_each_every<F: FnMut(&Self::Item)>(&self, stride: usize, mut f: F) {
         let tolerance = self.tolerance;
-        samples_every(self.samples, stride, |s| {
-            f(&s.accel, &s.mag, gravity_weight(&s.accel, tolerance));
+        self.samples.for_each_every(stride, |s| {
+            f(&(s.accel, s.mag, gravity_weight(&s.accel, tolerance)));
         });
     }
 }
@@ -225,34 +192,19 @@ impl<'a, S: ?Sized, T: Real> Corrected<'a, S, T> {
     }
 }
 
-impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for Corrected<'_, S, T> {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, f: F) {
-        self.for_each_pair_every(1, f);
+impl<S: Samples<T> + ?Sized, T: Real> Source for Corrected<'_, S, T> {
+    type Item = Pair<T>;
+
+    fn for_each<F: FnMut(&Self::Item)>(&self, f: F) {
+        self.for_each_every(1, f);
     }
 
-    fn for_each_pair_every<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, stride: usize, mut f: F) {
-        samples_every(self.samples, stride, |s| {
+    fn for_each_every<F: FnMut(&Self::Item)>(&self, stride: usize, mut f: F) {
+        self.samples.for_each_every(stride, |s| {
             let a = self.accel.apply(&s.accel);
             let m = self.mag.apply(&s.mag);
-            f(&a, &m, gravity_weight(&a, self.tolerance));
+            f(&(a, m, gravity_weight(&a, self.tolerance)));
         });
-    }
-}
-
-/// The callback a [`FromFn`] visitor calls for each pair: `f(a, m, w)`.
-pub type Visitor<'a, T> = dyn FnMut(&Vector3<T>, &Vector3<T>, T) + 'a;
-
-/// A closure visitor, `FromFn(|f: &mut Visitor<'_, f32>| for … { f(&a, &m, w) })`, called once
-/// per pass; it must visit the same pairs in the same order every time.
-#[derive(Debug, Clone, Copy)]
-pub struct FromFn<V>(pub V);
-
-impl<T, V> Pairs<T> for FromFn<V>
-where
-    V: Fn(&mut Visitor<'_, T>),
-{
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F) {
-        (self.0)(&mut f);
     }
 }
 

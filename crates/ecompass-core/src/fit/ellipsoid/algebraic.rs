@@ -3,8 +3,8 @@
 //! and the rejection passes that refit it on the inliers.
 
 use super::{
-    finite9, model_basis, symmetric_sqrt, to_input_units, valid_point, Ellipsoid, EllipsoidModel,
-    FitError, Frame, Histogram, Layout, Params, Points, Projected, Strided, M9, V9,
+    finite9, model_basis, symmetric_sqrt, to_input_units, valid_point, visit, Ellipsoid,
+    EllipsoidModel, FitError, Frame, Histogram, Layout, Params, Points, Projected, M9, V9,
 };
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::Normal;
@@ -61,7 +61,7 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     let mut sw = T::zero();
     let mut s1 = Vector3::<T>::zeros();
     let mut s2 = [T::zero(); 6];
-    points.for_each(|x, w| {
+    visit(points, 1, |x, w| {
         if !valid_point(&x, w) {
             skipped += 1;
             return;
@@ -148,11 +148,7 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     let mut normal = Normal::new();
     let mut sub_weight = T::zero();
     let mut input_coverage = Coverage::new();
-    Strided {
-        inner: points,
-        stride,
-    }
-    .for_each(|x, w| {
+    visit(points, stride, |x, w| {
         if !valid_point(&x, w) {
             return;
         }
@@ -245,7 +241,7 @@ pub(super) fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
     let mut normal = Normal::new();
     let mut hist = Histogram::new();
     let mut weight = T::zero();
-    points.for_each(|x, w| {
+    visit(points, 1, |x, w| {
         if !valid_point(&x, w) {
             return;
         }

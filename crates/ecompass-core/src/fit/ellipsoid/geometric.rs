@@ -3,7 +3,8 @@
 //! refreshed at the solution.
 
 use super::{
-    finite9, valid_point, FitError, FitOptions, Frame, Histogram, Params, Points, Projected, M9, V9,
+    finite9, valid_point, visit, FitError, FitOptions, Frame, Histogram, Params, Points, Projected,
+    M9, V9,
 };
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::Normal;
@@ -48,7 +49,7 @@ pub(super) fn geometric_pass<T: Real, P: Points<T> + ?Sized>(
     let huber = huber.min(reject);
     let capped = huber * (reject - half * huber);
     let w_mat = params.w;
-    points.for_each(|x, weight| {
+    visit(points, 1, |x, weight| {
         if !valid_point(&x, weight) {
             return;
         }

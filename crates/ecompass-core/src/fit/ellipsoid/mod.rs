@@ -7,9 +7,9 @@
 //!
 //! ## API
 //! ```text
-//! pub trait Points<T> { fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F); }   // (point, weight)
-//!     impl for [Vector3<T>], [Vector3<T>; N], [(Vector3<T>, T)], [(Vector3<T>, T); N], &P,
-//!     FromFn<F: Fn(&mut dyn FnMut(Vector3<T>, T))>, MagOf<'_, S: Samples<T>>
+//! pub trait Points<T>: Source<Item: WeightedPoint<T>>    // any replayable source of points
+//! pub trait WeightedPoint<T> { fn point(&self) -> (Vector3<T>, T); }   // Vector3 (weight 1), (Vector3, T)
+//!     slices and arrays of either, source::from_fn(..), mag_of(&samples), Source::map/step_by
 //! pub enum EllipsoidModel { Full, Diagonal, Sphere, Circle }
 //! pub struct Ellipsoid<T> { pub centre: Vector3<T>, pub matrix: Matrix3<T> }   // W, symmetric PD
 //!     fn apply(&self, x: &Vector3<T>) -> Vector3<T>          // W·(x − c), unit length on the surface
@@ -118,7 +118,8 @@
 //!
 //! Weighted points (pose means weighted by their sample count), and a closure as the source:
 //! ```
-//! use ecompass_core::fit::ellipsoid::{fit, EllipsoidModel, FitOptions, FromFn};
+//! use ecompass_core::fit::ellipsoid::{fit, EllipsoidModel, FitOptions};
+//! use ecompass_core::fit::source::from_fn;
 //! use ecompass_core::Vector3;
 //!
 //! let poses: [(Vector3<f32>, f32); 6] = [
@@ -134,9 +135,9 @@
 //! assert!((sphere.ellipsoid.centre - Vector3::new(0.02, 0.01, 0.0)).norm() < 1e-4);
 //!
 //! // The same points from a closure (e.g. a replayable log in flash).
-//! let source = FromFn(|f: &mut dyn FnMut(Vector3<f32>, f32)| {
-//!     for (p, w) in poses {
-//!         f(p, w)
+//! let source = from_fn(|f: &mut dyn FnMut(&(Vector3<f32>, f32))| {
+//!     for pose in &poses {
+//!         f(pose)
 //!     }
 //! });
 //! let again = fit(&source, EllipsoidModel::Diagonal, &options).unwrap();
@@ -145,7 +146,7 @@
 
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::{eigen_ratio, LogHistogram};
-use crate::fit::{Sample, Samples};
+use crate::fit::{Samples, Source};
 use crate::{c, AccelCalibration, MagCalibration, Real};
 use core::fmt;
 use nalgebra::{Matrix3, SMatrix, SVector, SymmetricEigen, Vector3};
@@ -173,98 +174,56 @@ type V9<T> = SVector<T, 9>;
 // Point sources
 // ---------------------------------------------------------------------------------------------
 
-/// A set of weighted points that a fit may visit several times, in the same order each time.
+/// A point with its weight, `(point, weight)`.
+pub type Weighted<T> = (Vector3<T>, T);
+
+/// A point as a fit reads it: its position and its weight. A bare vector weighs 1.
 ///
 /// Weights are inverse variances up to a common factor (a pose mean of `k` samples has weight
 /// `k`): the fits standardise each residual `r` to `r·√(w/w̄)` before rejection and the Huber
 /// loss, so a noisier point is not rejected for being noisier. A point with a non-finite
 /// coordinate or a non-finite or non-positive weight is skipped and counted in
 /// [`EllipsoidFit::skipped`].
-pub trait Points<T> {
-    /// Calls `f(point, weight)` for every point, in order.
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F);
+pub trait WeightedPoint<T> {
+    /// The point and its weight.
+    fn point(&self) -> (Vector3<T>, T);
 }
 
-impl<T: Real> Points<T> for [Vector3<T>] {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
-        self.iter().for_each(|p| f(*p, T::one()));
+impl<T: Real> WeightedPoint<T> for Vector3<T> {
+    fn point(&self) -> (Vector3<T>, T) {
+        (*self, T::one())
     }
 }
 
-impl<T: Real, const N: usize> Points<T> for [Vector3<T>; N] {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F) {
-        self.as_slice().for_each(f);
+impl<T: Real> WeightedPoint<T> for Weighted<T> {
+    fn point(&self) -> (Vector3<T>, T) {
+        *self
     }
 }
 
-impl<T: Real> Points<T> for [(Vector3<T>, T)] {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
-        self.iter().for_each(|(p, w)| f(*p, *w));
-    }
-}
+/// A set of points that a fit may visit several times, in the same order each time: any
+/// [`Source`] of [`WeightedPoint`]s (slices and arrays of vectors or of `(vector, weight)`,
+/// [`mag_of`] a sample set, [`from_fn`](crate::fit::source::from_fn) a closure).
+pub trait Points<T>: Source<Item: WeightedPoint<T>> {}
 
-impl<T: Real, const N: usize> Points<T> for [(Vector3<T>, T); N] {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F) {
-        self.as_slice().for_each(f);
-    }
-}
-
-impl<T, P: Points<T> + ?Sized> Points<T> for &P {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, f: F) {
-        (**self).for_each(f);
-    }
-}
-
-/// Points from a closure that calls its argument once per `(point, weight)`.
-///
-/// ```
-/// # use ecompass_core::fit::ellipsoid::FromFn;
-/// # use ecompass_core::Vector3;
-/// let raw: [[i16; 3]; 2] = [[100, -20, 5], [-80, 30, 12]];
-/// let points = FromFn(|f: &mut dyn FnMut(Vector3<f32>, f32)| {
-///     for r in &raw {
-///         f(Vector3::new(r[0].into(), r[1].into(), r[2].into()), 1.0)
-///     }
-/// });
-/// # let _ = points;
-/// ```
-#[derive(Debug, Clone, Copy)]
-pub struct FromFn<F>(pub F);
-
-impl<T, F: Fn(&mut dyn FnMut(Vector3<T>, T))> Points<T> for FromFn<F> {
-    fn for_each<G: FnMut(Vector3<T>, T)>(&self, mut f: G) {
-        (self.0)(&mut f);
-    }
-}
+impl<T, P: Source + ?Sized> Points<T> for P where P::Item: WeightedPoint<T> {}
 
 /// The magnetometer vectors of a [`Samples`] set, weight 1.
-#[derive(Debug, Clone, Copy)]
-pub struct MagOf<'a, S: ?Sized>(pub &'a S);
-
-impl<T: Real, S: Samples<T> + ?Sized> Points<T> for MagOf<'_, S> {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
-        self.0.for_each(|s: &Sample<T>| f(s.mag, T::one()));
-    }
+pub fn mag_of<T: Real, S: Samples<T> + ?Sized>(samples: &S) -> impl Points<T> + '_ {
+    samples.map(|s| s.mag)
 }
 
-/// Every `stride`-th point of `inner` (the first, then every `stride`-th after it).
-struct Strided<'a, P: ?Sized> {
-    inner: &'a P,
+/// Calls `f(point, weight)` on every `stride`-th point (the first, then every `stride`-th
+/// after it).
+pub(super) fn visit<T, P: Points<T> + ?Sized>(
+    points: &P,
     stride: usize,
-}
-
-impl<T, P: Points<T> + ?Sized> Points<T> for Strided<'_, P> {
-    fn for_each<F: FnMut(Vector3<T>, T)>(&self, mut f: F) {
-        let stride = self.stride.max(1);
-        let mut countdown = 0usize;
-        self.inner.for_each(|x, w| {
-            if countdown == 0 {
-                f(x, w);
-                countdown = stride;
-            }
-            countdown -= 1;
-        });
-    }
+    mut f: impl FnMut(Vector3<T>, T),
+) {
+    points.for_each_every(stride, |p| {
+        let (x, w) = p.point();
+        f(x, w)
+    });
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -598,7 +557,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
     // Mean squared step between consecutive valid points, steps above `clip` left out.
     let steps = |clip: T| {
         let (mut previous, mut sum, mut n) = (None::<Vector3<T>>, T::zero(), 0usize);
-        points.for_each(|x, w| {
+        visit(points, 1, |x, w| {
             if !valid_point(&x, w) {
                 return;
             }
@@ -625,7 +584,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
         return FitError::Identical;
     };
     let (mut valid, mut far) = (0usize, 0usize);
-    points.for_each(|x, w| {
+    visit(points, 1, |x, w| {
         if valid_point(&x, w) {
             valid += 1;
             if frame.map(&x).norm() > reach {
@@ -642,7 +601,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
         (n.is_finite() && n > T::zero()).then(|| d / n)
     };
     let mut mean = Vector3::zeros();
-    points.for_each(|x, w| {
+    visit(points, 1, |x, w| {
         if let Some(u) = unit(&x).filter(|_| valid_point(&x, w)) {
             mean += u;
         }
@@ -652,7 +611,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
     }
     let farthest_from = |from: &Vector3<T>| {
         let (mut best, mut cos) = (*from, T::one());
-        points.for_each(|x, w| {
+        visit(points, 1, |x, w| {
             if let Some(u) = unit(&x).filter(|_| valid_point(&x, w)) {
                 let k = u.dot(from);
                 if k < cos {
@@ -1014,10 +973,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
 ) -> Result<EllipsoidFit<T>, FitError> {
     check_model(prepared, model)?;
     let stride = prepared.stride;
-    let view = &Strided {
-        inner: points,
-        stride,
-    };
+    let view = &points.step_by(stride);
     let frame = &prepared.frame;
     let axes = &prepared.axes;
     let floor = options.min_sigma.max(T::zero());

@@ -36,7 +36,7 @@ use crate::fit::accel::{AccelError, AccelFit, AccelOptions};
 use crate::fit::alignment::RunSample;
 use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment};
 use crate::fit::coverage::Coverage;
-use crate::fit::ellipsoid::{self, AutoFit, EllipsoidModel, FitError, FitOptions, MagOf, Points};
+use crate::fit::ellipsoid::{self, mag_of, AutoFit, EllipsoidModel, FitError, FitOptions, Points};
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
 use crate::fit::still::{StillConfig, StillReport};
 use crate::fit::verdict::{judge, BodyAxes, Evidence, Expected};
@@ -251,7 +251,7 @@ where
     // 2. Magnetometer ellipsoid.
     let samples = all(mag_data);
     let (mag, full_model_needed) = fit_magnetometer(
-        &MagOf(&samples),
+        &mag_of(&samples),
         &options.ellipsoid,
         ModelPolicy::WhenItFitsBetter,
     )?;

@@ -1,9 +1,9 @@
 //! The misalignment step's input: a session's raw samples as stillness-weighted, optionally
 //! smoothed `(a, m, w)` pairs ([`StillPairs`]).
 
-use crate::fit::misalignment::{self, Pairs};
+use crate::fit::misalignment;
 use crate::fit::still::{StillConfig, StillDetector};
-use crate::fit::Samples;
+use crate::fit::{Samples, Source};
 use crate::{c, radians, AccelCalibration, MagCalibration, Real};
 use core::cell::Cell;
 use nalgebra::Vector3;
@@ -74,8 +74,10 @@ impl<'a, S: ?Sized, T> StillPairs<'a, S, T> {
     }
 }
 
-impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for StillPairs<'_, S, T> {
-    fn for_each_pair<F: FnMut(&Vector3<T>, &Vector3<T>, T)>(&self, mut f: F) {
+impl<S: Samples<T> + ?Sized, T: Real> Source for StillPairs<'_, S, T> {
+    type Item = misalignment::Pair<T>;
+
+    fn for_each<F: FnMut(&Self::Item)>(&self, mut f: F) {
         let mut detector: StillDetector<T> = StillDetector::new(self.still);
         let half = ((detector.window_len().saturating_sub(1)) / 2).min(MAX_HALF_WINDOW - 1);
         // The pair emitted lags the newest by at least `lag`: half a window, or the smoothing
@@ -129,7 +131,7 @@ impl<S: Samples<T> + ?Sized, T: Real> Pairs<T> for StillPairs<'_, S, T> {
         let mut emit = |pair: (Vector3<T>, Vector3<T>), still: T| {
             let (a, m) = pair;
             let w = still * misalignment::gravity_weight(&a, tolerance);
-            f(&a, &m, w);
+            f(&(a, m, w));
         };
         let mut last_weight = T::zero();
         self.samples.for_each(|s| {

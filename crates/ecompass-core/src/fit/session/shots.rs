@@ -7,7 +7,7 @@ use super::{
 use crate::fit::accel::{AccelCalibrator, AccelError, AccelOptions};
 use crate::fit::alignment::{fit_runs, AlignOptions, Run, RunSample};
 use crate::fit::coverage::Coverage;
-use crate::fit::ellipsoid::{self, FitOptions};
+use crate::fit::ellipsoid::FitOptions;
 use crate::fit::misalignment::{self, fit_misalignment};
 use crate::fit::verdict::{Acceptance, BodyAxes, Expected};
 use crate::fit::Source;
@@ -80,7 +80,7 @@ impl<T: Real> Default for ShotOptions<T> {
 /// 1. accelerometer: the |A| = 1 g sphere over the shot means ([`AccelCalibrator::add_pose`],
 ///    method sphere only: scale, skew and offset; its rotation is left to step 4);
 /// 2. magnetometer: the ellipsoid of the shot means weighted by their counts (the full model
-///    whenever its fit is well conditioned, else the model [`ellipsoid::fit_auto`] chooses);
+///    whenever its fit is well conditioned, else the model [`fit_auto`](crate::fit::ellipsoid::fit_auto) chooses);
 /// 3. the magnetometer's rotation into the accelerometer frame from the dip over the shot means
 ///    ([`fit_misalignment`]; the identity if unobservable);
 /// 4. [`fit_runs`] on the calibrated shot means, composed into both models;
@@ -130,21 +130,17 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
     let accel_cal = accel.calibration;
 
     // 2. Magnetometer ellipsoid over the shot means, weighted by their counts.
-    let points = ellipsoid::FromFn(|f: &mut dyn FnMut(Vector3<T>, T)| {
-        shots.for_each(|shot| f(shot.mag, c::<T>(shot.count.max(1) as f64)));
-    });
+    let points = shots.map(|shot| (shot.mag, c::<T>(shot.count.max(1) as f64)));
     let (mag, _) = fit_magnetometer(&points, &options.ellipsoid, ModelPolicy::WhenConditioned)?;
     let unit_mag = mag.fit.ellipsoid.mag_calibration();
 
     // 3. Misalignment from the dip over the shot means, gravity-weighted.
     let tolerance = c(misalignment::DEFAULT_GRAVITY_TOLERANCE);
     let weighted = |mag_cal: crate::MagCalibration<T>| {
-        misalignment::FromFn(move |f: &mut misalignment::Visitor<'_, T>| {
-            shots.for_each(|shot| {
-                let a = accel_cal.apply(&shot.accel);
-                let m = mag_cal.apply(&shot.mag);
-                f(&a, &m, misalignment::gravity_weight(&a, tolerance));
-            });
+        shots.map(move |shot| {
+            let a = accel_cal.apply(&shot.accel);
+            let m = mag_cal.apply(&shot.mag);
+            (a, m, misalignment::gravity_weight(&a, tolerance))
         })
     };
     let misalignment = fit_misalignment(&weighted(unit_mag), &options.misalignment);
