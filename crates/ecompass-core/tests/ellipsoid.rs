@@ -5,8 +5,8 @@
 
 use ecompass_core::fit::coverage::Coverage;
 use ecompass_core::fit::ellipsoid::{
-    choose_model, fit, fit_algebraic, fit_auto, mag_of, symmetric_sqrt, EllipsoidModel, FitError,
-    FitOptions, ModelReason, FULL_MIN_RATIO,
+    choose_model, fit, fit_algebraic, fit_auto, mag_of, symmetric_sqrt, EllipsoidError,
+    EllipsoidModel, FitOptions, ModelReason, FULL_MIN_RATIO,
 };
 use ecompass_core::fit::Sample;
 use ecompass_core::{Matrix3, Vector3};
@@ -384,7 +384,7 @@ fn nan_and_bad_weights_are_skipped() {
             EllipsoidModel::Full,
             &FitOptions::default()
         ),
-        Err(FitError::TooFewPoints { valid: 0, .. })
+        Err(EllipsoidError::TooFewPoints { valid: 0, .. })
     ));
 }
 
@@ -504,11 +504,11 @@ fn degenerate_inputs_give_typed_errors() {
     let same = vec![Vector3::new(0.1, 0.2, 0.3); 50];
     assert_eq!(
         fit(same.as_slice(), EllipsoidModel::Full, &opts).unwrap_err(),
-        FitError::Identical
+        EllipsoidError::Identical
     );
     assert_eq!(
         fit(same.as_slice(), EllipsoidModel::Sphere, &opts).unwrap_err(),
-        FitError::Identical
+        EllipsoidError::Identical
     );
     let same32 = vec![Vector3::new(1000.0f32, -20.0, 3.0); 50];
     assert_eq!(
@@ -518,26 +518,26 @@ fn degenerate_inputs_give_typed_errors() {
             &FitOptions::default()
         )
         .unwrap_err(),
-        FitError::Identical
+        EllipsoidError::Identical
     );
     let line: Vec<Vector3<f64>> = (0..50)
         .map(|i| Vector3::new(1.0, 2.0, 3.0) * i as f64)
         .collect();
     assert_eq!(
         fit(line.as_slice(), EllipsoidModel::Full, &opts).unwrap_err(),
-        FitError::Collinear
+        EllipsoidError::Collinear
     );
     let empty: Vec<Vector3<f64>> = Vec::new();
     assert!(matches!(
         fit(empty.as_slice(), EllipsoidModel::Full, &opts),
-        Err(FitError::TooFewPoints { .. })
+        Err(EllipsoidError::TooFewPoints { .. })
     ));
     let mut rng = Rng(11);
     let truth = Truth::random(&mut rng);
     let few = truth.sample(&mut rng, 8, 0.0, |r| r.unit());
     assert_eq!(
         fit(few.as_slice(), EllipsoidModel::Full, &opts).unwrap_err(),
-        FitError::TooFewPoints {
+        EllipsoidError::TooFewPoints {
             valid: 8,
             needed: 9
         }
@@ -553,18 +553,18 @@ fn degenerate_inputs_give_typed_errors() {
         .collect();
     assert_eq!(
         fit(hyperboloid.as_slice(), EllipsoidModel::Full, &opts).unwrap_err(),
-        FitError::NotAnEllipsoid
+        EllipsoidError::NotAnEllipsoid
     );
     assert_eq!(
         fit_algebraic(hyperboloid.as_slice(), EllipsoidModel::Full).unwrap_err(),
-        FitError::NotAnEllipsoid
+        EllipsoidError::NotAnEllipsoid
     );
     // Each message says what is wrong with the points, with the numbers.
     for (e, needles) in [
-        (FitError::Identical, &["same", "no surface"][..]),
-        (FitError::Planar, &["plane", "normal"][..]),
+        (EllipsoidError::Identical, &["same", "no surface"][..]),
+        (EllipsoidError::Planar, &["plane", "normal"][..]),
         (
-            FitError::TooFewPoints {
+            EllipsoidError::TooFewPoints {
                 valid: 1,
                 needed: 4,
             },
@@ -595,7 +595,7 @@ fn planar_points_are_refused_by_3d_models_and_fitted_as_a_circle() {
     ] {
         assert_eq!(
             fit(ring.as_slice(), model, &opts).unwrap_err(),
-            FitError::Planar,
+            EllipsoidError::Planar,
             "{model:?}"
         );
     }
@@ -677,7 +677,7 @@ fn a_small_cap_is_refused_not_misfitted() {
     let truth = Truth::random(&mut rng);
     let cap = truth.sample(&mut rng, 2000, 0.004, |r| r.cap(30f64.to_radians()));
     let err = fit_auto(cap.as_slice(), &FitOptions::default()).unwrap_err();
-    assert_eq!(err, FitError::Singular);
+    assert_eq!(err, EllipsoidError::Singular);
     let full = fit(cap.as_slice(), EllipsoidModel::Full, &FitOptions::default()).unwrap();
     assert!(full.conditioning.ratio < 1e-4);
 }
@@ -951,7 +951,7 @@ fn real_floor_robot_ubot_is_planar() {
             }
         } else {
             // Still or sliding without turning: a noise cluster, no surface to fit.
-            assert_eq!(auto.unwrap_err(), FitError::Identical, "{name}");
+            assert_eq!(auto.unwrap_err(), EllipsoidError::Identical, "{name}");
         }
         all.extend(mag);
     }
@@ -1123,7 +1123,7 @@ fn a_short_arc_is_named_with_its_extent_and_a_still_cloud_stays_identical() {
     let arc = short_arc(&mut rng, 40.0, 0.2, 2.0, 2000);
     let err = fit_auto(arc.as_slice(), &opts).unwrap_err();
     println!("40° arc: {err:?}: {err}");
-    let FitError::ShortArc {
+    let EllipsoidError::ShortArc {
         arc_deg,
         coverage_percent,
     } = err
@@ -1151,7 +1151,7 @@ fn a_short_arc_is_named_with_its_extent_and_a_still_cloud_stays_identical() {
     let noisy = short_arc(&mut rng, 40.0, 1.0, 0.0, 2000);
     assert_eq!(
         fit_auto(noisy.as_slice(), &opts).unwrap_err(),
-        FitError::Identical
+        EllipsoidError::Identical
     );
     let still: Vec<Vector3<f64>> = (0..20_000)
         .map(|_| {
@@ -1163,12 +1163,12 @@ fn a_short_arc_is_named_with_its_extent_and_a_still_cloud_stays_identical() {
         })
         .collect();
     let err = fit_auto(still.as_slice(), &opts).unwrap_err();
-    assert_eq!(err, FitError::Identical, "{err}");
+    assert_eq!(err, EllipsoidError::Identical, "{err}");
     assert!(err.to_string().contains("all the same"), "{err}");
     let mut spiked = still.clone();
     for p in spiked.iter_mut().step_by(200).take(50) {
         *p += Vector3::new(40.0, 0.0, 0.0);
     }
     let err = fit_auto(spiked.as_slice(), &opts).unwrap_err();
-    assert_eq!(err, FitError::Identical, "{err}");
+    assert_eq!(err, EllipsoidError::Identical, "{err}");
 }

@@ -343,7 +343,10 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) -> Vec<u32> {
     for (_, _, w) in &pairs {
         assert!(*w >= T::zero(), "gravity weight {w:?}");
     }
-    if let Ok(mis) = fit_misalignment(pairs.as_slice(), &misalignment::Options::default()) {
+    if let Ok(mis) = fit_misalignment(
+        pairs.as_slice(),
+        &misalignment::MisalignmentOptions::default(),
+    ) {
         reached.push(line!());
         assert!(mis.rotation.iter().all(|v| v.is_finite()), "{mis:?}");
         assert!(mis.dip.is_finite(), "{mis:?}");

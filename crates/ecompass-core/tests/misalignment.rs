@@ -7,7 +7,7 @@ mod synth;
 
 use ecompass_core::fit::misalignment::{
     fit_misalignment, gravity_weight, Corrected, GravityWeighted, Loss, Misalignment,
-    MisalignmentError, Options, Pairs, Start,
+    MisalignmentError, MisalignmentOptions, Pairs, Start,
 };
 use ecompass_core::fit::still::{self, StillConfig};
 use ecompass_core::fit::Sample;
@@ -148,7 +148,11 @@ fn to_f32(samples: &[Sample<f64>]) -> Vec<Sample<f32>> {
 }
 
 fn fit64(samples: &[Sample<f64>]) -> Misalignment<f64> {
-    fit_misalignment(&GravityWeighted::new(samples), &Options::default()).unwrap()
+    fit_misalignment(
+        &GravityWeighted::new(samples),
+        &MisalignmentOptions::default(),
+    )
+    .unwrap()
 }
 
 fn rotation_f64(m: &Misalignment<f32>) -> Matrix3<f64> {
@@ -223,8 +227,11 @@ fn recovers_two_degree_misalignment_f32() {
         let mut rng = Rng(seed);
         let q_true = axis_angle(&rng.unit(), 2f64.to_radians());
         let data = to_f32(&dance(&mut rng, &REALISTIC, &q_true));
-        let fit =
-            fit_misalignment(&GravityWeighted::new(data.as_slice()), &Options::default()).unwrap();
+        let fit = fit_misalignment(
+            &GravityWeighted::new(data.as_slice()),
+            &MisalignmentOptions::default(),
+        )
+        .unwrap();
         let err = error_deg(&rotation_f64(&fit), &q_true);
         let dip_err = f64::from(fit.dip_deg()) - REALISTIC.dip_deg;
         println!(
@@ -248,7 +255,7 @@ fn f32_handles_many_samples() {
     let data = to_f32(&dance(&mut rng, &cfg, &q_true));
     let pairs = GravityWeighted::new(data.as_slice());
     // Iterations on every 3rd pair, then a last step on all of them.
-    let fit = fit_misalignment(&pairs, &Options::default()).unwrap();
+    let fit = fit_misalignment(&pairs, &MisalignmentOptions::default()).unwrap();
     let err = error_deg(&rotation_f64(&fit), &q_true);
     let dip_err = f64::from(fit.dip_deg()) - cfg.dip_deg;
     println!("f32 50k: err {err:.4}° dip err {dip_err:.4}°");
@@ -256,9 +263,9 @@ fn f32_handles_many_samples() {
     assert!(dip_err.abs() < 0.03, "dip error {dip_err}°");
     assert!(fit.samples_used > 49_000);
     // Every pass on every pair: the same answer.
-    let all = Options {
+    let all = MisalignmentOptions {
         max_samples_per_iteration: usize::MAX,
-        ..Options::default()
+        ..MisalignmentOptions::default()
     };
     let full = fit_misalignment(&pairs, &all).unwrap();
     assert!(error_deg(&rotation_f64(&full), &rotation_f64(&fit)) < 0.005);
@@ -352,7 +359,10 @@ fn planar_motion_is_rejected() {
                 sample_at(&mut rng, &cfg, &q_true, att, cfg.dip_deg)
             })
             .collect();
-        let result = fit_misalignment(&GravityWeighted::new(data.as_slice()), &Options::default());
+        let result = fit_misalignment(
+            &GravityWeighted::new(data.as_slice()),
+            &MisalignmentOptions::default(),
+        );
         println!("{name}: {result:?}");
         match result {
             Err(MisalignmentError::Unobservable {
@@ -367,7 +377,7 @@ fn planar_motion_is_rejected() {
         let data32 = to_f32(&data);
         let r32 = fit_misalignment(
             &GravityWeighted::new(data32.as_slice()),
-            &Options::default(),
+            &MisalignmentOptions::default(),
         );
         assert!(
             matches!(r32, Err(MisalignmentError::Unobservable { .. })),
@@ -418,17 +428,17 @@ fn wrong_dip_outliers_are_down_weighted() {
     let robust = fit64(&data);
     let ls = fit_misalignment(
         &GravityWeighted::new(data.as_slice()),
-        &Options {
+        &MisalignmentOptions {
             loss: Loss::LeastSquares,
-            ..Options::default()
+            ..MisalignmentOptions::default()
         },
     )
     .unwrap();
     let huber = fit_misalignment(
         &GravityWeighted::new(data.as_slice()),
-        &Options {
+        &MisalignmentOptions {
             loss: Loss::Huber(1.345),
-            ..Options::default()
+            ..MisalignmentOptions::default()
         },
     )
     .unwrap();
@@ -473,7 +483,7 @@ fn non_finite_inputs_never_give_non_finite_output() {
         .map(|s| (s.accel, s.mag, gravity_weight(&s.accel, 0.05)))
         .collect();
     let used = triples.iter().filter(|t| t.2 > 0.0).count();
-    let clean = fit_misalignment(triples.as_slice(), &Options::default()).unwrap();
+    let clean = fit_misalignment(triples.as_slice(), &MisalignmentOptions::default()).unwrap();
     let nan = f64::NAN;
     let inf = f64::INFINITY;
     let mut dirty = Vec::new();
@@ -489,7 +499,7 @@ fn non_finite_inputs_never_give_non_finite_output() {
             _ => dirty.push((t.0, t.1, inf)),
         }
     }
-    let fit = fit_misalignment(dirty.as_slice(), &Options::default()).unwrap();
+    let fit = fit_misalignment(dirty.as_slice(), &MisalignmentOptions::default()).unwrap();
     assert_eq!(fit.samples_used, used);
     assert_eq!(clean.samples_used, used);
     assert!(error_deg(&fit.rotation, &clean.rotation) < 1e-6);
@@ -506,17 +516,17 @@ fn non_finite_inputs_never_give_non_finite_output() {
         100
     ];
     assert!(matches!(
-        fit_misalignment(all_nan.as_slice(), &Options::default()),
+        fit_misalignment(all_nan.as_slice(), &MisalignmentOptions::default()),
         Err(MisalignmentError::TooFewSamples { used: 0, .. })
     ));
     let none: [(Vector3<f64>, Vector3<f64>, f64); 0] = [];
-    assert!(fit_misalignment(&none, &Options::default()).is_err());
+    assert!(fit_misalignment(&none, &MisalignmentOptions::default()).is_err());
     // Same in f32.
     let dirty32: Vec<(Vector3<f32>, Vector3<f32>, f32)> = dirty
         .iter()
         .map(|(a, m, w)| (a.cast(), m.cast(), *w as f32))
         .collect();
-    let fit32 = fit_misalignment(dirty32.as_slice(), &Options::default()).unwrap();
+    let fit32 = fit_misalignment(dirty32.as_slice(), &MisalignmentOptions::default()).unwrap();
     assert!(error_deg(&rotation_f64(&fit32), &q_true) < 0.15);
     assert!(fit32.dip.is_finite() && fit32.dip_spread.is_finite());
 }
@@ -530,14 +540,14 @@ fn degenerate_inputs_give_typed_errors() {
         1.0,
     );
     let same = vec![one; 500];
-    let r = fit_misalignment(same.as_slice(), &Options::default());
+    let r = fit_misalignment(same.as_slice(), &MisalignmentOptions::default());
     assert!(
         matches!(r, Err(MisalignmentError::Unobservable { .. })),
         "{r:?}"
     );
     // Too few.
     let few = vec![one; 5];
-    let r = fit_misalignment(few.as_slice(), &Options::default());
+    let r = fit_misalignment(few.as_slice(), &MisalignmentOptions::default());
     assert!(
         matches!(r, Err(MisalignmentError::TooFewSamples { used: 5, .. })),
         "{r:?}"
@@ -549,7 +559,10 @@ fn degenerate_inputs_give_typed_errors() {
         ..REALISTIC
     };
     let data = dance(&mut rng, &cfg, &Matrix3::identity());
-    let r = fit_misalignment(&GravityWeighted::new(data.as_slice()), &Options::default());
+    let r = fit_misalignment(
+        &GravityWeighted::new(data.as_slice()),
+        &MisalignmentOptions::default(),
+    );
     assert!(
         matches!(r, Err(MisalignmentError::FieldNearVertical { .. })),
         "{r:?}"
@@ -557,7 +570,7 @@ fn degenerate_inputs_give_typed_errors() {
     // Random directions with no common dip: there is no rotation to find, and the fit says so
     // with a typed error (it does not settle: NotConverged) instead of returning one.
     let noise: Vec<_> = (0..2000).map(|_| (rng.unit(), rng.unit(), 1.0)).collect();
-    let r = fit_misalignment(noise.as_slice(), &Options::default());
+    let r = fit_misalignment(noise.as_slice(), &MisalignmentOptions::default());
     assert!(
         matches!(r, Err(MisalignmentError::NotConverged { .. })),
         "{r:?}"
@@ -566,9 +579,9 @@ fn degenerate_inputs_give_typed_errors() {
     let mut rng = Rng(72);
     let q_true = axis_angle(&rng.unit(), 2f64.to_radians());
     let data = dance(&mut rng, &REALISTIC, &q_true);
-    let short = Options {
+    let short = MisalignmentOptions {
         max_iterations: 2,
-        ..Options::default()
+        ..MisalignmentOptions::default()
     };
     let r = fit_misalignment(&GravityWeighted::new(data.as_slice()), &short);
     assert!(
@@ -608,8 +621,8 @@ fn weights_select_the_samples() {
         with_garbage.push(*t);
         with_garbage.push((rng.unit(), rng.unit(), 0.0));
     }
-    let a = fit_misalignment(good.as_slice(), &Options::default()).unwrap();
-    let b = fit_misalignment(with_garbage.as_slice(), &Options::default()).unwrap();
+    let a = fit_misalignment(good.as_slice(), &MisalignmentOptions::default()).unwrap();
+    let b = fit_misalignment(with_garbage.as_slice(), &MisalignmentOptions::default()).unwrap();
     assert_eq!(a.samples_used, b.samples_used);
     assert!(error_deg(&a.rotation, &b.rotation) < 1e-9);
     // The Samples adapter gives the same as explicit default weights.
@@ -624,7 +637,7 @@ fn weights_select_the_samples() {
             }
         },
     );
-    let d = fit_misalignment(&visit, &Options::default()).unwrap();
+    let d = fit_misalignment(&visit, &MisalignmentOptions::default()).unwrap();
     assert!(error_deg(&a.rotation, &d.rotation) < 1e-9);
     // Arrays work as pair sets.
     let arr: [(Vector3<f64>, Vector3<f64>, f64); 64] = core::array::from_fn(|i| good[i]);
@@ -674,7 +687,7 @@ fn corrected_raw_samples_and_the_composed_calibration() {
     let direct = fit64(&data);
     let corrected = fit_misalignment(
         &Corrected::new(raw.as_slice(), accel, ellipsoid),
-        &Options::default(),
+        &MisalignmentOptions::default(),
     )
     .unwrap();
     assert!(error_deg(&direct.rotation, &corrected.rotation) < 1e-6);
@@ -785,7 +798,7 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
 
         let raw = sim_samples(&data.dance);
         let still = still_weighted(&data, &accel, &ellipsoid, 0.0);
-        let fit = fit_misalignment(still.as_slice(), &Options::default()).unwrap();
+        let fit = fit_misalignment(still.as_slice(), &MisalignmentOptions::default()).unwrap();
         let err = error_deg(&fit.rotation, &q_true);
         let dip_err = fit.dip_deg() - truth.dip_deg;
         println!(
@@ -816,7 +829,8 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
                 (a, ellipsoid.apply(&r.mag), w * gravity_weight(&a, 0.05))
             })
             .collect();
-        let fit_det = fit_misalignment(detected.as_slice(), &Options::default()).unwrap();
+        let fit_det =
+            fit_misalignment(detected.as_slice(), &MisalignmentOptions::default()).unwrap();
         let err_det = error_deg(&fit_det.rotation, &q_true);
         println!("  still detector: err {err_det:.4}°");
         assert!(
@@ -826,13 +840,13 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
 
         // Moving samples with a little weight: still fine.
         let some = still_weighted(&data, &accel, &ellipsoid, 0.05);
-        let fit_some = fit_misalignment(some.as_slice(), &Options::default()).unwrap();
+        let fit_some = fit_misalignment(some.as_slice(), &MisalignmentOptions::default()).unwrap();
         assert!(error_deg(&fit_some.rotation, &q_true) < 0.15);
 
         // The default |A| weighting on raw counts through the calibrations: hand motion gets in.
         let fit_g = fit_misalignment(
             &Corrected::new(raw.as_slice(), accel, ellipsoid),
-            &Options::default(),
+            &MisalignmentOptions::default(),
         )
         .unwrap();
         let err_g = error_deg(&fit_g.rotation, &q_true);
@@ -845,7 +859,7 @@ fn simulator_dance_recovers_the_two_degree_misalignment() {
             .iter()
             .map(|(a, m, w)| (a.cast(), m.cast(), *w as f32))
             .collect();
-        let fit32 = fit_misalignment(still32.as_slice(), &Options::default()).unwrap();
+        let fit32 = fit_misalignment(still32.as_slice(), &MisalignmentOptions::default()).unwrap();
         let err32 = error_deg(&rotation_f64(&fit32), &q_true);
         assert!(err32 < 0.15, "f32 rotation error {err32}°");
         assert!((f64::from(fit32.dip_deg()) - truth.dip_deg).abs() < 0.06);
@@ -876,9 +890,9 @@ fn simulator_magnet_event_is_rejected() {
     let fit = |loss| {
         fit_misalignment(
             pairs.as_slice(),
-            &Options {
+            &MisalignmentOptions {
                 loss,
-                ..Options::default()
+                ..MisalignmentOptions::default()
             },
         )
         .unwrap()
@@ -962,7 +976,7 @@ fn real_tumble_ck_explorer() {
             (s.accel, ellipsoid.apply(&s.mag), w)
         })
         .collect();
-    let fit = fit_misalignment(pairs.as_slice(), &Options::default()).unwrap();
+    let fit = fit_misalignment(pairs.as_slice(), &MisalignmentOptions::default()).unwrap();
     let before = dip_spread_deg(&pairs, &Matrix3::identity());
     let after = dip_spread_deg(&pairs, &fit.rotation);
     println!(
@@ -986,7 +1000,7 @@ fn real_tumble_ck_explorer() {
         .iter()
         .map(|(a, m, w)| (*a, extra.transpose() * m, *w))
         .collect();
-    let fit2 = fit_misalignment(rotated.as_slice(), &Options::default()).unwrap();
+    let fit2 = fit_misalignment(rotated.as_slice(), &MisalignmentOptions::default()).unwrap();
     let err = error_deg(&fit2.rotation, &(fit.rotation * extra));
     assert!(err < 0.01, "extra rotation recovered to {err}°");
     assert!((fit2.dip - fit.dip).abs() < 1e-4);
@@ -995,7 +1009,7 @@ fn real_tumble_ck_explorer() {
         .iter()
         .map(|(a, m, w)| (a.cast(), m.cast(), *w as f32))
         .collect();
-    let fit32 = fit_misalignment(pairs32.as_slice(), &Options::default()).unwrap();
+    let fit32 = fit_misalignment(pairs32.as_slice(), &MisalignmentOptions::default()).unwrap();
     assert!(error_deg(&rotation_f64(&fit32), &fit.rotation) < 0.02);
 }
 
@@ -1024,7 +1038,7 @@ fn real_floor_robot_is_unobservable() {
                 (a, Vector3::new(r[3], r[4], r[5]) - centre, 1.0)
             })
             .collect();
-        let result = fit_misalignment(pairs.as_slice(), &Options::default());
+        let result = fit_misalignment(pairs.as_slice(), &MisalignmentOptions::default());
         println!("{file}: {result:?}");
         assert!(
             matches!(result, Err(MisalignmentError::Unobservable { .. })),

@@ -3,7 +3,7 @@
 //! simulator; and what the misalignment step adds to it.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use ecompass_core::fit::misalignment::{fit_misalignment, Options};
+use ecompass_core::fit::misalignment::{fit_misalignment, MisalignmentOptions};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid, SeedError};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{heading_vector, AccelCalibration, MagCalibration};
@@ -276,7 +276,7 @@ fn simulator_baseline_and_what_the_misalignment_adds() {
                 (accel.apply(&r.accel), unit.apply(&r.mag), w)
             })
             .collect();
-        let q = fit_misalignment(pairs.as_slice(), &Options::default()).unwrap();
+        let q = fit_misalignment(pairs.as_slice(), &MisalignmentOptions::default()).unwrap();
         let improved = heading_rms_deg(&data.test_poses, &accel, &q.mag_calibration(&unit, field));
 
         // The noise floor: the true calibration.

@@ -51,7 +51,7 @@
 //! makes the mean of a moving stretch shorter (rotation) or longer (acceleration) than 1 g.
 //! The mean of a still stretch is biased by only ~v/(2n), far below the noise.
 
-use crate::fit::ellipsoid::{self, EllipsoidModel, FitError, FitOptions};
+use crate::fit::ellipsoid::{self, EllipsoidError, EllipsoidModel, FitOptions};
 use crate::fit::numeric::{rcond, Welford};
 use crate::fit::procrustes::{polar, Procrustes, ProcrustesError, ProcrustesFit};
 use crate::fit::source::from_fn;
@@ -949,23 +949,27 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             Ok(r) => r,
             Err(e) => {
                 return Err(match e {
-                    FitError::TooFewPoints { .. } | FitError::Identical => {
+                    EllipsoidError::TooFewPoints { .. } | EllipsoidError::Identical => {
                         SphereUnavailable::TooFewPoses {
                             distinct,
                             needed: opts.min_distinct,
                         }
                     }
                     // Poses along a short arc: too few distinct directions, as above.
-                    FitError::ShortArc { .. } => SphereUnavailable::TooFewPoses {
+                    EllipsoidError::ShortArc { .. } => SphereUnavailable::TooFewPoses {
                         distinct,
                         needed: opts.min_distinct,
                     },
-                    FitError::Collinear | FitError::Planar => SphereUnavailable::PoorSpread {
-                        spread,
-                        needed: opts.min_spread,
-                    },
-                    FitError::NotAnEllipsoid => SphereUnavailable::NotPositiveDefinite,
-                    FitError::Singular => SphereUnavailable::IllConditioned { rcond: T::zero() },
+                    EllipsoidError::Collinear | EllipsoidError::Planar => {
+                        SphereUnavailable::PoorSpread {
+                            spread,
+                            needed: opts.min_spread,
+                        }
+                    }
+                    EllipsoidError::NotAnEllipsoid => SphereUnavailable::NotPositiveDefinite,
+                    EllipsoidError::Singular => {
+                        SphereUnavailable::IllConditioned { rcond: T::zero() }
+                    }
                 });
             }
         };

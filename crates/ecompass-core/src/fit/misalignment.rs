@@ -25,7 +25,7 @@
 //!    quadratic form, the start is whichever of that rotation and the identity costs less (the
 //!    linear estimate is meaningless when coverage is poor; the identity is then as good a start as
 //!    any, and step 3 rejects the data anyway). A start needs no more than
-//!    [`Options::max_samples_per_iteration`] pairs: after that many the pass takes every second
+//!    [`MisalignmentOptions::max_samples_per_iteration`] pairs: after that many the pass takes every second
 //!    pair, then every fourth, ….
 //! 2. **Robust Gauss-Newton** on four parameters: a rotation vector θ (left update
 //!    `Q ← exp([θ]×)·Q`) and `s`. The Jacobian of `rᵢ` is `[(Q m̂ᵢ) × âᵢ, −1]`; each pass
@@ -44,7 +44,7 @@
 //!    about the vertical changes no residual. Each pass computes the Schur complement
 //!    `S = H_θθ − h·hᵀ/H_ss` of the 4×4 and the ratio
 //!    `observability = 3·λ_min(S) / trace(H_θθ)` ∈ [0, 1] (1 for directions spread evenly over
-//!    the sphere, 0 for a planar motion). Below [`Options::min_observability`] the fit returns
+//!    the sphere, 0 for a planar motion). Below [`MisalignmentOptions::min_observability`] the fit returns
 //!    [`MisalignmentError::Unobservable`], never a rotation. A field within 6° of vertical
 //!    (mean cos² δ < 0.01) makes every `J_θ` vanish: [`MisalignmentError::FieldNearVertical`].
 //!
@@ -221,9 +221,9 @@ pub enum Loss<T> {
     Tukey(T),
 }
 
-/// Options of [`fit_misalignment`].
+/// MisalignmentOptions of [`fit_misalignment`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Options<T> {
+pub struct MisalignmentOptions<T> {
     /// The robust loss; default `Tukey(4.685)` (after two Huber warm-up iterations).
     pub loss: Loss<T>,
     /// Maximum Gauss-Newton iterations before the final step on all pairs (one pass each);
@@ -243,7 +243,7 @@ pub struct Options<T> {
     pub max_samples_per_iteration: usize,
 }
 
-impl<T: Real> Default for Options<T> {
+impl<T: Real> Default for MisalignmentOptions<T> {
     fn default() -> Self {
         let eps100 = T::default_epsilon() * c(100.0);
         let tolerance = c::<T>(1e-5).max(eps100);
@@ -349,7 +349,7 @@ pub enum MisalignmentError<T> {
     TooFewSamples {
         /// Pairs usable.
         used: usize,
-        /// Pairs required ([`Options::min_samples`]).
+        /// Pairs required ([`MisalignmentOptions::min_samples`]).
         required: usize,
     },
     /// The samples do not span enough orientations to determine all three rotation axes (e.g.
@@ -357,7 +357,7 @@ pub enum MisalignmentError<T> {
     Unobservable {
         /// The [`Misalignment::observability`] found.
         observability: T,
-        /// The minimum ([`Options::min_observability`]).
+        /// The minimum ([`MisalignmentOptions::min_observability`]).
         required: T,
     },
     /// The field is within about 6° of vertical: gravity and field are nearly parallel and the
@@ -375,7 +375,7 @@ pub enum MisalignmentError<T> {
         /// Mean cos² where the iterations were stopped.
         mean_cos2: T,
     },
-    /// The iterations did not converge within [`Options::max_iterations`].
+    /// The iterations did not converge within [`MisalignmentOptions::max_iterations`].
     NotConverged {
         /// The size of the last step, radians.
         last_step: T,
@@ -741,7 +741,7 @@ fn conditioning<T: Real>(h: &Matrix4<T>) -> Option<Conditioning<T>> {
 /// [`MisalignmentError::Unobservable`].
 pub fn fit_misalignment<T: Real, P: Pairs<T> + ?Sized>(
     pairs: &P,
-    options: &Options<T>,
+    options: &MisalignmentOptions<T>,
 ) -> Result<Misalignment<T>, MisalignmentError<T>> {
     let required = options.min_samples.max(4);
     let cap = options.max_samples_per_iteration.max(required);

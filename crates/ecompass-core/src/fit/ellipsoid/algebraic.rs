@@ -4,7 +4,7 @@
 
 use super::{
     finite9, model_basis, symmetric_sqrt, to_input_units, valid_point, visit, Ellipsoid,
-    EllipsoidModel, FitError, Frame, Histogram, Layout, Params, Points, Projected, M9, V9,
+    EllipsoidError, EllipsoidModel, Frame, Histogram, Layout, Params, Points, Projected, M9, V9,
 };
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::Normal;
@@ -54,7 +54,7 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     with_coverage: bool,
     subsample: usize,
-) -> Result<Prepared<T>, FitError> {
+) -> Result<Prepared<T>, EllipsoidError> {
     // Pass 1: weighted mean and covariance, shifted by the first valid point.
     let mut shift: Option<Vector3<T>> = None;
     let (mut valid, mut skipped) = (0usize, 0usize);
@@ -83,10 +83,10 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     let [xx, yy, zz, xy, xz, yz] = s2;
     let s2 = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     let Some(origin) = shift else {
-        return Err(FitError::TooFewPoints { valid, needed: 1 });
+        return Err(EllipsoidError::TooFewPoints { valid, needed: 1 });
     };
     if !(sw.is_finite() && sw > T::zero()) {
-        return Err(FitError::Singular);
+        return Err(EllipsoidError::Singular);
     }
     let delta = s1 / sw;
     let mean = origin + delta;
@@ -94,12 +94,12 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     let cov = (cov + cov.transpose()) * c::<T>(0.5);
     let spread2 = cov.trace();
     if !(spread2.is_finite() && mean.iter().all(|v| v.is_finite())) {
-        return Err(FitError::Singular);
+        return Err(EllipsoidError::Singular);
     }
     let eps = T::default_epsilon();
     let spread = spread2.max(T::zero()).sqrt();
     if spread <= eps * c(100.0) * (mean.norm() + spread) || valid < 2 {
-        return Err(FitError::Identical);
+        return Err(EllipsoidError::Identical);
     }
     let eigen = SymmetricEigen::new(cov);
     let mut order = [0usize, 1, 2];
@@ -126,7 +126,7 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
     let rounding = eps * c(100.0) * (T::one() + mean.norm() / spread);
     let degenerate = c::<T>(1e-8) + rounding * rounding;
     if relative.y < degenerate {
-        return Err(FitError::Collinear);
+        return Err(EllipsoidError::Collinear);
     }
     let mean_weight = sw / c::<T>(valid as f64);
     let frame = Frame {
@@ -178,15 +178,15 @@ pub(super) fn prepare<T: Real, P: Points<T> + ?Sized>(
 const AXIS_LIMIT: f64 = 1e3;
 
 /// The ellipsoid of a quadric `v`, and its normalisation `k = 1 + cᵀAc`.
-fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<(Params<T>, T), FitError> {
+fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<(Params<T>, T), EllipsoidError> {
     let [a00, a11, a22, a01, a02, a12, b0, b1, b2]: [T; 9] = (*v).into();
     let a = Matrix3::new(a00, a01, a02, a01, a11, a12, a02, a12, a22);
     let b = Vector3::new(b0, b1, b2);
-    let a_inv = a.try_inverse().ok_or(FitError::NotAnEllipsoid)?;
+    let a_inv = a.try_inverse().ok_or(EllipsoidError::NotAnEllipsoid)?;
     let centre = -(a_inv * b);
     let k = T::one() + centre.dot(&(a * centre));
     if !(k.is_finite() && k != T::zero()) {
-        return Err(FitError::NotAnEllipsoid);
+        return Err(EllipsoidError::NotAnEllipsoid);
     }
     let an = a / k;
     let eigen = SymmetricEigen::new(an);
@@ -199,11 +199,11 @@ fn ellipsoid_from_quadric<T: Real>(v: &V9<T>) -> Result<(Params<T>, T), FitError
         .iter()
         .all(|&l| l.is_finite() && l > lo && l < hi)
     {
-        return Err(FitError::NotAnEllipsoid);
+        return Err(EllipsoidError::NotAnEllipsoid);
     }
-    let w = symmetric_sqrt(&an).ok_or(FitError::NotAnEllipsoid)?;
+    let w = symmetric_sqrt(&an).ok_or(EllipsoidError::NotAnEllipsoid)?;
     if !centre.iter().all(|x| x.is_finite()) {
-        return Err(FitError::NotAnEllipsoid);
+        return Err(EllipsoidError::NotAnEllipsoid);
     }
     Ok((Params { centre, w }, k))
 }
@@ -218,11 +218,11 @@ pub(super) fn solve_algebraic<T: Real>(
     weight: T,
     model: EllipsoidModel,
     axes: &Matrix3<T>,
-) -> Result<(Params<T>, T), FitError> {
+) -> Result<(Params<T>, T), EllipsoidError> {
     let (basis, k) = model_basis(model, axes, Layout::QUADRIC);
     let v = Projected::new(h, g, &basis, k)?.solve(T::zero());
     if !finite9(&v) {
-        return Err(FitError::Singular);
+        return Err(EllipsoidError::Singular);
     }
     let (params, norm) = ellipsoid_from_quadric(&v)?;
     let sum = (v.dot(&(h * v)) - (v.dot(g) * c(2.0)) + weight).max(T::zero());
@@ -265,7 +265,7 @@ pub(super) fn algebraic_pass<T: Real, P: Points<T> + ?Sized>(
 pub fn fit_algebraic<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     model: EllipsoidModel,
-) -> Result<Ellipsoid<T>, FitError> {
+) -> Result<Ellipsoid<T>, EllipsoidError> {
     let prepared = prepare(points, false, 0)?;
     check_model(&prepared, model)?;
     let (params, _) = solve_algebraic(
@@ -281,16 +281,16 @@ pub fn fit_algebraic<T: Real, P: Points<T> + ?Sized>(
 pub(super) fn check_model<T: Real>(
     prepared: &Prepared<T>,
     model: EllipsoidModel,
-) -> Result<(), FitError> {
+) -> Result<(), EllipsoidError> {
     let needed = model.parameters();
     if prepared.valid < needed {
-        return Err(FitError::TooFewPoints {
+        return Err(EllipsoidError::TooFewPoints {
             valid: prepared.valid,
             needed,
         });
     }
     if model != EllipsoidModel::Circle && prepared.relative_eigenvalues.x < c(PLANAR_RATIO) {
-        return Err(FitError::Planar);
+        return Err(EllipsoidError::Planar);
     }
     Ok(())
 }

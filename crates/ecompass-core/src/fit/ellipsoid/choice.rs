@@ -3,7 +3,7 @@
 
 use super::algebraic::{prepare, PLANAR_RATIO};
 use super::{
-    fit_prepared, Conditioning, EllipsoidFit, EllipsoidModel, FitError, FitOptions, Points,
+    fit_prepared, Conditioning, EllipsoidError, EllipsoidFit, EllipsoidModel, FitOptions, Points,
 };
 use crate::fit::coverage::Coverage;
 use crate::{c, Real};
@@ -49,7 +49,7 @@ pub enum ModelReason<T> {
     /// No full fit was available to judge (it was not attempted).
     NoFullFit,
     /// The full fit failed.
-    FullFailed(FitError),
+    FullFailed(EllipsoidError),
     /// The diagonal fit failed or was ill-conditioned too (`None`: failed): offset only.
     DiagonalUnreliable(Option<T>),
     /// The directions cover a small part of the sphere: offset and radius only.
@@ -181,17 +181,17 @@ pub struct AutoFit<T> {
 /// 3. a diagonal choice falls to the sphere when the diagonal fit fails or its ratio is below
 ///    [`DIAGONAL_MIN_RATIO`]; a sphere whose ratio is below [`SPHERE_MIN_RATIO`] falls to the
 ///    circle when the raw spread is below [`SPHERE_MAX_SPREAD`] (nearly planar) and the points
-///    are a ring, and is refused ([`FitError::Singular`]) otherwise.
+///    are a ring, and is refused ([`EllipsoidError::Singular`]) otherwise.
 ///
 /// Costs one full fit plus one fit per fallback (the rough and algebraic passes are shared).
 ///
 /// # Errors
-/// As [`fit`](super::fit): data errors ([`FitError::Identical`], [`FitError::TooFewPoints`],
+/// As [`fit`](super::fit): data errors ([`EllipsoidError::Identical`], [`EllipsoidError::TooFewPoints`],
 /// ...) at once, or when not even the last fallback can be fitted.
 pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     options: &FitOptions<T>,
-) -> Result<AutoFit<T>, FitError> {
+) -> Result<AutoFit<T>, EllipsoidError> {
     let prepared = prepare(points, true, options.subsample)?;
     let input_coverage = prepared.input_coverage;
     let done = |fit, reason| {
@@ -215,17 +215,17 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
         }
     }
     let full = fit_prepared(points, &prepared, EllipsoidModel::Full, options);
-    if let Err(FitError::ShortArc { .. }) = full {
+    if let Err(EllipsoidError::ShortArc { .. }) = full {
         // The arc as seen from a sphere's centre: four parameters place it better than the
         // full model's nine on a short arc.
         return Err(
             match fit_prepared(points, &prepared, EllipsoidModel::Sphere, options) {
-                Err(e @ FitError::ShortArc { .. }) => e,
-                _ => full.err().unwrap_or(FitError::Identical),
+                Err(e @ EllipsoidError::ShortArc { .. }) => e,
+                _ => full.err().unwrap_or(EllipsoidError::Identical),
             },
         );
     }
-    if let Err(e @ (FitError::Identical | FitError::TooFewPoints { .. })) = full {
+    if let Err(e @ (EllipsoidError::Identical | EllipsoidError::TooFewPoints { .. })) = full {
         return Err(e);
     }
     let (model, reason) = match &full {
@@ -264,10 +264,10 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
                 // the points are a ring.
                 let spread = input_coverage.spread();
                 let fit = fit_prepared(points, &prepared, EllipsoidModel::Circle, options)
-                    .map_err(|_| FitError::Singular)?;
+                    .map_err(|_| EllipsoidError::Singular)?;
                 return done(fit, ModelReason::Planar { spread });
             }
-            Ok(_) => return Err(FitError::Singular),
+            Ok(_) => return Err(EllipsoidError::Singular),
             Err(e) => return Err(e),
         }
     }

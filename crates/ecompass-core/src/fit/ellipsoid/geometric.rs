@@ -3,8 +3,8 @@
 //! refreshed at the solution.
 
 use super::{
-    finite9, valid_point, visit, FitError, FitOptions, Frame, Histogram, Params, Points, Projected,
-    M9, V9,
+    finite9, valid_point, visit, EllipsoidError, FitOptions, Frame, Histogram, Params, Points,
+    Projected, M9, V9,
 };
 use crate::fit::coverage::Coverage;
 use crate::fit::numeric::Normal;
@@ -150,7 +150,7 @@ pub(super) fn refine<T: Real, P: Points<T> + ?Sized>(
     start: Params<T>,
     mut sigma: T,
     options: &FitOptions<T>,
-) -> Result<Refined<T>, FitError> {
+) -> Result<Refined<T>, EllipsoidError> {
     let Geometry {
         frame,
         basis,
@@ -188,12 +188,12 @@ pub(super) fn refine<T: Real, P: Points<T> + ?Sized>(
             damping *= c(10.0);
         }
         let Some(state) = accepted.as_ref() else {
-            return Err(FitError::Singular);
+            return Err(EllipsoidError::Singular);
         };
         let step = -state.projected.solve(damping);
         let stalled = damping > c(1e8);
         if !finite9(&step) {
-            return Err(FitError::Singular);
+            return Err(EllipsoidError::Singular);
         }
         // The step in units of the parameters' standard errors: below 1% it changes nothing
         // that the data can tell.
@@ -215,7 +215,7 @@ pub(super) fn refine<T: Real, P: Points<T> + ?Sized>(
         }
         candidate = Params::from_vector(&(state.params.to_vector() + step));
     }
-    let state = accepted.ok_or(FitError::Singular)?;
+    let state = accepted.ok_or(EllipsoidError::Singular)?;
     Ok(Refined {
         state,
         iterations,

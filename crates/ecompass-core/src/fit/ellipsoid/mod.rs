@@ -26,11 +26,11 @@
 //! pub struct EllipsoidFit<T> { ellipsoid, model, rms, sigma, used, rejected, skipped,
 //!                              iterations, converged, conditioning, coverage, undetermined }
 //! pub struct Conditioning<T> { ratio, centre_std, matrix_std }
-//! pub enum FitError { TooFewPoints{..}, Identical, ShortArc{..}, Collinear, Planar, NotAnEllipsoid, Singular }
+//! pub enum EllipsoidError { TooFewPoints{..}, Identical, ShortArc{..}, Collinear, Planar, NotAnEllipsoid, Singular }
 //! pub fn fit<T: Real, P: Points<T> + ?Sized>(points: &P, model: EllipsoidModel,
-//!                                            options: &FitOptions<T>) -> Result<EllipsoidFit<T>, FitError>
-//! pub fn fit_algebraic<T, P>(points: &P, model: EllipsoidModel) -> Result<Ellipsoid<T>, FitError>
-//! pub fn fit_auto<T, P>(points: &P, options: &FitOptions<T>) -> Result<AutoFit<T>, FitError>
+//!                                            options: &FitOptions<T>) -> Result<EllipsoidFit<T>, EllipsoidError>
+//! pub fn fit_algebraic<T, P>(points: &P, model: EllipsoidModel) -> Result<Ellipsoid<T>, EllipsoidError>
+//! pub fn fit_auto<T, P>(points: &P, options: &FitOptions<T>) -> Result<AutoFit<T>, EllipsoidError>
 //! pub struct AutoFit<T> { pub fit: EllipsoidFit<T>, pub reason: ModelReason<T>,
 //!                         pub input_coverage: Coverage<T> }
 //! pub fn choose_model<T>(coverage: &Coverage<T>, full: Option<&Conditioning<T>>)
@@ -50,10 +50,10 @@
 //!    2z] = 1` (in `y` coordinates), weighted least squares on the 9×9 normal matrix
 //!    (restricted to the model's subspace: diagonal, sphere, or circle in the data plane).
 //!    Solved after Jacobi scaling by a symmetric eigen-decomposition; refused as
-//!    [`FitError::Singular`] when the scaled matrix's eigenvalue ratio is below `100·ε`. The
+//!    [`EllipsoidError::Singular`] when the scaled matrix's eigenvalue ratio is below `100·ε`. The
 //!    quadric `yᵀA y + 2bᵀy = 1` gives `c = −A⁻¹b`, `A' = A / (1 + cᵀAc)`, which must be
 //!    positive definite with semi-axes within `10⁻³..10³` rough radii
-//!    ([`FitError::NotAnEllipsoid`] otherwise), and `W = √A'` ([`symmetric_sqrt`]).
+//!    ([`EllipsoidError::NotAnEllipsoid`] otherwise), and `W = √A'` ([`symmetric_sqrt`]).
 //! 3. **Rejection** (`rejection_passes` passes, default 2): residuals `r = |W(y − c)| − 1` of the
 //!    previous fit, standardised to `z = r·√(w/w̄)` (see [`Points`]); points with
 //!    `|z| > reject·σ` (default 4σ) are dropped and the algebraic fit is redone. The first σ is the RMS residual of the algebraic fit, read off its normal
@@ -454,7 +454,7 @@ pub struct EllipsoidFit<T> {
 
 /// Why no trustworthy ellipsoid could be fitted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FitError {
+pub enum EllipsoidError {
     /// Fewer valid points than the model has parameters.
     TooFewPoints {
         /// Valid (finite, positively weighted) points.
@@ -466,7 +466,7 @@ pub enum FitError {
     /// from their mean is below [`MIN_SPAN`] residual σ, as in a still recording: they trace no
     /// surface).
     Identical,
-    /// The points trace no surface, as for [`FitError::Identical`], but they reach far beyond
+    /// The points trace no surface, as for [`EllipsoidError::Identical`], but they reach far beyond
     /// their noise ([`SHORT_ARC_MIN_FRACTION`] of them at least [`SHORT_ARC_SPAN`] times it,
     /// the noise measured between consecutive points): they lie along a short arc of
     /// directions, too short for a surface to be fitted through their disturbances.
@@ -490,34 +490,34 @@ pub enum FitError {
 
 /// Smallest spread of the points (rms distance from their mean) in units of the residual σ
 /// (as a distance from the surface, in input units) for a fit to count as tracing a surface;
-/// below it, [`FitError::Identical`] (or [`FitError::ShortArc`]).
+/// below it, [`EllipsoidError::Identical`] (or [`EllipsoidError::ShortArc`]).
 pub const MIN_SPAN: f64 = 6.0;
 
 /// Distance from the points' mean, in units of their noise (σ per axis, from consecutive
 /// points), that [`SHORT_ARC_MIN_FRACTION`] of the points must exceed for a fit that traces no
-/// surface to be a [`FitError::ShortArc`] rather than [`FitError::Identical`]. A Gaussian noise
+/// surface to be a [`EllipsoidError::ShortArc`] rather than [`EllipsoidError::Identical`]. A Gaussian noise
 /// cloud puts none of its points beyond 7 σ; the real still recordings in `tests/data`
 /// (LSM303DLHC, glitches and all) reach 10 σ at most; BROAD trial 09's quasi-static samples
 /// (a short arc) put 1.1 % beyond 15 σ.
 pub const SHORT_ARC_SPAN: f64 = 15.0;
 
 /// Share of the points that must lie [`SHORT_ARC_SPAN`] noise σ or more from their mean for a
-/// [`FitError::ShortArc`]: a few spikes in a still recording make no arc.
+/// [`EllipsoidError::ShortArc`]: a few spikes in a still recording make no arc.
 pub const SHORT_ARC_MIN_FRACTION: f64 = 0.005;
 
-impl fmt::Display for FitError {
+impl fmt::Display for EllipsoidError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            FitError::TooFewPoints { valid, needed } => {
+            EllipsoidError::TooFewPoints { valid, needed } => {
                 write!(f, "too few valid points: {valid}, need at least {needed}")
             }
-            FitError::Identical => f.write_str(
+            EllipsoidError::Identical => f.write_str(
                 "the points trace no surface: they are all the same to within their scatter \
                  about any fitted surface (a sensor that was not turned, or turned through too \
                  short an arc of directions for its noise and disturbances: turn it through \
                  more orientations)",
             ),
-            FitError::ShortArc {
+            EllipsoidError::ShortArc {
                 arc_deg,
                 coverage_percent,
             } => write!(
@@ -526,21 +526,21 @@ impl fmt::Display for FitError {
                  ({coverage_percent} % of the sphere), too short for their scatter about any \
                  fitted surface: turn the sensor through all orientations"
             ),
-            FitError::Collinear => f.write_str("the points lie on a line"),
-            FitError::Planar => f.write_str(
+            EllipsoidError::Collinear => f.write_str("the points lie on a line"),
+            EllipsoidError::Planar => f.write_str(
                 "the points lie in a plane: the offset along its normal cannot be determined",
             ),
-            FitError::NotAnEllipsoid => f.write_str("the fitted surface is not an ellipsoid"),
-            FitError::Singular => {
+            EllipsoidError::NotAnEllipsoid => f.write_str("the fitted surface is not an ellipsoid"),
+            EllipsoidError::Singular => {
                 f.write_str("the fit is singular: the data do not determine the parameters")
             }
         }
     }
 }
 
-/// Why points trace no surface: [`FitError::ShortArc`] when at least
+/// Why points trace no surface: [`EllipsoidError::ShortArc`] when at least
 /// [`SHORT_ARC_MIN_FRACTION`] of them lie [`SHORT_ARC_SPAN`] times their noise or more from
-/// their mean, else [`FitError::Identical`]. The noise is taken from consecutive points (σ per
+/// their mean, else [`EllipsoidError::Identical`]. The noise is taken from consecutive points (σ per
 /// axis = rms step / √6, steps above three times the rms left out, twice, so that the gaps of a
 /// selection or a few spikes do not count): a still sensor's cloud stays within a few σ, a turn
 /// reaches far beyond, and only the scatter about any surface (slow disturbances, errors that
@@ -553,7 +553,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
     frame: &Frame<T>,
     ellipsoid: &Ellipsoid<T>,
     coverage: T,
-) -> FitError {
+) -> EllipsoidError {
     // Mean squared step between consecutive valid points, steps above `clip` left out.
     let steps = |clip: T| {
         let (mut previous, mut sum, mut n) = (None::<Vector3<T>>, T::zero(), 0usize);
@@ -581,7 +581,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
         .map(|m| (m / c(6.0)).sqrt() * c(SHORT_ARC_SPAN))
         .filter(|r| r.is_finite())
     else {
-        return FitError::Identical;
+        return EllipsoidError::Identical;
     };
     let (mut valid, mut far) = (0usize, 0usize);
     visit(points, 1, |x, w| {
@@ -593,7 +593,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
         }
     });
     if (far as f64) < SHORT_ARC_MIN_FRACTION * valid as f64 || far < 3 {
-        return FitError::Identical;
+        return EllipsoidError::Identical;
     }
     let unit = |x: &Vector3<T>| {
         let d = ellipsoid.apply(x);
@@ -607,7 +607,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
         }
     });
     if !(mean.norm() > T::zero()) {
-        return FitError::Identical;
+        return EllipsoidError::Identical;
     }
     let farthest_from = |from: &Vector3<T>| {
         let (mut best, mut cos) = (*from, T::one());
@@ -624,7 +624,7 @@ fn no_surface<T: Real, P: Points<T> + ?Sized>(
     let (edge, _) = farthest_from(&mean.normalize());
     let (_, arc) = farthest_from(&edge);
     let to_f64 = |v: T| v.to_subset().filter(|v: &f64| v.is_finite()).unwrap_or(0.0);
-    FitError::ShortArc {
+    EllipsoidError::ShortArc {
         // Rounded to the nearest (no_std has no `f64::round`; both are non-negative).
         arc_deg: (to_f64(arc).to_degrees() + 0.5).clamp(0.0, 180.0) as u16,
         coverage_percent: (to_f64(coverage) * 100.0 + 0.5).clamp(0.0, 100.0) as u8,
@@ -817,9 +817,9 @@ struct Projected<T> {
 }
 
 impl<T: Real> Projected<T> {
-    /// Fails ([`FitError::Singular`]) when a used parameter has no information or the scaled
+    /// Fails ([`EllipsoidError::Singular`]) when a used parameter has no information or the scaled
     /// matrix's eigenvalue ratio is below `100·ε` (or not finite).
-    fn new(h: &M9<T>, g: &V9<T>, basis: &M9<T>, k: usize) -> Result<Self, FitError> {
+    fn new(h: &M9<T>, g: &V9<T>, basis: &M9<T>, k: usize) -> Result<Self, EllipsoidError> {
         let mut hb = basis.transpose() * h * basis;
         let gb = basis.transpose() * g;
         let mut scale = V9::from_element(T::one());
@@ -829,7 +829,7 @@ impl<T: Real> Projected<T> {
             }
             let d = hb.get((i, i)).copied().unwrap_or(T::zero());
             if !(d.is_finite() && d > T::zero()) {
-                return Err(FitError::Singular);
+                return Err(EllipsoidError::Singular);
             }
             *s = d.sqrt().recip();
         }
@@ -841,12 +841,12 @@ impl<T: Real> Projected<T> {
         let sm = hb.component_mul(&(scale * scale.transpose()));
         let sm = (sm + sm.transpose()) * c::<T>(0.5);
         if !sm.iter().all(|v| v.is_finite()) {
-            return Err(FitError::Singular);
+            return Err(EllipsoidError::Singular);
         }
         let eigen = SymmetricEigen::new(sm);
         let (lo, hi) = (eigen.eigenvalues.min(), eigen.eigenvalues.max());
         if !(lo > hi * T::default_epsilon() * c(100.0)) {
-            return Err(FitError::Singular);
+            return Err(EllipsoidError::Singular);
         }
         Ok(Projected {
             basis: *basis,
@@ -934,20 +934,23 @@ impl<T: Real> Params<T> {
 /// [module documentation](self) for the algorithm and its cost).
 ///
 /// # Errors
-/// [`FitError::TooFewPoints`] (fewer valid points than parameters), [`FitError::Identical`],
-/// [`FitError::Collinear`], [`FitError::Planar`] (for the 3-D models; use
-/// [`EllipsoidModel::Circle`]), [`FitError::NotAnEllipsoid`], [`FitError::Singular`]. Never a
+/// [`EllipsoidError::TooFewPoints`] (fewer valid points than parameters), [`EllipsoidError::Identical`],
+/// [`EllipsoidError::Collinear`], [`EllipsoidError::Planar`] (for the 3-D models; use
+/// [`EllipsoidModel::Circle`]), [`EllipsoidError::NotAnEllipsoid`], [`EllipsoidError::Singular`]. Never a
 /// non-finite or non-positive-definite result.
 pub fn fit<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     model: EllipsoidModel,
     options: &FitOptions<T>,
-) -> Result<EllipsoidFit<T>, FitError> {
+) -> Result<EllipsoidFit<T>, EllipsoidError> {
     let prepared = prepare(points, false, options.subsample)?;
     fit_prepared(points, &prepared, model, options)
 }
 
-fn to_input_units<T: Real>(frame: &Frame<T>, params: &Params<T>) -> Result<Ellipsoid<T>, FitError> {
+fn to_input_units<T: Real>(
+    frame: &Frame<T>,
+    params: &Params<T>,
+) -> Result<Ellipsoid<T>, EllipsoidError> {
     let centre = frame.centre + params.centre * frame.scale;
     let mut w = params.w * frame.inv_scale;
     // |W d| depends only on W·W: restore the positive-definite root if a sign flipped.
@@ -956,11 +959,11 @@ fn to_input_units<T: Real>(frame: &Frame<T>, params: &Params<T>) -> Result<Ellip
         .iter()
         .any(|l| !(*l > T::zero()))
     {
-        w = symmetric_sqrt(&(w * w)).ok_or(FitError::NotAnEllipsoid)?;
+        w = symmetric_sqrt(&(w * w)).ok_or(EllipsoidError::NotAnEllipsoid)?;
     }
     let finite = centre.iter().chain(w.iter()).all(|v| v.is_finite());
     if !finite || !(w.determinant() > T::zero()) {
-        return Err(FitError::Singular);
+        return Err(EllipsoidError::Singular);
     }
     Ok(Ellipsoid { centre, matrix: w })
 }
@@ -970,7 +973,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
     prepared: &Prepared<T>,
     model: EllipsoidModel,
     options: &FitOptions<T>,
-) -> Result<EllipsoidFit<T>, FitError> {
+) -> Result<EllipsoidFit<T>, EllipsoidError> {
     check_model(prepared, model)?;
     let stride = prepared.stride;
     let view = &points.step_by(stride);
@@ -1022,7 +1025,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
         }
     }
     if !model_ok {
-        return Err(FitError::NotAnEllipsoid);
+        return Err(EllipsoidError::NotAnEllipsoid);
     }
 
     // Step 4: Levenberg-Marquardt with truncated Huber weights at a fixed σ, σ refreshed at
@@ -1076,7 +1079,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
     let ellipsoid = to_input_units(frame, &params)?;
     let pass = &state.pass;
     if pass.used < k || !(pass.sum_w > T::zero()) {
-        return Err(FitError::TooFewPoints {
+        return Err(EllipsoidError::TooFewPoints {
             valid: pass.used,
             needed: k,
         });
@@ -1106,7 +1109,7 @@ fn fit_prepared<T: Real, P: Points<T> + ?Sized>(
         && centre_std.iter().all(|v| v.is_finite())
         && matrix_std.is_finite();
     if !all_finite {
-        return Err(FitError::Singular);
+        return Err(EllipsoidError::Singular);
     }
     let undetermined = (model == EllipsoidModel::Circle).then(|| axes.column(0).into_owned());
     Ok(EllipsoidFit {

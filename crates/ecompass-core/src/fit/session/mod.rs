@@ -36,7 +36,9 @@ use crate::fit::accel::{AccelError, AccelFit, AccelOptions};
 use crate::fit::alignment::RunSample;
 use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment};
 use crate::fit::coverage::Coverage;
-use crate::fit::ellipsoid::{self, mag_of, AutoFit, EllipsoidModel, FitError, FitOptions, Points};
+use crate::fit::ellipsoid::{
+    self, mag_of, AutoFit, EllipsoidError, EllipsoidModel, FitOptions, Points,
+};
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
 use crate::fit::still::{StillConfig, StillReport};
 use crate::fit::verdict::{judge, BodyAxes, Evidence, Expected};
@@ -137,7 +139,7 @@ pub struct Options<T> {
     /// Magnetometer ellipsoid settings.
     pub ellipsoid: FitOptions<T>,
     /// Misalignment settings.
-    pub misalignment: misalignment::Options<T>,
+    pub misalignment: misalignment::MisalignmentOptions<T>,
     /// Run alignment (roll runs and level turns among the samples; the misalignment between
     /// the sensors is already fitted from the still samples, so by default the runs fix only
     /// the body rotation).
@@ -156,7 +158,7 @@ impl<T: Real> Options<T> {
             position_angle: radians(c(12.0)),
             accel: AccelOptions::default(),
             ellipsoid: FitOptions::default(),
-            misalignment: misalignment::Options::default(),
+            misalignment: misalignment::MisalignmentOptions::default(),
             runs: AlignOptions {
                 misalignment: false,
                 ..AlignOptions::default()
@@ -180,7 +182,7 @@ pub enum CalibrateError<T> {
     /// The accelerometer could not be calibrated.
     Accel(AccelError<T>),
     /// No ellipsoid (not even a sphere or a circle) could be fitted to the magnetometer.
-    Mag(FitError),
+    Mag(EllipsoidError),
     /// The combined calibration is not finite or not invertible.
     InvalidResult,
 }

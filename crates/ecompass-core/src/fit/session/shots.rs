@@ -43,7 +43,7 @@ pub struct ShotOptions<T> {
     /// Magnetometer ellipsoid fit (default: σ floored at 0.5 % of the field).
     pub ellipsoid: FitOptions<T>,
     /// Dip misalignment fit (default: at least 12 shots).
-    pub misalignment: misalignment::Options<T>,
+    pub misalignment: misalignment::MisalignmentOptions<T>,
     /// Run alignment.
     pub align: AlignOptions<T>,
     /// Acceptance thresholds, as for a session.
@@ -63,9 +63,9 @@ impl<T: Real> Default for ShotOptions<T> {
                 min_sigma: c(0.005),
                 ..FitOptions::default()
             },
-            misalignment: misalignment::Options {
+            misalignment: misalignment::MisalignmentOptions {
                 min_samples: 12,
-                ..misalignment::Options::default()
+                ..misalignment::MisalignmentOptions::default()
             },
             align: AlignOptions::default(),
             acceptance: Acceptance::default(),
