@@ -9,8 +9,17 @@ use crate::fit::coverage::Coverage;
 use crate::{c, Real};
 use core::fmt;
 
-/// Smallest [`Conditioning::ratio`] of a full fit that [`choose_model`] trusts.
+/// Smallest [`Conditioning::ratio`] of a full fit that [`choose_model`] trusts from the
+/// coverage alone.
 pub const FULL_MIN_RATIO: f64 = 0.02;
+/// Smallest [`Conditioning::ratio`] of a full fit that is not degenerate: the calibration
+/// pipeline uses the full model down to it where the data show they need it (a reduced model
+/// leaving [`REDUCED_RMS_RATIO`] times the full model's residual; or static shots, too few for
+/// coverage cells to judge).
+pub const FULL_USABLE_RATIO: f64 = 0.005;
+/// A reduced model whose RMS residual exceeds the full model's by this factor misses real soft
+/// iron.
+pub const REDUCED_RMS_RATIO: f64 = 1.3;
 /// Smallest covered fraction of the sphere for a full fit.
 pub const FULL_MIN_FRACTION: f64 = 0.6;
 /// Below this covered fraction, or [`SPHERE_MAX_SPREAD`] spread, only a sphere is fitted.
@@ -273,4 +282,63 @@ pub fn fit_auto<T: Real, P: Points<T> + ?Sized>(
     }
     let fit = fit_prepared(points, &prepared, model, options)?;
     done(fit, reason)
+}
+
+/// How the magnetometer model is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum ModelPolicy {
+    /// The model [`fit_auto`] chooses from the coverage; the full one instead when
+    /// that was reduced and the full fit is well conditioned and leaves clearly less residual
+    /// (a session: thousands of samples, whose coverage cells judge the sphere well).
+    WhenItFitsBetter,
+    /// The full model whenever its fit is well conditioned, else the one
+    /// [`fit_auto`] chooses (a few dozen static shots placed on purpose: too few to
+    /// judge coverage by cells, and each one a clean mean).
+    WhenConditioned,
+}
+
+/// The ellipsoid under `policy`, and, when the full model replaced a reduced one that left
+/// clearly more residual, that model's relative RMS.
+pub(crate) fn fit_with_policy<T: Real, P: Points<T> + ?Sized>(
+    points: &P,
+    options: &FitOptions<T>,
+    policy: ModelPolicy,
+) -> Result<(AutoFit<T>, Option<T>), EllipsoidError> {
+    let min_ratio = c::<T>(FULL_USABLE_RATIO);
+    if policy == ModelPolicy::WhenConditioned {
+        if let Ok(full) = super::fit(points, EllipsoidModel::Full, options) {
+            if full.conditioning.ratio >= min_ratio {
+                let input_coverage = full.coverage;
+                let reason = ModelReason::WellConditioned {
+                    fraction: input_coverage.fraction(),
+                    ratio: full.conditioning.ratio,
+                };
+                let auto = AutoFit {
+                    fit: full,
+                    reason,
+                    input_coverage,
+                };
+                return Ok((auto, None));
+            }
+        }
+    }
+    let mut auto = fit_auto(points, options)?;
+    // A reduced model cannot represent off-diagonal soft iron: when the full fit explains the
+    // data clearly better and is not degenerate, the extra parameters are needed.
+    let mut full_model_needed = None;
+    let reduced = matches!(
+        auto.fit.model,
+        EllipsoidModel::Diagonal | EllipsoidModel::Sphere
+    );
+    if policy == ModelPolicy::WhenItFitsBetter && reduced {
+        if let Ok(full) = super::fit(points, EllipsoidModel::Full, options) {
+            if full.conditioning.ratio >= min_ratio
+                && auto.fit.rms > full.rms * c(REDUCED_RMS_RATIO)
+            {
+                full_model_needed = Some(auto.fit.rms);
+                auto.fit = full;
+            }
+        }
+    }
+    Ok((auto, full_model_needed))
 }

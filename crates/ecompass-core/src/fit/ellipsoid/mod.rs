@@ -161,8 +161,10 @@ use geometric::{geometric_pass, refine, significance, Accepted, Geometry};
 pub use algebraic::fit_algebraic;
 pub use choice::{
     choose_model, fit_auto, AutoFit, ModelReason, DIAGONAL_MIN_RATIO, FULL_MIN_FRACTION,
-    FULL_MIN_RATIO, SPHERE_MAX_FRACTION, SPHERE_MAX_SPREAD, SPHERE_MIN_RATIO,
+    FULL_MIN_RATIO, FULL_USABLE_RATIO, REDUCED_RMS_RATIO, SPHERE_MAX_FRACTION, SPHERE_MAX_SPREAD,
+    SPHERE_MIN_RATIO,
 };
+pub(crate) use choice::{fit_with_policy, ModelPolicy};
 
 type M9<T> = SMatrix<T, 9, 9>;
 /// Histogram of standardised residuals relative to the unit radius: 4 bins per octave over

@@ -37,7 +37,7 @@ use crate::fit::alignment::RunSample;
 use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment};
 use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{
-    self, mag_of, AutoFit, EllipsoidError, EllipsoidModel, FitOptions, Points,
+    self, mag_of, AutoFit, EllipsoidError, FitOptions, ModelPolicy, Points,
 };
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
 use crate::fit::still::{StillConfig, StillReport};
@@ -106,14 +106,6 @@ fn all<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
 fn unlabelled<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
     data.filter_map(|r| r.position().is_none().then(|| *r.sample()))
 }
-
-/// Smallest conditioning ratio of a full ellipsoid fit used instead of a reduced model (below
-/// it the full fit is degenerate, not just ill-conditioned).
-const MIN_FULL_RATIO: f64 = 0.005;
-
-/// A reduced model whose RMS residual exceeds the full model's by this factor misses real soft
-/// iron.
-const REDUCED_RMS_RATIO: f64 = 1.3;
 
 /// Where the accelerometer calibration comes from.
 #[derive(Debug, Clone, Copy)]
@@ -360,63 +352,13 @@ where
     )
 }
 
-/// How the magnetometer model is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum ModelPolicy {
-    /// The model [`ellipsoid::fit_auto`] chooses from the coverage; the full one instead when
-    /// that was reduced and the full fit is well conditioned and leaves clearly less residual
-    /// (a session: thousands of samples, whose coverage cells judge the sphere well).
-    WhenItFitsBetter,
-    /// The full model whenever its fit is well conditioned, else the one
-    /// [`ellipsoid::fit_auto`] chooses (a few dozen static shots placed on purpose: too few to
-    /// judge coverage by cells, and each one a clean mean).
-    WhenConditioned,
-}
-
-/// The magnetometer ellipsoid under `policy`, and, when the full model replaced a reduced one
-/// that left clearly more residual, that model's relative RMS.
+/// The magnetometer ellipsoid under `policy` ([`ellipsoid::fit_with_policy`]).
 fn fit_magnetometer<T: Real, P: Points<T> + ?Sized>(
     points: &P,
     options: &FitOptions<T>,
     policy: ModelPolicy,
 ) -> Result<(AutoFit<T>, Option<T>), CalibrateError<T>> {
-    let min_ratio = c::<T>(MIN_FULL_RATIO);
-    if policy == ModelPolicy::WhenConditioned {
-        if let Ok(full) = ellipsoid::fit(points, EllipsoidModel::Full, options) {
-            if full.conditioning.ratio >= min_ratio {
-                let input_coverage = full.coverage;
-                let reason = ellipsoid::ModelReason::WellConditioned {
-                    fraction: input_coverage.fraction(),
-                    ratio: full.conditioning.ratio,
-                };
-                let auto = AutoFit {
-                    fit: full,
-                    reason,
-                    input_coverage,
-                };
-                return Ok((auto, None));
-            }
-        }
-    }
-    let mut auto = ellipsoid::fit_auto(points, options).map_err(CalibrateError::Mag)?;
-    // A reduced model cannot represent off-diagonal soft iron: when the full fit explains the
-    // data clearly better and is not degenerate, the extra parameters are needed.
-    let mut full_model_needed = None;
-    let reduced = matches!(
-        auto.fit.model,
-        EllipsoidModel::Diagonal | EllipsoidModel::Sphere
-    );
-    if policy == ModelPolicy::WhenItFitsBetter && reduced {
-        if let Ok(full) = ellipsoid::fit(points, EllipsoidModel::Full, options) {
-            if full.conditioning.ratio >= min_ratio
-                && auto.fit.rms > full.rms * c(REDUCED_RMS_RATIO)
-            {
-                full_model_needed = Some(auto.fit.rms);
-                auto.fit = full;
-            }
-        }
-    }
-    Ok((auto, full_model_needed))
+    ellipsoid::fit_with_policy(points, options, policy).map_err(CalibrateError::Mag)
 }
 
 /// The magnetometer calibration `M = Q·s·W·(R − c)`: the ellipsoid, scaled to the field, rotated

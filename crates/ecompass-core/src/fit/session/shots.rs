@@ -1,13 +1,11 @@
 //! The shot front of the pipeline: a whole calibration from a few dozen static shots of a
 //! survey instrument, with roll runs and level turns among them and no six positions.
 
-use super::{
-    compose_mag, finish, fit_magnetometer, quality, CalibrateError, Finished, ModelPolicy, Report,
-};
+use super::{compose_mag, finish, fit_magnetometer, quality, CalibrateError, Finished, Report};
 use crate::fit::accel::{AccelCalibrator, AccelError, AccelOptions};
 use crate::fit::alignment::{fit_runs, AlignOptions, Run, RunSample};
 use crate::fit::coverage::Coverage;
-use crate::fit::ellipsoid::FitOptions;
+use crate::fit::ellipsoid::{FitOptions, ModelPolicy};
 use crate::fit::misalignment::{self, fit_misalignment};
 use crate::fit::verdict::{Acceptance, BodyAxes, Expected};
 use crate::fit::Source;
