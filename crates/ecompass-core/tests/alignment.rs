@@ -289,6 +289,14 @@ fn calibrate<T: Real + std::fmt::Display + std::fmt::LowerExp>(s: &Session<T>) -
     result
 }
 
+/// The run alignment of a shot calibration that must have one.
+fn aligned<T: Real>(result: &Report<T>) -> &ecompass_core::fit::alignment::RunAlignment<T> {
+    match &result.runs {
+        Some(Ok(alignment)) => alignment,
+        other => panic!("no run alignment: {other:?}"),
+    }
+}
+
 /// The simulation target: accelerometer 2° off the device axes, no six positions,
 /// 24 static shots of which two roll runs of 8.
 fn survey_target<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) {
@@ -307,12 +315,7 @@ fn survey_target<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) 
         );
         assert_eq!(s.shots.len(), 24);
         let result = calibrate(&s);
-        let alignment = result
-            .runs
-            .as_ref()
-            .expect("runs")
-            .as_ref()
-            .expect("alignment");
+        let alignment = aligned(&result);
         assert_eq!(alignment.determined, Determined::BodyX);
         assert_eq!(alignment.runs.used(), 2);
         let ours = to_f64(&result.calibration);
@@ -385,12 +388,7 @@ fn full_rotation<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) 
             },
         );
         let result = calibrate(&s);
-        let alignment = result
-            .runs
-            .as_ref()
-            .expect("runs")
-            .as_ref()
-            .expect("alignment");
+        let alignment = aligned(&result);
         assert_eq!(alignment.determined, Determined::Full);
         assert_eq!(alignment.runs.used(), 3);
         let level = alignment.runs.get(LEVEL.id).unwrap();
@@ -442,12 +440,7 @@ fn level_only<T: Real + std::fmt::Display + std::fmt::LowerExp>(label: &str) {
             },
         );
         let result = calibrate(&s);
-        let alignment = result
-            .runs
-            .as_ref()
-            .expect("runs")
-            .as_ref()
-            .expect("alignment");
+        let alignment = aligned(&result);
         assert_eq!(alignment.determined, Determined::BodyZ);
         // What a level device reads: the raw reading of gravity along true body z, calibrated.
         let truth_p = s.truth.accel.matrix();

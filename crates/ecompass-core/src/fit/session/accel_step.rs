@@ -7,6 +7,7 @@ use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labellin
 use crate::fit::still::{self, StillConfig, StillReport};
 use crate::fit::Samples;
 use crate::{c, AccelCalibration, Real};
+use nalgebra::Vector3;
 
 /// What the accelerometer step gives: the calibration, the fit (`None` when given) and what the
 /// still detector found.
@@ -114,38 +115,14 @@ pub(super) fn unit_scale<T: Real, S: Samples<T> + ?Sized>(
     AccelCalibration::from_parts(&(calibration.matrix() * k), &(calibration.offset() * k))
 }
 
-/// RMS of `|A| − 1` (g) over the still segments of `samples` under `calibration`, and the
-/// number of segments.
-fn pose_rms<T: Real, S: Samples<T> + ?Sized>(
-    samples: &S,
+/// Mean square of `|A| − 1` (g²) under `calibration` over the raw means `visit` passes on, and
+/// their number (non-finite errors left out).
+fn unit_error_ms<T: Real>(
     calibration: &AccelCalibration<T>,
-    still: &StillConfig<T>,
+    visit: impl FnOnce(&mut dyn FnMut(&Vector3<T>)),
 ) -> (T, usize) {
     let (mut sum2, mut n) = (T::zero(), 0usize);
-    still::detect(samples, still, |event| {
-        if let still::Event::Segment(segment) = event {
-            let e = calibration.apply(&segment.accel).norm() - T::one();
-            if e.is_finite() {
-                sum2 += e * e;
-                n += 1;
-            }
-        }
-    });
-    if n == 0 {
-        (T::zero(), 0)
-    } else {
-        ((sum2 / c::<T>(n as f64)).sqrt(), n)
-    }
-}
-
-/// Mean square of `|A| − 1` (g²) over the quasi-static blocks of a recording under
-/// `calibration`, and the number of blocks.
-fn block_ms<T: Real, S: Samples<T> + ?Sized>(
-    blocks: &Blocks<'_, S>,
-    calibration: &AccelCalibration<T>,
-) -> (T, usize) {
-    let (mut sum2, mut n) = (T::zero(), 0usize);
-    blocks.for_each_mean(|mean| {
+    visit(&mut |mean| {
         let e = calibration.apply(mean).norm() - T::one();
         if e.is_finite() {
             sum2 += e * e;
@@ -157,6 +134,32 @@ fn block_ms<T: Real, S: Samples<T> + ?Sized>(
     } else {
         (sum2 / c::<T>(n as f64), n)
     }
+}
+
+/// RMS of `|A| − 1` (g) over the still segments of `samples` under `calibration`, and the
+/// number of segments.
+fn pose_rms<T: Real, S: Samples<T> + ?Sized>(
+    samples: &S,
+    calibration: &AccelCalibration<T>,
+    still: &StillConfig<T>,
+) -> (T, usize) {
+    let (ms, n) = unit_error_ms(calibration, |f| {
+        still::detect(samples, still, |event| {
+            if let still::Event::Segment(segment) = event {
+                f(&segment.accel);
+            }
+        });
+    });
+    (ms.sqrt(), n)
+}
+
+/// Mean square of `|A| − 1` (g²) over the quasi-static blocks of a recording under
+/// `calibration`, and the number of blocks.
+fn block_ms<T: Real, S: Samples<T> + ?Sized>(
+    blocks: &Blocks<'_, S>,
+    calibration: &AccelCalibration<T>,
+) -> (T, usize) {
+    unit_error_ms(calibration, |f| blocks.for_each_mean(|mean| f(mean)))
 }
 
 /// Eq. 6 uses every labelled position whole; the sphere fit uses them only for the rotation.
