@@ -4,12 +4,14 @@
 use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::quality::{Quality, RunAlignment};
+use crate::location::{compare_fitted, Comparison, FieldModel, Fitted, Judgement, Thresholds};
+use crate::quality::Quality;
 use crate::samples::{Recording, Row};
-use ecompass_core::fit::alignment::{fit_runs, AlignOptions, Run, RunKind, RunSample, MAX_RUNS};
+use ecompass_core::fit::alignment::{Run, RunKind, MAX_RUNS};
 use ecompass_core::fit::session::{
-    calibrate, calibrate_shots, AccelInput, Options, Report, Shot, ShotOptions,
+    calibrate, calibrate_shots, AccelInput, Acceptance, Options, Problem, Report, Shot, ShotOptions,
 };
+use ecompass_core::fit::verdict::Expected;
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
 
@@ -24,9 +26,11 @@ pub struct FitSettings {
     pub field_ut: Option<f64>,
     /// Sensor name to record.
     pub sensor: Option<String>,
-    /// The World Magnetic Model's field where and when the data were taken, to compare with.
-    pub model: Option<crate::location::FieldModel>,
-    /// Keep a calibration that disagrees with the model beyond the refusal thresholds.
+    /// The World Magnetic Model's field where and when the data were taken: the verdict's
+    /// expected field, and the comparison's.
+    pub model: Option<FieldModel>,
+    /// Keep a calibration that disagrees with the model beyond the refusal thresholds (the
+    /// mismatch is a limitation instead), or whose field or accelerometer offset is implausible.
     pub accept_mismatch: bool,
     /// Treat every row of the magnetometer file as one static shot (survey style), not as a
     /// continuous recording.
@@ -137,11 +141,14 @@ pub fn fit(
     if result.accepted {
         return Ok(result);
     }
-    let Some(found) = result
-        .axes_suspect
-        .as_ref()
-        .and_then(|(a, m)| axis_suggestion(a, m, mag, settings))
-    else {
+    let Some((accel_cal, unit)) = result.axes_suspect.as_ref() else {
+        return Ok(result);
+    };
+    let Some(found) = axis_suggestion(accel_cal, unit, mag, settings) else {
+        result.text.push_str(&format!(
+            "hint: the dip spread or the sensors' disagreement points at a wrong axis map: \
+             {CHECK_AXES}\n"
+        ));
         return Ok(result);
     };
     let map = settings.axes.1.then(found.map);
@@ -163,12 +170,66 @@ pub fn fit(
         return Ok(refit);
     }
     result.text.push_str(&format!(
-        "{found_text}: rerun with --mag-axes={map} (or --auto-axes)\n"
+        "{found_text}: rerun with --mag-axes={map} (or --auto-axes); otherwise {CHECK_AXES}\n"
     ));
     if let Some(q) = result.file.quality.as_mut() {
         q.suggested_mag_axes = Some(map.to_string());
     }
     Ok(result)
+}
+
+/// What to check when the verdict's refusals point at a wrong axis map (the core's texts name
+/// no flags).
+const CHECK_AXES: &str = "check --axes, --accel-axes and --mag-axes against the board";
+
+/// The verdict's acceptance thresholds: the core's, with the refusal of a mismatch with the
+/// model lifted (a limitation instead) by `--accept-field-mismatch`.
+fn acceptance(settings: &FitSettings) -> Acceptance<f64> {
+    let mut acceptance = Acceptance::default();
+    if settings.accept_mismatch {
+        acceptance.max_reference_dip = f64::INFINITY;
+        acceptance.max_reference_field = f64::INFINITY;
+    }
+    acceptance
+}
+
+/// The verdict's expected field from the model: its dip, and its strength in the
+/// magnetometer's input unit when the recording's unit is known.
+fn expected(settings: &FitSettings, mag: &Recording) -> Option<Expected<f64>> {
+    let model = settings.model.as_ref()?;
+    let to_ut = mag.scales.mag_to_ut.filter(|k| k.is_finite() && *k > 0.0);
+    Some(Expected {
+        dip: model.inclination_deg.to_radians(),
+        field: to_ut.map(|k| model.total_ut / k),
+    })
+}
+
+/// The comparison with the model (when one was given and the dip was measured), its text added
+/// to `text`, with the refusal when the verdict refused the mismatch.
+fn compare_with_model(
+    report: &Report<f64>,
+    settings: &FitSettings,
+    field_ut: Option<f64>,
+    text: &mut String,
+) -> Option<Comparison> {
+    let model = settings.model.as_ref()?;
+    report.calibration.reference?;
+    let q = &report.quality;
+    let comparison = compare_fitted(
+        model,
+        &Fitted {
+            dip_deg: q.dip.to_degrees(),
+            dip_spread_deg: Some(q.dip_spread.to_degrees()),
+            field_ut,
+        },
+        &Thresholds::default(),
+        Judgement::of(&report.verdict),
+    );
+    text.push_str(&format!("{comparison}\n"));
+    if let Some(e) = comparison.refusal() {
+        text.push_str(&format!("verdict: REFUSED by the model comparison: {e}\n"));
+    }
+    Some(comparison)
 }
 
 /// A file whose magnetometer unit is known is calibrated to µT: the calibration's output and
@@ -346,11 +407,8 @@ fn axis_suggestion(
 }
 
 /// Whether a verdict's refusals point at a wrong axis map: the dip spread, or the axes'
-/// disagreement.
-fn axes_suspect<'a>(
-    mut refusals: impl Iterator<Item = &'a ecompass_core::fit::session::Problem<f64>>,
-) -> bool {
-    use ecompass_core::fit::session::Problem;
+/// disagreement (the refusal is printed with [`CHECK_AXES`]).
+fn axes_suspect<'a>(mut refusals: impl Iterator<Item = &'a Problem<f64>>) -> bool {
     refusals.any(|p| matches!(p, Problem::DipSpread { .. } | Problem::AxesDisagree { .. }))
 }
 
@@ -374,8 +432,18 @@ fn fit_with_axes(
     {
         return fit_shots(mag, &runs, settings);
     }
-    let mag_samples = to_samples(&mag.rows, settings.axes);
-    let options = Options::for_rate(rate_of(mag));
+    // With their runs: the core aligns the body axes to them.
+    let mag_samples: Vec<(Sample<f64>, Option<Position>, Option<Run>)> =
+        to_samples(&mag.rows, settings.axes)
+            .into_iter()
+            .zip(runs)
+            .map(|((sample, position), run)| (sample, position, run))
+            .collect();
+    let options = Options {
+        acceptance: acceptance(settings),
+        expected: expected(settings, mag),
+        ..Options::for_rate(rate_of(mag))
+    };
     let accel_samples;
     let input = match (&settings.accel_given, accel) {
         (Some(given), _) => AccelInput::Given(*given),
@@ -405,9 +473,6 @@ fn fit_with_axes(
     })?;
     let mut result = outcome(report, mag, settings);
     result.accel_fitted = accel_fitted;
-    if has_runs {
-        align_runs(&mut result, &mag_samples, &runs);
-    }
     Ok(result)
 }
 
@@ -444,57 +509,6 @@ fn looks_like_shots(rows: &[Row]) -> bool {
     steps[steps.len() / 2] >= SHOTS_AUTO_MIN_STEP_DEG
 }
 
-/// Aligns the body axes to the roll runs and level turns of the recording (after the
-/// per-sensor calibrations); a failure is reported, and the calibration stays as it was.
-fn align_runs(
-    result: &mut FitOutcome,
-    samples: &[(Sample<f64>, Option<Position>)],
-    runs: &[Option<Run>],
-) {
-    let calibration = result.file.calibration();
-    // Only the runs' own samples: the misalignment between the sensors was already fitted from
-    // the still samples of the session; refitting it here from every sample, moving ones
-    // included, would let hand motion in.
-    let run_samples: Vec<RunSample<f64>> = samples
-        .iter()
-        .zip(runs)
-        .filter(|(_, run)| run.is_some())
-        .map(|((s, _), run)| {
-            RunSample::new(
-                calibration.accel.apply(&s.accel),
-                calibration.mag.apply(&s.mag),
-                *run,
-            )
-        })
-        .collect();
-    let options = AlignOptions {
-        misalignment: false,
-        ..AlignOptions::default()
-    };
-    match fit_runs(run_samples.as_slice(), &options) {
-        Ok(alignment) => {
-            let aligned = alignment.apply(&calibration);
-            result.file.accel = aligned.accel;
-            result.file.mag = aligned.mag;
-            result
-                .text
-                .push_str(&format!("run alignment:\n{alignment}\n"));
-            if let Some(q) = result.file.quality.as_mut() {
-                q.run_alignment_deg = Some(alignment.angle_deg());
-                q.run_alignment = Some(RunAlignment::Report(alignment.to_string()));
-            }
-        }
-        Err(e) => {
-            result
-                .text
-                .push_str(&format!("run alignment not applied: {e}\n"));
-            if let Some(q) = result.file.quality.as_mut() {
-                q.run_alignment_error = Some(e.to_string());
-            }
-        }
-    }
-}
-
 /// A survey-style file: every row one static shot; some consecutive shots form runs.
 fn fit_shots(
     mag: &Recording,
@@ -517,7 +531,12 @@ fn fit_shots(
             run: *run,
         })
         .collect();
-    let result = calibrate_shots(shots.as_slice(), &ShotOptions::default()).map_err(|e| {
+    let options = ShotOptions {
+        acceptance: acceptance(settings),
+        expected: expected(settings, mag),
+        ..ShotOptions::default()
+    };
+    let result = calibrate_shots(shots.as_slice(), &options).map_err(|e| {
         cli_err!(
             Refused,
             "no calibration could be computed from {} shots: {e}",
@@ -539,9 +558,13 @@ fn fit_shots(
         mag: settings.axes.1.to_string(),
     });
     let accepted = result.verdict.accepted();
-    let text = format!("{} shots\n{result}", result.inputs);
+    let mut text = format!("{} shots\n{result}", result.inputs);
     let field_ut = mag.scales.mag_to_ut.map(|s| result.quality.field * s);
-    file.quality = Some(Quality::of_shots(&result, &text, field_ut));
+    let comparison = compare_with_model(&result, settings, field_ut, &mut text);
+    file.location = settings.model.clone();
+    let mut quality = Quality::of_shots(&result, &text, field_ut);
+    quality.model_comparison = comparison;
+    file.quality = Some(quality);
     let suspect = axes_suspect(result.verdict.refusals()).then(|| {
         (
             result.calibration.accel,
@@ -578,20 +601,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
     file.sensor = settings.sensor.clone();
     let field_ut = in_ut.map(|s| q.field * s);
     let mut quality = Quality::of_session(&report, field_ut, settings.field_ut);
-    let comparison = settings.model.as_ref().filter(|_| dip_known).map(|model| {
-        crate::location::compare_fitted(
-            model,
-            &crate::location::Fitted {
-                dip_deg: q.dip.to_degrees(),
-                dip_spread_deg: Some(q.dip_spread.to_degrees()),
-                field_ut,
-            },
-            &crate::location::Thresholds::default(),
-        )
-    });
     file.location = settings.model.clone();
-    quality.model_comparison = comparison.clone();
-    file.quality = Some(quality);
     let mut text = report.to_string();
     if let Some(f) = field_ut {
         text.push_str(&format!("field strength {f:.2} µT"));
@@ -603,14 +613,8 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         }
         text.push('\n');
     }
-    let mut accepted = report.verdict.accepted();
-    if let Some(c) = &comparison {
-        text.push_str(&format!("{c}\n"));
-        if let Err(e) = c.check(settings.accept_mismatch) {
-            text.push_str(&format!("verdict: REFUSED by the model comparison: {e}\n"));
-            accepted = false;
-        }
-    }
+    quality.model_comparison = compare_with_model(&report, settings, field_ut, &mut text);
+    file.quality = Some(quality);
     let suspect = axes_suspect(report.verdict.refusals()).then(|| {
         (
             report.calibration.accel,
@@ -618,7 +622,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         )
     });
     FitOutcome {
-        accepted,
+        accepted: report.verdict.accepted(),
         file,
         report: Some(report),
         text,

@@ -3,11 +3,13 @@
 //!
 //! A heading relative to magnetic north becomes a true heading with the local declination
 //! (`heading --location`), and a calibration whose field strength or dip disagrees with the
-//! place it was made in is suspect ([`compare_fitted`]). `ecompass-core` knows nothing of the model:
-//! firmware gets the declination as a number and the calibration's reference field and dip.
+//! place it was made in is suspect. `ecompass-core` knows nothing of the model: the CLI passes
+//! the model's dip and field to the core's verdict as its expected field, which decides (see
+//! [`Judgement`]); [`compare_fitted`] is the diagnosis: the differences and their likely cause.
+//! Firmware gets the declination as a number and the calibration's reference field and dip.
 //!
 //! ```
-//! use ecompass_cli::location::{compare_fitted, model_at, Fitted, Location, Thresholds, Verdict};
+//! use ecompass_cli::location::{compare_fitted, model_at, Fitted, Judgement, Location, Thresholds};
 //! let here: Location = "49.2231,17.6625,250".parse()?; // Zlín: north and east positive
 //! let model = model_at(&here, "2026-06-01".parse()?)?;
 //! assert!((model.declination_deg - 5.7).abs() < 0.5); // east of true north
@@ -16,8 +18,10 @@
 //!     dip_spread_deg: None,
 //!     field_ut: Some(model.total_ut * 1.02),
 //! };
-//! let check = compare_fitted(&model, &fitted, &Thresholds::default());
-//! assert_eq!(check.verdict, Verdict::Ok);
+//! // The core verdict found no mismatch: the comparison names no cause.
+//! let check = compare_fitted(&model, &fitted, &Thresholds::default(), Judgement::Ok);
+//! assert_eq!(check.cause, None);
+//! assert!((check.dip_diff_deg - 0.3).abs() < 1e-9);
 //! # Ok::<(), ecompass_cli::location::LocationError>(())
 //! ```
 //!
@@ -59,11 +63,17 @@
 //!
 //! # The check and its thresholds
 //!
-//! [`compare_fitted`] puts the fitted dip (mean of `asin(a·m / |a||m|)` with a gravity-positive
-//! `a`, as the core fit measures it) and, when the sensor scale is known, the fitted field strength against the
-//! model's, and gives a [`Verdict`] with a [`Cause`]. Defaults ([`Thresholds::default`]):
+//! The verdict is the core's (`ecompass_core::fit::verdict`): the CLI gives it the model's dip
+//! and, when the sensor scale is known, the model's field strength in the magnetometer's unit,
+//! and its `Problem::ReferenceMismatch` is a limitation or a refusal by the core's
+//! `Acceptance` thresholds (`warn_reference_*`, `max_reference_*`; `--accept-field-mismatch`
+//! makes the refusal thresholds infinite, so a mismatch is a limitation). [`compare_fitted`]
+//! puts the fitted dip (mean of `asin(a·m / |a||m|)` with a gravity-positive `a`, as the core
+//! fit measures it) and the fitted field strength against the model's, records what the
+//! verdict made of it ([`Judgement`]) and names the likely [`Cause`]. The core's defaults, which
+//! [`Thresholds::default`] reports:
 //!
-//! | | suspect beyond | refused beyond |
+//! | | a limitation beyond | refused beyond |
 //! |---|---|---|
 //! | dip (degrees) | 2° | 5° |
 //! | field strength | 7 % | 15 % |
@@ -108,8 +118,9 @@
 //!   constant ratio and the dip is normal. A ratio near 10, 100, 1000 (or their inverses) is a
 //!   unit mix-up (1 µT = 10 mG = 1000 nT, 1 G = 100 µT); one near a ratio of two LSM303 gains
 //!   (DLHC 1100/855/670/450/400/330/230 LSB/G, AGR 1.5 mG/LSB) is a gain setting converted with
-//!   the wrong sensitivity. A unit mix-up is named whatever the dip; otherwise a field off with
-//!   the dip within [`Thresholds::dip_suspect_deg`] names the scale: a disturbance that changes
+//!   the wrong sensitivity. A unit mix-up is named whatever the dip; otherwise a field off (beyond
+//!   [`Thresholds::field_suspect`]) with the dip within [`Thresholds::dip_suspect_deg`] names the
+//!   scale: a disturbance that changes
 //!   the strength by 10 % without turning the field by 2° must lie within about 19° of the
 //!   field's own direction, which about 5 % of random directions do.
 //! - **A magnet or steel nearby** ([`Cause::MagnetOrSteel`]): everything else, a moderately off
@@ -117,11 +128,14 @@
 //!   and stretches the earth's field the sensor sees (a magnet fixed to the device is hard iron,
 //!   which the calibration removes).
 //!
-//! The verdict is the worse of the dip's and the field's; a refused calibration can be kept with
-//! [`OVERRIDE_FLAG`] ([`Comparison::check`]).
+//! A cause is named when the verdict found a mismatch, or when the dip spread is beyond
+//! [`Thresholds::axis_spread_deg`] (the verdict refuses that spread itself, as
+//! `Problem::DipSpread`, from 3°). A calibration the verdict refused for the mismatch
+//! ([`Comparison::refusal`]) can be kept with [`OVERRIDE_FLAG`].
 
 use crate::date::{Date, DateError};
 use crate::error::{CliError, ErrorKind};
+use ecompass_core::fit::session::{Acceptance, Problem, Verdict};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -131,7 +145,8 @@ use world_magnetic_model::uom::si::length::meter;
 use world_magnetic_model::uom::si::magnetic_flux_density::nanotesla;
 use world_magnetic_model::{GeomagneticField, WarningZone};
 
-/// The command-line flag that keeps a calibration [`compare_fitted`] refused (the CLI defines it).
+/// The command-line flag that keeps a calibration the verdict refused for disagreeing with the
+/// model (the CLI defines it).
 pub const OVERRIDE_FLAG: &str = "--accept-field-mismatch";
 
 /// Lowest altitude the model accepts, metres above the WGS 84 ellipsoid.
@@ -481,55 +496,85 @@ pub fn model_at(location: &Location, date: Date) -> Result<FieldModel, LocationE
     })
 }
 
-/// Limits of the check (see the module docs for why these defaults).
+/// The numbers the comparison reports and names a cause by (see the module docs for why these
+/// defaults). The first four are the core verdict's ([`Acceptance`]: `warn_reference_dip`,
+/// `max_reference_dip`, `warn_reference_field`, `max_reference_field`), which the verdict
+/// applies; here they are reported, and tell which of the dip and the field is off for the
+/// cause. The last two name a cause only (diagnosis).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Thresholds {
-    /// |fitted − model dip| above this is suspect, degrees (default 2).
+    /// The verdict lists a limitation beyond this |fitted − model dip|, degrees (default 2).
     pub dip_suspect_deg: f64,
-    /// |fitted − model dip| above this is refused, degrees (default 5).
+    /// The verdict refuses beyond this |fitted − model dip|, degrees (default 5), unless
+    /// [`OVERRIDE_FLAG`].
     pub dip_refuse_deg: f64,
-    /// |fitted / model field − 1| above this is suspect (default 0.07).
+    /// The verdict lists a limitation beyond this |fitted / model field − 1| (default 0.07).
     pub field_suspect: f64,
-    /// |fitted / model field − 1| above this is refused (default 0.15).
+    /// The verdict refuses beyond this |fitted / model field − 1| (default 0.15), unless
+    /// [`OVERRIDE_FLAG`].
     pub field_refuse: f64,
     /// A dip off by more than this (degrees, default 15) names a wrong axis mapping.
     pub axis_dip_deg: f64,
     /// A dip spread (standard deviation over attitudes) above this names a wrong axis mapping,
-    /// degrees (default 8); it is also refused.
+    /// degrees (default 8).
     pub axis_spread_deg: f64,
 }
 
-impl Default for Thresholds {
-    fn default() -> Self {
+impl Thresholds {
+    /// The reference thresholds of `acceptance`, with the default axis ones.
+    pub fn of(acceptance: &Acceptance<f64>) -> Self {
         Thresholds {
-            dip_suspect_deg: 2.0,
-            dip_refuse_deg: 5.0,
-            field_suspect: 0.07,
-            field_refuse: 0.15,
+            dip_suspect_deg: acceptance.warn_reference_dip.to_degrees(),
+            dip_refuse_deg: acceptance.max_reference_dip.to_degrees(),
+            field_suspect: acceptance.warn_reference_field,
+            field_refuse: acceptance.max_reference_field,
             axis_dip_deg: 15.0,
             axis_spread_deg: 8.0,
         }
     }
 }
 
-/// The outcome of a check.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Verdict {
-    /// Agrees with the model.
-    Ok,
-    /// Usable, but made in a disturbed place or with a doubtful setting: said in the report.
-    Suspect,
-    /// Not written unless overridden ([`OVERRIDE_FLAG`]).
-    Refuse,
+impl Default for Thresholds {
+    /// [`Thresholds::of`] the core's default [`Acceptance`].
+    fn default() -> Self {
+        Thresholds::of(&Acceptance::default())
+    }
 }
 
-impl fmt::Display for Verdict {
+/// What the calibration's verdict (the core's, with the model as its expected field) made of
+/// the difference from the model: read from the verdict, not decided here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Judgement {
+    /// No mismatch: the dip and the field agree with the model.
+    Ok,
+    /// A limitation: made in a disturbed place or with a doubtful setting, usable.
+    Limitation,
+    /// A refusal: not written unless overridden ([`OVERRIDE_FLAG`]).
+    Refused,
+}
+
+impl Judgement {
+    /// Where `verdict` lists its `Problem::ReferenceMismatch`: among the refusals, the
+    /// limitations, or nowhere.
+    pub fn of(verdict: &Verdict<f64>) -> Self {
+        let mismatch = |p: &Problem<f64>| matches!(p, Problem::ReferenceMismatch { .. });
+        if verdict.refusals().any(mismatch) {
+            Judgement::Refused
+        } else if verdict.limitations().any(mismatch) {
+            Judgement::Limitation
+        } else {
+            Judgement::Ok
+        }
+    }
+}
+
+impl fmt::Display for Judgement {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
-            Verdict::Ok => "ok",
-            Verdict::Suspect => "suspect",
-            Verdict::Refuse => "refused",
+            Judgement::Ok => "ok",
+            Judgement::Limitation => "a limitation",
+            Judgement::Refused => "refused",
         })
     }
 }
@@ -575,7 +620,8 @@ pub struct Fitted {
     pub field_ut: Option<f64>,
 }
 
-/// The fitted calibration against the model: differences, verdict and likely cause.
+/// The fitted calibration against the model: the differences, what the verdict made of them
+/// and the likely cause.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Comparison {
     /// The model compared with (`WMM2025`).
@@ -598,57 +644,40 @@ pub struct Comparison {
     pub fitted_field_ut: Option<f64>,
     /// Fitted / model field.
     pub field_ratio: Option<f64>,
-    /// Verdict on the dip (and its spread).
-    pub dip_verdict: Verdict,
-    /// Verdict on the field strength, when known.
-    pub field_verdict: Option<Verdict>,
-    /// The worse of the two.
-    pub verdict: Verdict,
-    /// The likely cause, when not [`Verdict::Ok`].
+    /// What the core verdict made of the difference.
+    pub verdict: Judgement,
+    /// The likely cause, when the verdict found a mismatch or the dip spread names one.
     pub cause: Option<Cause>,
-    /// Why that cause, and what to check; empty when ok.
+    /// Why that cause, and what to check; empty without one.
     pub explanation: String,
-    /// The limits used.
+    /// The limits reported and used to name the cause.
     pub thresholds: Thresholds,
 }
 
 /// Compares a fitted dip (degrees), its spread over the samples when the fit knows it, and,
-/// when the sensor scale is known, a fitted field strength (µT) with the model's; see the
-/// module docs for the rules and thresholds. A spread beyond [`Thresholds::axis_spread_deg`]
-/// is refused and names a wrong axis mapping, which a mean alone can miss (two swapped
-/// horizontal axes barely move the mean near level). The whole verdict is decided here.
-pub fn compare_fitted(model: &FieldModel, fitted: &Fitted, t: &Thresholds) -> Comparison {
+/// when the sensor scale is known, a fitted field strength (µT) with the model's, given what
+/// the verdict made of them (`verdict`, [`Judgement::of`] the core's); see the module docs for
+/// the rules. A cause is named when the verdict found a mismatch, or when the spread is beyond
+/// [`Thresholds::axis_spread_deg`] (a wrong axis mapping, which a mean alone can miss: two
+/// swapped horizontal axes barely move the mean near level).
+pub fn compare_fitted(
+    model: &FieldModel,
+    fitted: &Fitted,
+    t: &Thresholds,
+    verdict: Judgement,
+) -> Comparison {
     let model_dip = model.inclination_deg;
     let dip = fitted.dip_deg;
     let diff = dip - model_dip;
     let spread = fitted.dip_spread_deg.filter(|s| s.is_finite());
     let spread_bad = spread.is_some_and(|s| s > t.axis_spread_deg);
-
-    let dip_verdict = if !diff.is_finite() || diff.abs() > t.dip_refuse_deg || spread_bad {
-        Verdict::Refuse
-    } else if diff.abs() > t.dip_suspect_deg {
-        Verdict::Suspect
-    } else {
-        Verdict::Ok
-    };
     let fitted_field = fitted.field_ut.filter(|f| f.is_finite());
     let ratio = fitted_field.map(|f| f / model.total_ut);
-    let field_verdict = ratio.map(|r| {
-        let off = (r - 1.0).abs();
-        if r.is_nan() || r <= 0.0 || off > t.field_refuse {
-            Verdict::Refuse
-        } else if off > t.field_suspect {
-            Verdict::Suspect
-        } else {
-            Verdict::Ok
-        }
-    });
-    let verdict = dip_verdict.max(field_verdict.unwrap_or(Verdict::Ok));
 
-    let (cause, explanation) = if verdict == Verdict::Ok {
+    let (cause, explanation) = if verdict == Judgement::Ok && !spread_bad {
         (None, String::new())
     } else {
-        let (c, e) = name_cause(model_dip, dip, diff, spread, ratio, dip_verdict, t);
+        let (c, e) = name_cause(model_dip, dip, diff, spread, ratio, t);
         (Some(c), e)
     };
 
@@ -663,8 +692,6 @@ pub fn compare_fitted(model: &FieldModel, fitted: &Fitted, t: &Thresholds) -> Co
         model_field_ut: model.total_ut,
         fitted_field_ut: fitted_field,
         field_ratio: ratio,
-        dip_verdict,
-        field_verdict,
         verdict,
         cause,
         explanation,
@@ -672,14 +699,13 @@ pub fn compare_fitted(model: &FieldModel, fitted: &Fitted, t: &Thresholds) -> Co
     }
 }
 
-/// The cause of a mismatch (verdict not ok), with its explanation.
+/// The cause of a mismatch, with its explanation.
 fn name_cause(
     model_dip: f64,
     dip: f64,
     diff: f64,
     spread: Option<f64>,
     ratio: Option<f64>,
-    dip_verdict: Verdict,
     t: &Thresholds,
 ) -> (Cause, String) {
     const CHECK_AXES: &str = "check --accel-axes and --mag-axes against the board (the \
@@ -729,7 +755,7 @@ fn name_cause(
         if let Some(unit) = unit_factor(r) {
             return (Cause::SensorScale, unit);
         }
-        if off > t.field_suspect && dip_verdict == Verdict::Ok {
+        if off > t.field_suspect && diff.abs() <= t.dip_suspect_deg {
             let mut e = format!(
                 "the field is {}× the model's with a normal dip: a constant scale error, not a \
                  disturbance (which would turn the field too); check the magnetometer's \
@@ -810,31 +836,29 @@ fn gain_ratio(ratio: f64) -> Option<String> {
 }
 
 impl Comparison {
-    /// Whether the calibration should be refused.
-    pub fn is_refused(&self) -> bool {
-        self.verdict == Verdict::Refuse
-    }
-
-    /// `Ok` unless refused and not overridden; the error names the cause and the override.
-    pub fn check(&self, accept_mismatch: bool) -> Result<(), CliError> {
-        if !self.is_refused() || accept_mismatch {
-            return Ok(());
+    /// When the verdict refused the calibration for this mismatch: the error naming the
+    /// differences, the cause and the override.
+    pub fn refusal(&self) -> Option<CliError> {
+        if self.verdict != Judgement::Refused {
+            return None;
         }
         let cause = self.cause.map_or("unknown", |c| c.name());
-        Err(CliError::new(
-            ErrorKind::Refused,
-            format!(
-            "the calibration disagrees with the {} field at {} on {}: {}; likely cause: {cause}",
-            self.model,
-            self.location,
-            self.date,
-            self.differences()
-        ),
+        Some(
+            CliError::new(
+                ErrorKind::Refused,
+                format!(
+                    "the calibration disagrees with the {} field at {} on {}: {}; likely cause: {cause}",
+                    self.model,
+                    self.location,
+                    self.date,
+                    self.differences()
+                ),
+            )
+            .hint(format!(
+                "{}; to keep this calibration anyway pass {OVERRIDE_FLAG}",
+                self.explanation
+            )),
         )
-        .hint(format!(
-            "{}; to keep this calibration anyway pass {OVERRIDE_FLAG}",
-            self.explanation
-        )))
     }
 
     /// `dip +0.3°, field +2.0 %` (or `field not checked`).
@@ -852,12 +876,12 @@ impl fmt::Display for Comparison {
     ///
     /// ```text
     /// location check: WMM2025 at 49.2231°N 17.6625°E 250 m, 2026-06-01
-    ///   dip:     66.07° fitted, 65.77° expected: +0.30° (ok; suspect beyond 2°, refused beyond 5°)
-    ///   field:   50.54 µT fitted, 49.55 µT expected: +2.0 % (ok; suspect beyond 7 %, refused beyond 15 %)
+    ///   dip:     66.07° fitted, 65.77° expected: +0.30° (a limitation beyond 2°, refused beyond 5°)
+    ///   field:   50.54 µT fitted, 49.55 µT expected: +2.0 % (a limitation beyond 7 %, refused beyond 15 %)
     ///   verdict: ok
     /// ```
     ///
-    /// or, refused, with the cause and what to check:
+    /// or, refused (or a limitation), with the cause and what to check:
     ///
     /// ```text
     ///   verdict: refused — likely cause: wrong sensor scale: the field is 10× the model's: a unit
@@ -876,18 +900,17 @@ impl fmt::Display for Comparison {
         };
         writeln!(
             f,
-            "  dip:     {}° fitted, {}° expected: {}°{spread} ({}; suspect beyond {}°, refused beyond {}°)",
+            "  dip:     {}° fitted, {}° expected: {}°{spread} (a limitation beyond {}°, refused beyond {}°)",
             fmt_fixed(self.fitted_dip_deg, 2),
             fmt_fixed(self.model_dip_deg, 2),
             fmt_signed(self.dip_diff_deg, 2),
-            self.dip_verdict,
             fmt_num(t.dip_suspect_deg),
             fmt_num(t.dip_refuse_deg),
         )?;
-        match (self.fitted_field_ut, self.field_ratio, self.field_verdict) {
-            (Some(fitted), Some(r), Some(v)) => writeln!(
+        match (self.fitted_field_ut, self.field_ratio) {
+            (Some(fitted), Some(r)) => writeln!(
                 f,
-                "  field:   {} µT fitted, {} µT expected: {} ({v}; suspect beyond {} %, refused beyond {} %)",
+                "  field:   {} µT fitted, {} µT expected: {} (a limitation beyond {} %, refused beyond {} %)",
                 fmt_fixed(fitted, 2),
                 fmt_fixed(self.model_field_ut, 2),
                 fmt_ratio(r),
@@ -900,13 +923,18 @@ impl fmt::Display for Comparison {
                 fmt_fixed(self.model_field_ut, 2)
             )?,
         }
-        match self.cause {
-            Some(cause) => write!(
+        match (self.verdict, self.cause) {
+            (verdict, None) => write!(f, "  verdict: {verdict}"),
+            (Judgement::Ok, Some(cause)) => write!(
                 f,
-                "  verdict: {} — likely cause: {cause}: {}",
-                self.verdict, self.explanation
+                "  verdict: ok; the dip spread's likely cause: {cause}: {}",
+                self.explanation
             ),
-            None => write!(f, "  verdict: {}", self.verdict),
+            (verdict, Some(cause)) => write!(
+                f,
+                "  verdict: {verdict} — likely cause: {cause}: {}",
+                self.explanation
+            ),
         }
     }
 }

@@ -144,8 +144,8 @@ impl Quality {
         }
     }
 
-    /// The record of a session fit; `field_ut` is the field in µT when the sensor scale is
-    /// known, `expected_ut` the `--field-ut` given.
+    /// The record of a session fit (with its run alignment when it had runs); `field_ut` is the
+    /// field in µT when the sensor scale is known, `expected_ut` the `--field-ut` given.
     pub fn of_session(
         report: &Report<f64>,
         field_ut: Option<f64>,
@@ -167,6 +167,15 @@ impl Quality {
                 })
                 .collect(),
         });
+        let (run_alignment, run_alignment_deg, run_alignment_error) = match &report.runs {
+            Some(Ok(alignment)) => (
+                Some(RunAlignment::Report(alignment.to_string())),
+                Some(alignment.angle_deg()),
+                None,
+            ),
+            Some(Err(e)) => (None, None, Some(e.to_string())),
+            None => (None, None, None),
+        };
         let expected_field = expected_ut.map(|expected| ExpectedField {
             expected_ut: expected,
             difference_percent: field_ut.map(|f| (f / expected - 1.0) * 100.0),
@@ -181,6 +190,9 @@ impl Quality {
             misalignment_deg: Some(report.misalignment.as_ref().ok().map(|m| m.angle_deg())),
             accel: Some(accel),
             expected_field: Some(expected_field),
+            run_alignment,
+            run_alignment_deg,
+            run_alignment_error,
             ..Quality::common(&report.verdict, q, field_ut)
         }
     }

@@ -4,9 +4,10 @@
 
 use ecompass_cli::date::Date;
 use ecompass_cli::location::{
-    compare_fitted, model_at, Cause, Comparison, FieldModel, Fitted, Location, LocationError,
-    Thresholds, Verdict, Zone, OVERRIDE_FLAG,
+    compare_fitted, model_at, Cause, Comparison, FieldModel, Fitted, Judgement, Location,
+    LocationError, Thresholds, Zone, OVERRIDE_FLAG,
 };
+use ecompass_core::fit::session::Acceptance;
 use ecompass_sim::{EarthField, Sample, Scenario, ScenarioData, TestPose};
 
 fn date(text: &str) -> Date {
@@ -405,12 +406,11 @@ fn a_correct_calibration_at_its_place_is_ok() {
         &IDENTITY,
     ));
     assert!(fitted.dip_spread_deg.unwrap() < 1.0, "{fitted:?}");
-    let c = compare_fitted(&model, &fitted, &Thresholds::default());
-    assert_eq!(c.verdict, Verdict::Ok, "{c}");
+    let c = compare_fitted(&model, &fitted, &Thresholds::default(), Judgement::Ok);
     assert_eq!(c.cause, None);
     assert!(c.dip_diff_deg.abs() < 0.3, "{c}");
     assert!((c.field_ratio.unwrap() - 1.0).abs() < 0.01, "{c}");
-    assert!(c.check(false).is_ok());
+    assert!(c.refusal().is_none());
 
     let text = c.to_string();
     let lines: Vec<&str> = text.lines().collect();
@@ -420,17 +420,17 @@ fn a_correct_calibration_at_its_place_is_ok() {
     );
     assert!(
         lines[1].starts_with("  dip: ")
-            && lines[1].contains("(ok; suspect beyond 2°, refused beyond 5°)")
+            && lines[1].contains("(a limitation beyond 2°, refused beyond 5°)")
     );
     assert!(
         lines[2].starts_with("  field: ")
-            && lines[2].contains("(ok; suspect beyond 7 %, refused beyond 15 %)")
+            && lines[2].contains("(a limitation beyond 7 %, refused beyond 15 %)")
     );
     assert_eq!(lines[3], "  verdict: ok");
 
     // Without the sensor scale only the dip is checked.
-    let c = compare(&model, fitted.dip_deg, None, &Thresholds::default());
-    assert_eq!((c.verdict, c.field_verdict), (Verdict::Ok, None));
+    let c = compare(&model, fitted.dip_deg, None, Judgement::Ok);
+    assert_eq!((c.cause, c.field_ratio), (None, None));
     assert!(c
         .to_string()
         .contains("field:   not checked (sensor scale unknown)"));
@@ -450,22 +450,12 @@ fn a_mirrored_magnetometer_z_is_caught_as_an_axis_mapping() {
     ));
     assert!(fitted.dip_deg < -20.0, "{fitted:?}");
     // The mean alone (what `compare` takes) names it.
-    let c = compare(
-        &model,
-        fitted.dip_deg,
-        fitted.field_ut,
-        &Thresholds::default(),
-    );
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::AxisMapping)),
-        "{c}"
-    );
+    let c = compare(&model, fitted.dip_deg, fitted.field_ut, Judgement::Refused);
+    assert_eq!(c.cause, Some(Cause::AxisMapping), "{c}");
     assert!(c.explanation.contains("opposite sign"), "{}", c.explanation);
-    assert_eq!(
-        c.field_verdict,
-        Some(Verdict::Ok),
-        "a map does not change |M|"
+    assert!(
+        (c.field_ratio.unwrap() - 1.0).abs() <= c.thresholds.field_suspect,
+        "a map does not change |M|: {c}"
     );
     let text = c.to_string();
     assert!(
@@ -474,13 +464,26 @@ fn a_mirrored_magnetometer_z_is_caught_as_an_axis_mapping() {
     );
     assert!(text.contains("--mag-axes"), "{text}");
 
-    let err = c.check(false).unwrap_err();
+    let err = c.refusal().unwrap();
     assert!(
         err.to_string().contains("likely cause: wrong axis mapping"),
         "{err}"
     );
     assert!(err.hint.as_deref().unwrap().contains(OVERRIDE_FLAG));
-    assert!(c.check(true).is_ok(), "the override keeps it");
+    // The override makes the mismatch a limitation in the verdict: no refusal, the same cause.
+    let kept = compare(
+        &model,
+        fitted.dip_deg,
+        fitted.field_ut,
+        Judgement::Limitation,
+    );
+    assert!(kept.refusal().is_none(), "the override keeps it");
+    assert_eq!(kept.cause, Some(Cause::AxisMapping));
+    assert!(
+        kept.to_string()
+            .contains("verdict: a limitation — likely cause: wrong axis mapping"),
+        "{kept}"
+    );
 
     // The six positions of the guided procedure: 4 read +dip, 2 read −dip, so the mean is
     // about a third of the dip, far off (no sign flip) → still the axis mapping.
@@ -490,12 +493,8 @@ fn a_mirrored_magnetometer_z_is_caught_as_an_axis_mapping() {
         (six.dip_deg - model.inclination_deg / 3.0).abs() < 3.0,
         "{six:?}"
     );
-    let c = compare(&model, six.dip_deg, six.field_ut, &Thresholds::default());
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::AxisMapping)),
-        "{c}"
-    );
+    let c = compare(&model, six.dip_deg, six.field_ut, Judgement::Refused);
+    assert_eq!(c.cause, Some(Cause::AxisMapping), "{c}");
     assert!(
         c.explanation.contains("more than a disturbance"),
         "{}",
@@ -517,18 +516,25 @@ fn swapped_x_and_y_are_caught_by_the_dip_spread() {
     // depends on the attitude.
     let spread = fitted.dip_spread_deg.unwrap();
     assert!(spread > 15.0, "{fitted:?}");
-    let c = compare_fitted(&model, &fitted, &Thresholds::default());
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::AxisMapping)),
-        "{c}"
-    );
+    // Even where the mean dip agrees with the model (the verdict refuses the spread itself),
+    // the spread names the axis mapping.
+    let c = compare_fitted(&model, &fitted, &Thresholds::default(), Judgement::Ok);
+    assert_eq!(c.cause, Some(Cause::AxisMapping), "{c}");
     assert!(
         c.explanation.contains("changes with the attitude"),
         "{}",
         c.explanation
     );
     assert!(c.to_string().contains(", spread "), "{c}");
+    assert!(
+        c.to_string()
+            .contains("verdict: ok; the dip spread's likely cause: wrong axis mapping"),
+        "{c}"
+    );
+    assert!(
+        c.refusal().is_none(),
+        "the verdict refuses the spread, not the mean"
+    );
 }
 
 #[test]
@@ -547,12 +553,8 @@ fn a_specific_force_accelerometer_reverses_the_dip_exactly() {
         "{fitted:?}"
     );
     assert!(fitted.dip_spread_deg.unwrap() < 1.0, "steady: {fitted:?}");
-    let c = compare_fitted(&model, &fitted, &Thresholds::default());
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::AxisMapping)),
-        "{c}"
-    );
+    let c = compare_fitted(&model, &fitted, &Thresholds::default(), Judgement::Refused);
+    assert_eq!(c.cause, Some(Cause::AxisMapping), "{c}");
     assert!(
         c.explanation.contains("specific force"),
         "{}",
@@ -572,13 +574,9 @@ fn a_field_ten_times_too_strong_is_a_sensor_scale() {
     ));
     // mG read as µT.
     fitted.field_ut = fitted.field_ut.map(|f| f * 10.0);
-    let c = compare_fitted(&model, &fitted, &Thresholds::default());
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::SensorScale)),
-        "{c}"
-    );
-    assert_eq!(c.dip_verdict, Verdict::Ok);
+    let c = compare_fitted(&model, &fitted, &Thresholds::default(), Judgement::Refused);
+    assert_eq!(c.cause, Some(Cause::SensorScale), "{c}");
+    assert!(c.dip_diff_deg.abs() <= c.thresholds.dip_suspect_deg, "{c}");
     assert!(c.explanation.contains("factor 10 "), "{}", c.explanation);
     assert!(
         c.explanation.contains("multiply --mag-scale by 0.1"),
@@ -595,7 +593,7 @@ fn a_field_ten_times_too_strong_is_a_sensor_scale() {
         &model,
         fitted.dip_deg,
         Some(model.total_ut * 1000.0),
-        &Thresholds::default(),
+        Judgement::Refused,
     );
     assert!(
         thousand.explanation.contains("factor 1000"),
@@ -606,7 +604,7 @@ fn a_field_ten_times_too_strong_is_a_sensor_scale() {
         &model,
         fitted.dip_deg,
         Some(model.total_ut / 100.0),
-        &Thresholds::default(),
+        Judgement::Refused,
     );
     assert!(
         hundredth
@@ -626,13 +624,9 @@ fn a_dlhc_gain_mix_up_is_a_sensor_scale_with_the_gains_named() {
         &model,
         model.inclination_deg + 0.4,
         Some(model.total_ut * 1100.0 / 855.0),
-        &Thresholds::default(),
+        Judgement::Refused,
     );
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::SensorScale)),
-        "{c}"
-    );
+    assert_eq!(c.cause, Some(Cause::SensorScale), "{c}");
     assert!(
         c.explanation.contains(
             "set to LSM303DLHC ±1.3 G (1100 LSB/G) converted as LSM303DLHC ±1.9 G (855 LSB/G)"
@@ -640,19 +634,15 @@ fn a_dlhc_gain_mix_up_is_a_sensor_scale_with_the_gains_named() {
         "{}",
         c.explanation
     );
-    // 9 % too strong with a normal dip: suspect, and still a scale (a disturbance would turn
-    // the field too).
+    // 9 % too strong with a normal dip: a limitation, and still a scale (a disturbance would
+    // turn the field too).
     let c = compare(
         &model,
         model.inclination_deg - 0.5,
         Some(model.total_ut * 1.09),
-        &Thresholds::default(),
+        Judgement::Limitation,
     );
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Suspect, Some(Cause::SensorScale)),
-        "{c}"
-    );
+    assert_eq!(c.cause, Some(Cause::SensorScale), "{c}");
 }
 
 /// The earth's field plus a disturbance fixed in the room (north and down components, mG):
@@ -668,7 +658,7 @@ fn disturbed(model: &FieldModel, north_mg: f64, down_mg: f64) -> (f64, f64) {
 fn a_disturbed_field_is_a_magnet_or_steel_nearby() {
     let model = zlin();
 
-    // A modest disturbance (about 8 % of the field): suspect.
+    // A modest disturbance (about 8 % of the field): a limitation (2-5° off).
     let (strength, dip) = disturbed(&model, 40.0, -10.0);
     let data = scenario_with_field(strength, dip);
     let fitted = measure(pairs(
@@ -681,15 +671,23 @@ fn a_disturbed_field_is_a_magnet_or_steel_nearby() {
         fitted.dip_spread_deg.unwrap() < 1.0,
         "a room field is steady: {fitted:?}"
     );
-    let c = compare_fitted(&model, &fitted, &Thresholds::default());
-    assert_eq!(c.dip_verdict, Verdict::Suspect, "{c}");
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Suspect, Some(Cause::MagnetOrSteel)),
+    let c = compare_fitted(
+        &model,
+        &fitted,
+        &Thresholds::default(),
+        Judgement::Limitation,
+    );
+    let t = c.thresholds;
+    assert!(
+        (t.dip_suspect_deg..=t.dip_refuse_deg).contains(&c.dip_diff_deg.abs()),
         "{c}"
     );
+    assert_eq!(c.cause, Some(Cause::MagnetOrSteel), "{c}");
     assert!(c.explanation.contains("disturbed"), "{}", c.explanation);
-    assert!(c.check(false).is_ok(), "suspect is reported, not refused");
+    assert!(
+        c.refusal().is_none(),
+        "a limitation is reported, not refused"
+    );
 
     // A stronger one (steel desk): refused, same cause.
     let (strength, dip) = disturbed(&model, 90.0, 30.0);
@@ -700,45 +698,55 @@ fn a_disturbed_field_is_a_magnet_or_steel_nearby() {
         &IDENTITY,
         &IDENTITY,
     ));
-    let c = compare_fitted(&model, &fitted, &Thresholds::default());
+    let c = compare_fitted(&model, &fitted, &Thresholds::default(), Judgement::Refused);
     assert!(
         c.dip_diff_deg.abs() > 5.0 && c.dip_diff_deg.abs() < 15.0,
         "{c}"
     );
-    assert_eq!(
-        (c.verdict, c.cause),
-        (Verdict::Refuse, Some(Cause::MagnetOrSteel)),
-        "{c}"
-    );
+    assert_eq!(c.cause, Some(Cause::MagnetOrSteel), "{c}");
     assert!(
         c.to_string()
             .contains("likely cause: a magnet or steel nearby"),
         "{c}"
     );
-    let err = c.check(false).unwrap_err();
+    let err = c.refusal().unwrap();
     assert!(err.hint.as_deref().unwrap().contains(OVERRIDE_FLAG));
 
     // Unknown scale: the dip alone still names it.
-    let c = compare(&model, fitted.dip_deg, None, &Thresholds::default());
+    let c = compare(&model, fitted.dip_deg, None, Judgement::Refused);
     assert_eq!(c.cause, Some(Cause::MagnetOrSteel), "{c}");
 }
 
 #[test]
-fn thresholds_are_configurable_and_serialised_with_the_comparison() {
+fn thresholds_are_the_verdicts_and_serialised_with_the_comparison() {
     let model = zlin();
-    let strict = Thresholds {
-        dip_suspect_deg: 0.5,
-        dip_refuse_deg: 1.0,
-        ..Thresholds::default()
-    };
-    let c = compare(&model, model.inclination_deg + 1.5, None, &strict);
-    assert_eq!(c.verdict, Verdict::Refuse);
+    // The core's default acceptance is what the comparison reports.
+    let t = Thresholds::default();
+    assert!((t.dip_suspect_deg - 2.0).abs() < 1e-9 && (t.dip_refuse_deg - 5.0).abs() < 1e-9);
+    assert_eq!((t.field_suspect, t.field_refuse), (0.07, 0.15));
+    // A stricter acceptance is reported as it is, and a dip 1.5° off is a disturbance.
+    let strict = Thresholds::of(&Acceptance {
+        warn_reference_dip: 0.5f64.to_radians(),
+        max_reference_dip: 1.0f64.to_radians(),
+        ..Acceptance::default()
+    });
+    assert!((strict.dip_refuse_deg - 1.0).abs() < 1e-9, "{strict:?}");
+    let c = compare_fitted(
+        &model,
+        &Fitted {
+            dip_deg: model.inclination_deg + 1.5,
+            dip_spread_deg: None,
+            field_ut: None,
+        },
+        &strict,
+        Judgement::Refused,
+    );
     assert_eq!(c.cause, Some(Cause::MagnetOrSteel));
     let json = serde_json::to_value(&c).unwrap();
-    assert_eq!(json["verdict"], "refuse");
+    assert_eq!(json["verdict"], "refused");
     assert_eq!(json["cause"], "magnet_or_steel");
     assert_eq!(json["date"], "2026-06-01");
-    assert_eq!(json["thresholds"]["dip_refuse_deg"], 1.0);
+    assert!((json["thresholds"]["dip_refuse_deg"].as_f64().unwrap() - 1.0).abs() < 1e-9);
     let model_json = serde_json::to_value(&model).unwrap();
     assert_eq!(model_json["model"], "WMM2025");
     assert_eq!(model_json["location"]["lat_deg"], 49.2231);
@@ -807,12 +815,13 @@ impl DipStats {
 }
 
 /// `compare_fitted` with a fitted dip (degrees) and, when the sensor scale is known, a fitted
-/// field strength (µT), without the dip's spread.
+/// field strength (µT), without the dip's spread, at the default thresholds, given what the
+/// verdict made of it.
 fn compare(
     model: &FieldModel,
     fitted_dip_deg: f64,
     fitted_field_ut: Option<f64>,
-    thresholds: &Thresholds,
+    verdict: Judgement,
 ) -> Comparison {
     compare_fitted(
         model,
@@ -821,7 +830,8 @@ fn compare(
             dip_spread_deg: None,
             field_ut: fitted_field_ut,
         },
-        thresholds,
+        &Thresholds::default(),
+        verdict,
     )
 }
 
