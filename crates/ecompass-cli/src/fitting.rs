@@ -228,6 +228,10 @@ fn compare_with_model(
     text.push_str(&format!("{comparison}\n"));
     if let Some(e) = comparison.refusal() {
         text.push_str(&format!("verdict: REFUSED by the model comparison: {e}\n"));
+    } else if settings.accept_mismatch && comparison.verdict == Judgement::Limitation {
+        text.push_str(
+            "kept: with --accept-field-mismatch a disagreement with the model is a limitation\n",
+        );
     }
     Some(comparison)
 }

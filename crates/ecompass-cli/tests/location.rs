@@ -839,3 +839,88 @@ fn compare(
 fn total_mg(model: &FieldModel) -> f64 {
     model.total_ut * 10.0
 }
+
+/// `calibrate --simulate` (the simulator's field: 48 µT, dip 66°) with a location: the verdict
+/// decides with the model's field as its expected one, and the exit status, the JSON's
+/// "accepted" and the comparison agree.
+fn simulated(dir: &std::path::Path, name: &str, extra: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_ecompass-cli"))
+        .args(["calibrate", "--simulate", "--date", "2026-06-01", "-o"])
+        .arg(dir.join(name))
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_session_is_judged_against_the_model_by_the_verdict() {
+    let dir = std::env::temp_dir().join(format!("ecompass-location-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = |o: &std::process::Output| String::from_utf8_lossy(&o.stdout).into_owned();
+
+    // Where the simulated field belongs: accepted, the comparison ok.
+    let o = simulated(&dir, "zlin.json", &["--location", "49.2231,17.6625,250"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("  verdict: ok\n"), "{}", text(&o));
+    let file = ecompass_cli::calfile::read(&dir.join("zlin.json")).unwrap();
+    let quality = file.quality.unwrap();
+    assert_eq!(quality.accepted, Some(true));
+    assert_eq!(
+        quality.model_comparison.map(|c| c.verdict),
+        Some(Judgement::Ok)
+    );
+
+    // Madrid (dip 55°): refused by the verdict, with the diagnosis; the JSON says so too.
+    let madrid = ["--location", "40.4168,-3.7038,650"];
+    let o = simulated(&dir, "madrid.json", &madrid);
+    let out = text(&o);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(!dir.join("madrid.json").exists());
+    for needle in [
+        "verdict: REFUSED\n  - the dip is 66.0° where 55.1° is expected",
+        "  verdict: refused — likely cause: a magnet or steel nearby",
+        "verdict: REFUSED by the model comparison: the calibration disagrees with the WMM2025 field",
+        OVERRIDE_FLAG,
+    ] {
+        assert!(out.contains(needle), "{needle:?} in\n{out}");
+    }
+    let o = simulated(&dir, "madrid.json", &[&madrid[..], &["--json"]].concat());
+    assert_eq!(o.status.code(), Some(1));
+    let out = text(&o);
+    // The JSON record, then the simulator's evaluation.
+    let json: serde_json::Value =
+        serde_json::Deserializer::from_str(&out[out.find('{').unwrap()..])
+            .into_iter()
+            .next()
+            .unwrap()
+            .unwrap();
+    assert_eq!(json["accepted"], false, "{json}");
+    assert_eq!(json["model_comparison"]["verdict"], "refused", "{json}");
+    assert_eq!(
+        json["model_comparison"]["cause"], "magnet_or_steel",
+        "{json}"
+    );
+
+    // --accept-field-mismatch: a limitation, written.
+    let o = simulated(
+        &dir,
+        "kept.json",
+        &[&madrid[..], &["--accept-field-mismatch"]].concat(),
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("limitation: the dip is 66.0° where 55.1° is expected"),
+        "{}",
+        text(&o)
+    );
+    let quality = ecompass_cli::calfile::read(&dir.join("kept.json"))
+        .unwrap()
+        .quality
+        .unwrap();
+    assert_eq!(quality.accepted, Some(true));
+    assert_eq!(
+        quality.model_comparison.map(|c| c.verdict),
+        Some(Judgement::Limitation)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -353,6 +353,13 @@ fn shots_with_swapped_columns_are_refused() {
         "{}",
         o.stdout
     );
+    // The core's refusal names no flag; the CLI's hint does.
+    assert!(
+        o.stdout
+            .contains("otherwise check --axes, --accel-axes and --mag-axes against the board"),
+        "{}",
+        o.stdout
+    );
     // --auto-axes refits with it: accepted, the misalignment back to the device's 2°.
     let out = dir.path("auto.json");
     let o = cli(&["fit", "--mag", s(&mirrored), "--auto-axes", "-o", s(&out)]);
@@ -369,4 +376,100 @@ fn shots_with_swapped_columns_are_refused() {
     assert!((1.5..=2.5).contains(&misalignment), "{misalignment}°");
     eprintln!("auto-axes misalignment {misalignment:.3}°");
     assert_eq!(json["axes"]["mag"], "+y+x+z");
+}
+
+/// Shots get the World Magnetic Model's check as sessions do, through the same verdict: the
+/// place the simulator's field (48 µT, dip 66°) belongs to accepts them; Madrid (dip 55°,
+/// 45 µT) refuses them, the JSON's "accepted" agreeing with the exit status; and
+/// --accept-field-mismatch keeps them with the mismatch as a limitation.
+#[test]
+fn shots_are_checked_against_the_world_magnetic_model() {
+    let dir = Tmp::new("shots-wmm");
+    let rows = shots(11, None);
+    let csv = dir.write(
+        "units.csv",
+        shot_csv(&rows, "ax_g,ay_g,az_g,mx_uT,my_uT,mz_uT", 0.001, 0.15),
+    );
+    let zlin = ["--location", "49.2231,17.6625,250", "--date", "2026-06-01"];
+    let madrid = ["--location", "40.4168,-3.7038,650", "--date", "2026-06-01"];
+
+    let out = dir.path("zlin.json");
+    let mut args = vec!["fit", "--mag", s(&csv), "-o", s(&out)];
+    args.extend_from_slice(&zlin);
+    let o = cli(&args);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(o.stdout.contains("24 shots"), "{}", o.stdout);
+    assert!(
+        o.stdout.contains("location check: WMM2025 at 49.2231°N"),
+        "{}",
+        o.stdout
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let comparison = &json["quality"]["model_comparison"];
+    assert_eq!(comparison["verdict"], "ok", "{comparison}");
+    assert!(comparison["field_ratio"].as_f64().is_some(), "{comparison}");
+    assert_eq!(json["location"]["model"], "WMM2025");
+
+    let o = fit_refused(
+        &dir,
+        &csv,
+        &madrid,
+        &[
+            "verdict: REFUSED\n  - the dip is 66.",
+            "verdict: REFUSED by the model comparison: the calibration disagrees with the \
+             WMM2025 field at 40.4168°N 3.7038°W 650 m on 2026-06-01",
+            "likely cause: a magnet or steel nearby",
+            "--accept-field-mismatch",
+        ],
+    );
+    assert!(o.stdout.contains("dip:     66."), "{}", o.stdout);
+    let mut args = vec!["fit", "--mag", s(&csv), "--json", "-o", s(&out)];
+    args.extend_from_slice(&madrid);
+    let o = cli(&args);
+    assert_eq!(o.code, Some(1), "{o:#?}");
+    let json: serde_json::Value = serde_json::from_str(&o.stdout).unwrap();
+    assert_eq!(json["accepted"], false, "{json}");
+    assert_eq!(json["model_comparison"]["verdict"], "refused", "{json}");
+    // Measured +10.9° (the model's 55.14°).
+    let diff = json["model_comparison"]["dip_diff_deg"].as_f64().unwrap();
+    assert!((9.5..=12.5).contains(&diff), "{diff}°");
+    assert!(
+        json["refusals"][0]
+            .as_str()
+            .unwrap()
+            .contains("where 55.1° is expected"),
+        "{json}"
+    );
+
+    let kept = dir.path("kept.json");
+    let mut args = vec![
+        "fit",
+        "--mag",
+        s(&csv),
+        "--accept-field-mismatch",
+        "-o",
+        s(&kept),
+    ];
+    args.extend_from_slice(&madrid);
+    let o = cli(&args);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(
+        o.stdout
+            .contains("verdict: a limitation — likely cause: a magnet or steel nearby"),
+        "{}",
+        o.stdout
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&kept).unwrap()).unwrap();
+    let quality = &json["quality"];
+    assert_eq!(quality["accepted"], true, "{quality}");
+    assert!(
+        quality["limitations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|l| l.as_str().unwrap().contains("where 55.1° is expected")),
+        "{quality}"
+    );
 }
