@@ -1,5 +1,5 @@
 //! The verdict on a calibration: the [`Acceptance`] thresholds, the [`Problem`]s a calibration
-//! can have, and [`judge`], the one place that decides. Every input shape (a session, static
+//! can have, and `judge`, the one place that decides. Every input shape (a session, static
 //! shots, a magnetometer-only log) is judged by it from the same [`Quality`] figures, so a
 //! threshold changes in one place. A caller that knows the local field (the World Magnetic Model
 //! at the place and date) passes it as an [`Expected`] field and gets a
@@ -34,7 +34,7 @@ pub(crate) enum BodyAxes {
     RunsUnusable,
 }
 
-/// What [`judge`] looks at.
+/// What `judge` looks at.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Evidence<'a, T> {
     /// The quality figures.
@@ -53,7 +53,7 @@ pub(crate) struct Evidence<'a, T> {
     pub reference: Option<Expected<T>>,
 }
 
-/// When a calibration is accepted (every threshold of [`judge`], one default each). Relative values are fractions of the field.
+/// When a calibration is accepted (every threshold of `judge`, one default each). Relative values are fractions of the field.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Acceptance<T> {
     /// Largest RMS of `|M|/field − 1` over the samples used (default 0.03, ArduPilot's 16 mG
