@@ -120,9 +120,8 @@
 //!   (DLHC 1100/855/670/450/400/330/230 LSB/G, AGR 1.5 mG/LSB) is a gain setting converted with
 //!   the wrong sensitivity. A unit mix-up is named whatever the dip; otherwise a field off (beyond
 //!   [`Thresholds::field_suspect`]) with the dip within [`Thresholds::dip_suspect_deg`] names the
-//!   scale: a disturbance that changes
-//!   the strength by 10 % without turning the field by 2° must lie within about 19° of the
-//!   field's own direction, which about 5 % of random directions do.
+//!   scale: a disturbance that changes the strength by 10 % without turning the field by 2° must
+//!   lie within about 19° of the field's own direction, which about 5 % of random directions do.
 //! - **A magnet or steel nearby** ([`Cause::MagnetOrSteel`]): everything else, a moderately off
 //!   dip with or without an off field. Nearby iron adds a field fixed in the room, which turns
 //!   and stretches the earth's field the sensor sees (a magnet fixed to the device is hard iron,
