@@ -1137,6 +1137,18 @@ mod capture {
         faults: &[(u64, Fault)],
         stop: Arc<AtomicBool>,
     ) -> (Result<(), ecompass_cli::error::CliError>, String, Tmp) {
+        let mut dialogue = Vec::new();
+        let (result, dir) = calibrate_into(name, faults, stop, &mut dialogue);
+        (result, String::from_utf8_lossy(&dialogue).into_owned(), dir)
+    }
+
+    /// [`calibrate_with`], the dialogue written to `dialogue`.
+    fn calibrate_into(
+        name: &str,
+        faults: &[(u64, Fault)],
+        stop: Arc<AtomicBool>,
+        dialogue: &mut dyn std::io::Write,
+    ) -> (Result<(), ecompass_cli::error::CliError>, Tmp) {
         let dir = Tmp::new(name);
         let out = dir.path("calibration.json");
         std::fs::write(&out, EXISTING).unwrap();
@@ -1147,14 +1159,31 @@ mod capture {
         for &(at, fault) in faults {
             sim.inject_fault(at, fault);
         }
-        let mut dialogue = Vec::new();
-        let result = run_with(
-            &args,
-            Some(LiveSource::Sim(Box::new(sim))),
-            &mut dialogue,
-            stop,
-        );
-        (result, String::from_utf8_lossy(&dialogue).into_owned(), dir)
+        let result = run_with(&args, Some(LiveSource::Sim(Box::new(sim))), dialogue, stop);
+        (result, dir)
+    }
+
+    /// A dialogue that sets `stop`, as Ctrl-C would, once it asks for `at`: mid-capture
+    /// whatever the machine's speed (a timer raced the simulated capture, which can finish
+    /// in under 30 ms).
+    struct StopAt {
+        text: Vec<u8>,
+        at: &'static str,
+        stop: Arc<AtomicBool>,
+    }
+
+    impl std::io::Write for StopAt {
+        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+            self.text.extend_from_slice(bytes);
+            if String::from_utf8_lossy(&self.text).contains(self.at) {
+                self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+            }
+            Ok(bytes.len())
+        }
+
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
     }
 
     fn no_stop() -> Arc<AtomicBool> {
@@ -1263,13 +1292,13 @@ mod capture {
     #[test]
     fn stop_flag_saves_the_samples_and_writes_no_calibration() {
         let stop = no_stop();
-        let setter = stop.clone();
-        let thread = std::thread::spawn(move || {
-            std::thread::sleep(std::time::Duration::from_millis(30));
-            setter.store(true, std::sync::atomic::Ordering::SeqCst);
-        });
-        let (result, dialogue, dir) = calibrate_with("stop", &[], stop);
-        thread.join().unwrap();
+        let mut writer = StopAt {
+            text: Vec::new(),
+            at: "Position 3 of 6",
+            stop: stop.clone(),
+        };
+        let (result, dir) = calibrate_into("stop", &[], stop, &mut writer);
+        let dialogue = String::from_utf8_lossy(&writer.text).into_owned();
         let e = result.unwrap_err();
         assert_eq!(e.message, "interrupted (Ctrl-C)");
         assert_eq!(e.kind, ecompass_cli::error::ErrorKind::Interrupted);
@@ -1280,6 +1309,8 @@ mod capture {
             .contains("no calibration was written"));
         assert!(dialogue.contains("raw samples to"), "{dialogue}");
         assert!(dir.path("calibration-samples.csv").exists());
+        // Stopped at position 3: the samples of positions 1 and 2 are kept.
+        assert!(saved_rows(&dir) > 0, "{dialogue}");
         assert_eq!(
             std::fs::read(dir.path("calibration.json")).unwrap(),
             EXISTING
