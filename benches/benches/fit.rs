@@ -19,8 +19,8 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use ecompass_core::fit::accel::AccelCalibrator;
-use ecompass_core::fit::ellipsoid::{fit_auto, FitOptions, MagOf};
-use ecompass_core::fit::session::{calibrate, AccelInput, Options};
+use ecompass_core::fit::ellipsoid::{fit_auto, mag_of, FitOptions};
+use ecompass_core::fit::session::{calibrate, AccelInput, SessionOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::Vector3;
 use ecompass_sim::Scenario;
@@ -99,7 +99,7 @@ fn bench(c: &mut Criterion) {
     for n in SIZES {
         let points = &dance[..n];
         group.bench_with_input(BenchmarkId::new("mag_ellipsoid", n), points, |b, points| {
-            b.iter(|| black_box(fit_auto(&MagOf(points), &FitOptions::default()).unwrap()))
+            b.iter(|| black_box(fit_auto(&mag_of(points), &FitOptions::default()).unwrap()))
         });
     }
 
@@ -116,7 +116,7 @@ fn bench(c: &mut Criterion) {
                     calibrate(
                         AccelInput::Fit(samples),
                         samples,
-                        &Options::for_rate(RATE_HZ),
+                        &SessionOptions::for_rate(RATE_HZ),
                     )
                     .unwrap(),
                 )

@@ -9,7 +9,8 @@ use crate::quality::Quality;
 use crate::samples::{Recording, Row};
 use ecompass_core::fit::alignment::{Run, RunKind, MAX_RUNS};
 use ecompass_core::fit::session::{
-    calibrate, calibrate_shots, AccelInput, Acceptance, Options, Problem, Report, Shot, ShotOptions,
+    calibrate, calibrate_shots, AccelInput, Acceptance, Problem, Report, SessionOptions, Shot,
+    ShotOptions,
 };
 use ecompass_core::fit::verdict::Expected;
 use ecompass_core::fit::{Position, Sample};
@@ -405,7 +406,7 @@ fn axis_suggestion(
         .collect();
     let [best, second] =
         ecompass_core::fit::axis_search::rank_mag_axes(samples.as_slice(), accel, unit)?;
-    let limit = Options::<f64>::default().acceptance.max_dip_spread;
+    let limit = SessionOptions::<f64>::default().acceptance.max_dip_spread;
     (best.map != AxisMap::IDENTITY && best.spread <= limit && second.spread >= 3.0 * best.spread)
         .then_some(best)
 }
@@ -443,10 +444,10 @@ fn fit_with_axes(
             .zip(runs)
             .map(|((sample, position), run)| (sample, position, run))
             .collect();
-    let options = Options {
+    let options = SessionOptions {
         acceptance: acceptance(settings),
         expected: expected(settings, mag),
-        ..Options::for_rate(rate_of(mag))
+        ..SessionOptions::for_rate(rate_of(mag))
     };
     let accel_samples;
     let input = match (&settings.accel_given, accel) {

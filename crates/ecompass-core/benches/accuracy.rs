@@ -33,7 +33,7 @@
 use ecompass_core::fit::axis_search::rank_mag_axes;
 use ecompass_core::fit::procrustes::{nearest_rotation, rotation_angle, Procrustes};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
-use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
+use ecompass_core::fit::session::{calibrate, AccelInput, Report, SessionOptions};
 use ecompass_core::fit::session::{calibrate_shots, Shot, ShotOptions as ShotFitOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, Calibration, Compass, MagCalibration, Vector3};
@@ -286,7 +286,7 @@ fn session_row(name: &str, seeds: u64) -> Row {
         let result = calibrate(
             AccelInput::Fit(samples.as_slice()),
             samples.as_slice(),
-            &Options::default(),
+            &SessionOptions::default(),
         );
         if verbose() {
             if let Ok(report) = &result {
@@ -475,7 +475,7 @@ fn mag_only_row(seeds: u64) -> Row {
         let result = calibrate(
             AccelInput::<[Sample<f64>], f64>::Given(truth.accel),
             samples.as_slice(),
-            &Options::default(),
+            &SessionOptions::default(),
         );
         let ours = result.ok().filter(|r| r.verdict.accepted());
         if let Some(r) = &ours {
@@ -545,7 +545,7 @@ fn flipped_row(seeds: u64) -> Row {
         let first = calibrate(
             AccelInput::Fit(samples.as_slice()),
             samples.as_slice(),
-            &Options::default(),
+            &SessionOptions::default(),
         );
         let found = first.ok().and_then(|report| {
             if !report.verdict.accepted() {
@@ -564,7 +564,7 @@ fn flipped_row(seeds: u64) -> Row {
             calibrate(
                 AccelInput::Fit(samples.as_slice()),
                 samples.as_slice(),
-                &Options::default(),
+                &SessionOptions::default(),
             )
             .ok()
             .filter(|r| r.verdict.accepted())

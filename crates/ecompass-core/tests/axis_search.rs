@@ -2,7 +2,7 @@
 //! the axis search names the one map that makes it constant again.
 
 use ecompass_core::fit::axis_search::rank_mag_axes;
-use ecompass_core::fit::session::{calibrate, AccelInput, Options, Problem};
+use ecompass_core::fit::session::{calibrate, AccelInput, Problem, SessionOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AxisMap, Vector3};
 use ecompass_sim::Scenario;
@@ -38,7 +38,7 @@ fn a_wrong_magnetometer_map_is_refused_and_the_right_one_found() {
         let report = calibrate(
             AccelInput::Fit(samples.as_slice()),
             samples.as_slice(),
-            &Options::default(),
+            &SessionOptions::default(),
         )
         .unwrap();
         assert!(!report.verdict.accepted(), "{text}: accepted\n{report}");

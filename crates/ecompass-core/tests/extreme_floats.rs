@@ -12,7 +12,7 @@ use ecompass_core::fit::ellipsoid::{self, mag_of, EllipsoidModel, FitOptions};
 use ecompass_core::fit::misalignment::{self, fit_misalignment, gravity_weight};
 use ecompass_core::fit::procrustes::{nearest_rotation, polar, procrustes, rotation_angle};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
-use ecompass_core::fit::session::{calibrate, AccelInput, Options};
+use ecompass_core::fit::session::{calibrate, AccelInput, SessionOptions};
 use ecompass_core::fit::still::{self, StillConfig, StillDetector};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{
@@ -352,7 +352,7 @@ fn check_fits<T: Real>(x: &[T], labels: &[u8]) -> Vec<u32> {
         assert!(mis.dip.is_finite(), "{mis:?}");
     }
     // The whole session, with and without an accelerometer fit.
-    let options = Options::<T>::default();
+    let options = SessionOptions::<T>::default();
     let results = [
         calibrate(AccelInput::Fit(set.as_slice()), set.as_slice(), &options),
         calibrate(

@@ -1,6 +1,6 @@
 //! A whole calibration on simulated sessions: heading error on the simulator's true test poses.
 
-use ecompass_core::fit::session::{calibrate, AccelInput, Options, Report};
+use ecompass_core::fit::session::{calibrate, AccelInput, Report, SessionOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{Compass, Vector3};
 use ecompass_sim::{angle_diff_deg, circular_mean_deg, rms, Scenario, ScenarioData};
@@ -55,7 +55,7 @@ fn run(scenario: &Scenario) -> (ScenarioData, Report<f64>) {
     let report = calibrate(
         AccelInput::Fit(samples.as_slice()),
         samples.as_slice(),
-        &Options::default(),
+        &SessionOptions::default(),
     )
     .unwrap_or_else(|e| panic!("{}: {e}", scenario.name));
     (data, report)
@@ -254,7 +254,7 @@ fn diagnose_accel() {
         let report = calibrate(
             AccelInput::Fit(samples.as_slice()),
             samples.as_slice(),
-            &Options::default(),
+            &SessionOptions::default(),
         )
         .unwrap();
         let truth = &data.truth;
@@ -418,7 +418,7 @@ fn a_slow_tumble_at_three_samples_per_second_is_calibrated() {
         let report = calibrate(
             AccelInput::Fit(dance.as_slice()),
             dance.as_slice(),
-            &Options::for_rate(3.0),
+            &SessionOptions::for_rate(3.0),
         )
         .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
         let limited = report

@@ -430,12 +430,12 @@ fn broad_all(trial: &str) -> Vec<ecompass_core::fit::Sample<f64>> {
 /// The magnet trial 33 is then mostly refused by the calibration's own disturbance check.
 #[test]
 fn broad_session_fit_is_accepted_and_no_worse_than_the_factory() {
-    use ecompass_core::fit::session::{calibrate, AccelInput, Options};
+    use ecompass_core::fit::session::{calibrate, AccelInput, SessionOptions};
     let samples = broad_all("03_undisturbed_slow_rotation_C");
     let report = calibrate(
         AccelInput::<[ecompass_core::fit::Sample<f64>], f64>::Given(AccelCalibration::identity()),
         samples.as_slice(),
-        &Options::for_rate(28.57),
+        &SessionOptions::for_rate(28.57),
     )
     .unwrap();
     println!("{report}");

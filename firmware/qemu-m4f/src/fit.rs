@@ -2,7 +2,7 @@
 //! from flash, through the core's fixed-size fits (`fit::session::calibrate`), and the stack
 //! those fits need.
 
-use ecompass_core::fit::session::{calibrate, AccelInput, CalibrateError, Options, Report};
+use ecompass_core::fit::session::{calibrate, AccelInput, CalibrateError, SessionOptions, Report};
 use ecompass_core::fit::{Position, Sample, Source};
 use ecompass_core::{AccelCalibration, Calibration, MagCalibration, Real, Vector3};
 
@@ -145,7 +145,7 @@ pub fn run(samples: &[RawSample], rate_hz: f64) -> Result<Report<f32>, Calibrate
     calibrate(
         AccelInput::Fit(&stored),
         &stored,
-        &Options::for_rate(rate_hz),
+        &SessionOptions::for_rate(rate_hz),
     )
 }
 

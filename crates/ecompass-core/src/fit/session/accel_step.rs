@@ -2,7 +2,7 @@
 //! over the still poses of the rotation (or its quasi-static blocks when it never pauses), and
 //! the choice between them.
 
-use super::{all, unlabelled, AccelInput, CalibrateError, Labelled, Options, Recorded};
+use super::{all, unlabelled, AccelInput, CalibrateError, Labelled, Recorded, SessionOptions};
 use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labelling};
 use crate::fit::still::{self, StillConfig, StillReport};
 use crate::fit::Samples;
@@ -23,7 +23,7 @@ pub(super) type AccelStep<T> = (
 pub(super) fn fit_accelerometer<T, A, M>(
     accel_input: AccelInput<'_, A, T>,
     mag_data: &M,
-    options: &Options<T>,
+    options: &SessionOptions<T>,
 ) -> Result<AccelStep<T>, CalibrateError<T>>
 where
     T: Real,

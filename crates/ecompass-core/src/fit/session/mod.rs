@@ -118,7 +118,7 @@ pub enum AccelInput<'a, L: ?Sized, T> {
 
 /// Settings of [`calibrate`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Options<T> {
+pub struct SessionOptions<T> {
     /// Still-segment detection (window, thresholds) at the recording's sample rate.
     pub still: StillConfig<T>,
     /// Largest angle from a Table 1 axis for an unlabelled still segment to count as that
@@ -142,10 +142,10 @@ pub struct Options<T> {
     pub expected: Option<Expected<T>>,
 }
 
-impl<T: Real> Options<T> {
+impl<T: Real> SessionOptions<T> {
     /// Defaults for a recording at `rate_hz`.
     pub fn for_rate(rate_hz: f64) -> Self {
-        Options {
+        SessionOptions {
             still: StillConfig::for_rate(rate_hz),
             position_angle: radians(c(12.0)),
             accel: AccelOptions::default(),
@@ -161,8 +161,8 @@ impl<T: Real> Options<T> {
     }
 }
 
-impl<T: Real> Default for Options<T> {
-    /// [`Options::for_rate`] at 50 Hz.
+impl<T: Real> Default for SessionOptions<T> {
+    /// [`SessionOptions::for_rate`] at 50 Hz.
     fn default() -> Self {
         Self::for_rate(50.0)
     }
@@ -231,7 +231,7 @@ pub struct Report<T> {
 pub fn calibrate<T, A, M>(
     accel_input: AccelInput<'_, A, T>,
     mag_data: &M,
-    options: &Options<T>,
+    options: &SessionOptions<T>,
 ) -> Result<Report<T>, CalibrateError<T>>
 where
     T: Real,
