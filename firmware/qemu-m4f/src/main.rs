@@ -146,8 +146,10 @@ fn per_call<I: Copy, R>(ticks: &Ticks, inputs: &[I], f: impl Fn(I) -> R) -> (u32
             }
         })
     };
-    let calls = (HIGH - LOW) * inputs.len() as u32;
-    let scale = |t: u32| t * INSTRUCTIONS_PER_TICK * 100 / calls;
+    let calls = u64::from(HIGH - LOW) * inputs.len() as u64;
+    // In u64: in u32, `t · 40 · 100` wraps above about 16 800 instructions per call (the
+    // soft-float heading path on a Cortex-M0+ is about 18 700).
+    let scale = |t: u32| (u64::from(t) * u64::from(INSTRUCTIONS_PER_TICK) * 100 / calls) as u32;
     let gross = scale(work(HIGH) - work(LOW));
     let overhead = scale(empty(HIGH) - empty(LOW));
     (gross.saturating_sub(overhead), overhead)
