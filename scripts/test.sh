@@ -5,10 +5,10 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n==> %s\n' "$*"; }
 
-step "toolchain and thumbv7em-none-eabihf target"
+step "toolchain, thumbv7em-none-eabihf and thumbv6m-none-eabi targets"
 rustup show active-toolchain
 rustup component add rustfmt clippy >/dev/null 2>&1 || true
-rustup target add thumbv7em-none-eabihf
+rustup target add thumbv7em-none-eabihf thumbv6m-none-eabi
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -22,12 +22,19 @@ cargo build -p ecompass-core --target thumbv7em-none-eabihf --features serde
 cargo build -p lsm303-driver --target thumbv7em-none-eabihf
 cargo build -p lsm303-driver --target thumbv7em-none-eabihf --all-features
 
+step "no_std builds for thumbv6m-none-eabi (Cortex-M0+: no FPU, no atomic read-modify-write)"
+cargo build -p ecompass-core --target thumbv6m-none-eabi
+cargo build -p ecompass-core --target thumbv6m-none-eabi --features serde
+cargo build -p lsm303-driver --target thumbv6m-none-eabi
+cargo build -p lsm303-driver --target thumbv6m-none-eabi --all-features
+
 step "cargo doc (warnings denied)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
 
 step "cargo test"
 cargo test --workspace --all-features
 scripts/firmware.sh # firmware on an emulated Cortex-M4F (QEMU mps2-an386): checks, costs
+scripts/m0.sh       # the same firmware for thumbv6m-none-eabi on QEMU microbit (Cortex-M0): check, costs
 
 step "published crates: cargo package (dry run: packaged sources build alone)"
 cargo package -p ecompass-core -p lsm303-driver --allow-dirty
