@@ -2,7 +2,7 @@
 //! from flash, through the core's fixed-size fits (`fit::session::calibrate`), and the stack
 //! those fits need.
 
-use ecompass_core::fit::session::{calibrate, AccelInput, CalibrateError, SessionOptions, Report};
+use ecompass_core::fit::session::{calibrate, AccelInput, CalibrateError, Report, SessionOptions};
 use ecompass_core::fit::{Position, Sample, Source};
 use ecompass_core::{AccelCalibration, Calibration, MagCalibration, Real, Vector3};
 

@@ -411,7 +411,11 @@ mod on_device {
         let per_sample =
             |ticks: u32| u64::from(ticks) * u64::from(INSTRUCTIONS_PER_TICK) / u64::from(samples);
         let ellipsoid = ticks.measure(|| {
-            black_box(ellipsoid::fit_auto(&mag_of(&samples_only), &FitOptions::default())).ok();
+            black_box(ellipsoid::fit_auto(
+                &mag_of(&samples_only),
+                &FitOptions::default(),
+            ))
+            .ok();
         });
         let still = ticks.measure(|| {
             let mut detector: StillDetector<f32> =
