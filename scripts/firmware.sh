@@ -70,6 +70,9 @@ if grep -q '^fit = ' "$FW/Cargo.toml" && [ -f "$FW/src/fit.rs" ]; then
     has_fit=true
 fi
 
+step "cargo fmt --check (the firmware crate is its own workspace)"
+(cd "$FW" && cargo fmt --check)
+
 step "build: heading only (default features)"
 rm -rf "$FW/target/elf"
 build ""
