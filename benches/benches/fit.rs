@@ -13,11 +13,14 @@
 //! - `fit_command/300k`: `ecompass-cli fit --accel positions.csv --mag rotation.csv -o
 //!   calibration.json`, run in process through `ecompass_cli::run` (the binary's whole main):
 //!   parse both CSV files (1100 + 300000 rows), fit, print the quality text, write the JSON.
+//! - `read_samples/300k`: `ecompass_cli::samples::read_samples` of that 300k-row rotation file
+//!   alone (as `fit --mag` reads it): the host input path, parse only.
 //!
 //! `cargo bench -p ecompass-benches --bench fit`; short measurements (sample size 10, 2 s)
 //! because the benchmark machine is shared.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use ecompass_cli::samples::{read_samples, ReadOptions};
 use ecompass_core::fit::accel::AccelCalibrator;
 use ecompass_core::fit::ellipsoid::{fit_auto, mag_of, FitOptions};
 use ecompass_core::fit::session::{calibrate, AccelInput, SessionOptions};
@@ -148,6 +151,17 @@ fn bench(c: &mut Criterion) {
                 output.as_os_str(),
             ] as [&std::ffi::OsStr; 8]);
             assert_eq!(status, 0);
+        })
+    });
+    let mag_options = ReadOptions {
+        require_mag: true,
+        ..ReadOptions::default()
+    };
+    group.bench_function(BenchmarkId::new("read_samples", 300_000), |b| {
+        b.iter(|| {
+            let recording = read_samples(&rotation_csv, &mag_options).unwrap();
+            assert_eq!(recording.rows.len(), 300_000);
+            black_box(recording)
         })
     });
     group.finish();

@@ -5,6 +5,10 @@
 //! `mx_gauss` (or `mx_G`), `mx_mG`, `mx_counts`. The unit lets the quality report state the field
 //! in µT; without one the readings are taken as raw counts of unknown scale.
 
+mod decimal;
+#[cfg(test)]
+mod reference;
+
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
 use std::fs::File;
@@ -210,16 +214,20 @@ pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> 
     read_samples_from(BufReader::new(file), &path.display().to_string(), options)
 }
 
-/// A reader that fails on a line longer than [`MAX_LINE_BYTES`], naming it.
-struct LineLimit<R> {
-    inner: R,
-    /// Bytes since the last line end.
-    run: usize,
-    /// Line number of the current line (1-based).
-    line: u64,
-}
+/// Bytes asked of the reader at a time: the `csv` crate's buffer, so a reader sees the reads it
+/// saw when that crate read every row (and a line too long is found at the same read).
+const CHUNK: usize = 8 * 1024;
 
-/// The error [`LineLimit`] returns inside `std::io::Error`.
+/// Reads ahead at most, per refill.
+const READ_AHEAD: usize = 16;
+
+/// The input buffer: a whole line (at most [`MAX_LINE_BYTES`]) and the reads ahead.
+const BUFFER: usize = MAX_LINE_BYTES + (READ_AHEAD + 1) * CHUNK;
+
+// A line within one read is shorter than a read: [`Input::check_lines`] relies on it.
+const _: () = assert!(CHUNK <= MAX_LINE_BYTES);
+
+/// The error the line check returns inside `std::io::Error`.
 #[derive(Debug)]
 struct LineTooLong {
     line: u64,
@@ -238,24 +246,346 @@ impl std::fmt::Display for LineTooLong {
 
 impl std::error::Error for LineTooLong {}
 
-impl<R: Read> Read for LineLimit<R> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.inner.read(buf)?;
-        for &byte in buf.get(..n).unwrap_or(&[]) {
-            if byte == b'\n' {
-                self.run = 0;
-                self.line += 1;
-            } else {
-                self.run += 1;
-                if self.run > MAX_LINE_BYTES {
-                    return Err(std::io::Error::new(
-                        std::io::ErrorKind::InvalidData,
-                        LineTooLong { line: self.line },
-                    ));
+/// The input, read in [`CHUNK`]s into one buffer, every byte read checked against
+/// [`MAX_LINE_BYTES`] (a line that never ends cannot fill memory). Its [`Read`] gives the
+/// unread buffered bytes, then the rest of the input, to the `csv` crate's reader when the
+/// byte-level path hands a file over.
+struct Input<R> {
+    inner: R,
+    buf: Vec<u8>,
+    /// The unread bytes are `buf[pos..end]`.
+    pos: usize,
+    end: usize,
+    state: InputState,
+    /// Bytes read since the last line end.
+    run: usize,
+    /// Line number of the line being read (1-based).
+    line: u64,
+    /// How many bytes the first read gave.
+    first_read: Option<usize>,
+    /// At most how many bytes the next [`Read::read`] gives (see [`Input::hand_over`]).
+    next_read_cap: Option<usize>,
+}
+
+/// What more an [`Input`] can give.
+#[derive(Debug)]
+enum InputState {
+    /// More may come.
+    Open,
+    /// The reader reached its end.
+    Eof,
+    /// Reading failed, or a line was too long: the error, until given out.
+    Failed(Option<std::io::Error>),
+}
+
+impl<R: Read> Input<R> {
+    fn new(inner: R) -> Self {
+        Input {
+            inner,
+            buf: vec![0; BUFFER],
+            pos: 0,
+            end: 0,
+            state: InputState::Open,
+            run: 0,
+            line: 1,
+            first_read: None,
+            next_read_cap: None,
+        }
+    }
+
+    /// Readies the input for a `csv` crate reader, at the start of the file or (`mid_file`) at
+    /// a line start after the header. That reader drops a UTF-8 byte order mark at the start
+    /// of the first bytes its first read gives, when they are 3 or more: at the start of the
+    /// file its first read gives what the first read of the file gave (so the mark is dropped,
+    /// or kept, or, when that read was the mark alone, the file looks empty, as when that
+    /// crate read the file itself); within the file 1 byte (a mark there is text).
+    fn hand_over(&mut self, mid_file: bool) {
+        self.next_read_cap = if mid_file { Some(1) } else { self.first_read };
+    }
+
+    fn unread(&self) -> &[u8] {
+        self.buf.get(self.pos..self.end).unwrap_or(&[])
+    }
+
+    /// Checks the bytes of one read against the line limit, counting lines; the error names
+    /// the line that is too long.
+    fn check_lines(run: &mut usize, line: &mut u64, bytes: &[u8]) -> std::io::Result<()> {
+        let too_long =
+            |line: u64| std::io::Error::new(std::io::ErrorKind::InvalidData, LineTooLong { line });
+        if bytes.len() > MAX_LINE_BYTES {
+            // Not from this module's reads (CHUNK), but a caller's buffer: byte by byte.
+            for &byte in bytes {
+                if byte == b'\n' {
+                    *run = 0;
+                    *line += 1;
+                } else {
+                    *run += 1;
+                    if *run > MAX_LINE_BYTES {
+                        return Err(too_long(*line));
+                    }
                 }
             }
+            return Ok(());
         }
-        Ok(n)
+        let first = bytes
+            .iter()
+            .position(|&b| b == b'\n')
+            .unwrap_or(bytes.len());
+        if *run + first > MAX_LINE_BYTES {
+            return Err(too_long(*line));
+        }
+        // The lines after the first end within this read: shorter than the limit.
+        match bytes.iter().rposition(|&b| b == b'\n') {
+            None => *run += bytes.len(),
+            Some(last) => {
+                *line += bytes.iter().filter(|&&b| b == b'\n').count() as u64;
+                *run = bytes.len() - last - 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads more, up to the next line end at least (a partial line is not scanned again per
+    /// read), and up to [`READ_AHEAD`] reads of [`CHUNK`] while they come whole; it stops
+    /// early at the end, at an error (kept until its bytes are reached) or, once a line end
+    /// came, at a short read (a pipe). Unread bytes move to the front when room runs out.
+    fn fill(&mut self) {
+        let mut reads = 0;
+        while matches!(self.state, InputState::Open) {
+            if self.end + CHUNK > self.buf.len() {
+                self.buf.copy_within(self.pos..self.end, 0);
+                self.end -= self.pos;
+                self.pos = 0;
+            }
+            let Some(room) = self.buf.get_mut(self.end..self.end + CHUNK) else {
+                // Not reached: fill is called on a partial line, at most MAX_LINE_BYTES.
+                self.state = InputState::Failed(Some(std::io::Error::other("line buffer full")));
+                break;
+            };
+            reads += 1;
+            let result = self.inner.read(room);
+            if self.first_read.is_none() {
+                self.first_read = Some(*result.as_ref().unwrap_or(&0));
+            }
+            match result {
+                Ok(0) => self.state = InputState::Eof,
+                Ok(n) => {
+                    let n = n.min(CHUNK);
+                    let bytes = room.get(..n).unwrap_or(&[]);
+                    match Self::check_lines(&mut self.run, &mut self.line, bytes) {
+                        Ok(()) => self.end += n,
+                        Err(e) => self.state = InputState::Failed(Some(e)),
+                    }
+                    let line_end = bytes.contains(&b'\n');
+                    if line_end && (n < CHUNK || reads >= READ_AHEAD) {
+                        break;
+                    }
+                }
+                Err(e) => self.state = InputState::Failed(Some(e)),
+            }
+        }
+    }
+}
+
+impl<R: Read> Read for Input<R> {
+    fn read(&mut self, out: &mut [u8]) -> std::io::Result<usize> {
+        if self.pos < self.end {
+            let cap = self.next_read_cap.take().unwrap_or(usize::MAX);
+            let unread = self.unread();
+            let n = out.len().min(unread.len()).min(cap);
+            if let (Some(to), Some(from)) = (out.get_mut(..n), unread.get(..n)) {
+                to.copy_from_slice(from);
+            }
+            self.pos += n;
+            return Ok(n);
+        }
+        match &mut self.state {
+            InputState::Eof => Ok(0),
+            InputState::Failed(e) => Err(e
+                .take()
+                .unwrap_or_else(|| std::io::Error::other("the input failed before"))),
+            InputState::Open => {
+                let n = match self.inner.read(out) {
+                    Ok(n) => n.min(out.len()),
+                    Err(e) => {
+                        self.state = InputState::Failed(None);
+                        return Err(e);
+                    }
+                };
+                if n == 0 {
+                    if !out.is_empty() {
+                        self.state = InputState::Eof;
+                    }
+                    return Ok(0);
+                }
+                let bytes = out.get(..n).unwrap_or(&[]);
+                if let Err(e) = Self::check_lines(&mut self.run, &mut self.line, bytes) {
+                    self.state = InputState::Failed(None);
+                    return Err(e);
+                }
+                Ok(n)
+            }
+        }
+    }
+}
+
+/// How a line of the byte-level path ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LineEnd {
+    /// `\n`.
+    Lf,
+    /// `\r\n`: the `csv` crate ends the record at the `\r`, so its next record starts on this
+    /// line (in its line numbers).
+    CrLf,
+    /// The end of the input (after an optional `\r`).
+    Eof,
+}
+
+/// The next line of the input for the byte-level path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum NextLine {
+    /// A line of ASCII text with no quote and no lone `\r`: its text is the first `len` bytes
+    /// (without the line end), its fields' ranges were pushed, the next line starts at `next`.
+    Plain {
+        len: usize,
+        end: LineEnd,
+        next: usize,
+    },
+    /// A line only the `csv` crate reads alike: a quote, a `\r` not before `\n`, other bytes
+    /// than ASCII.
+    Other,
+    /// The line does not end in the bytes given.
+    More,
+}
+
+/// Byte classes of [`next_line`].
+const PLAIN: u8 = 0;
+const COMMA: u8 = 1;
+const LF: u8 = 2;
+const CR: u8 = 3;
+const OTHER: u8 = 4;
+
+const CLASSES: [u8; 256] = {
+    let mut classes = [PLAIN; 256];
+    let mut b = 0x80;
+    while b < 256 {
+        classes[b] = OTHER;
+        b += 1;
+    }
+    classes[b'"' as usize] = OTHER;
+    classes[b',' as usize] = COMMA;
+    classes[b'\n' as usize] = LF;
+    classes[b'\r' as usize] = CR;
+    classes
+};
+
+/// Splits the first line of `data` into fields (their ranges pushed on `fields`, cleared
+/// first), if it is a plain line; `eof` when no byte follows `data`.
+fn next_line(data: &[u8], eof: bool, fields: &mut Vec<(usize, usize)>) -> NextLine {
+    fields.clear();
+    let mut start = 0;
+    for (i, &byte) in data.iter().enumerate() {
+        match CLASSES[usize::from(byte)] {
+            PLAIN => {}
+            COMMA => {
+                fields.push((start, i));
+                start = i + 1;
+            }
+            LF => {
+                fields.push((start, i));
+                return NextLine::Plain {
+                    len: i,
+                    end: LineEnd::Lf,
+                    next: i + 1,
+                };
+            }
+            CR => {
+                let end = match data.get(i + 1) {
+                    Some(b'\n') => LineEnd::CrLf,
+                    None if eof => LineEnd::Eof,
+                    None => return NextLine::More,
+                    Some(_) => return NextLine::Other,
+                };
+                fields.push((start, i));
+                return NextLine::Plain {
+                    len: i,
+                    end,
+                    next: (i + 2).min(data.len()),
+                };
+            }
+            _ => return NextLine::Other,
+        }
+    }
+    if eof && !data.is_empty() {
+        fields.push((start, data.len()));
+        NextLine::Plain {
+            len: data.len(),
+            end: LineEnd::Eof,
+            next: data.len(),
+        }
+    } else {
+        NextLine::More
+    }
+}
+
+/// The cells of a row, trimmed.
+trait Cells {
+    /// How many fields the row has.
+    fn count(&self) -> usize;
+    /// The cell of column `col`, empty past the last.
+    fn cell(&self, col: usize) -> &str;
+}
+
+impl Cells for csv::StringRecord {
+    fn count(&self) -> usize {
+        self.len()
+    }
+
+    fn cell(&self, col: usize) -> &str {
+        self.get(col).unwrap_or("")
+    }
+}
+
+/// A plain line (ASCII: Unicode whitespace there is ASCII whitespace, and `str::trim` trims it as
+/// the `csv` crate does) and its fields.
+struct PlainCells<'a> {
+    text: &'a str,
+    fields: &'a [(usize, usize)],
+}
+
+impl Cells for PlainCells<'_> {
+    fn count(&self) -> usize {
+        self.fields.len()
+    }
+
+    fn cell(&self, col: usize) -> &str {
+        self.fields
+            .get(col)
+            .and_then(|&(start, end)| self.text.get(start..end))
+            .map_or("", str::trim)
+    }
+}
+
+/// How the `csv` crate's line numbers, counted from where it took over, map to the file's.
+#[derive(Debug, Clone, Copy)]
+struct LineMap {
+    /// The line of the first record it reads (where the record before ended).
+    first: Option<u64>,
+    /// Lines before the one it started on.
+    offset: u64,
+}
+
+impl LineMap {
+    const WHOLE_FILE: LineMap = LineMap {
+        first: None,
+        offset: 0,
+    };
+
+    fn line(&self, line: u64, first_record: bool) -> u64 {
+        match self.first {
+            Some(first) if first_record => first,
+            _ => line + self.offset,
+        }
     }
 }
 
@@ -270,26 +600,137 @@ pub fn read_samples_from<R: Read>(
 }
 
 /// [`read_samples_from`] with another row limit.
+///
+/// Lines of plain ASCII (no quotes, `\n` or `\r\n` ends) are split and parsed on bytes, with no
+/// allocation per row or field; from the first other line on (quoted fields, lone `\r`, non-ASCII
+/// text, a line too long, a read error), or for the whole file when its header is such a line,
+/// the `csv` crate reads the rest. Either way the values, errors and line numbers are the same.
 pub fn read_samples_limited<R: Read>(
     reader: R,
     name: &str,
     options: &ReadOptions,
     max_rows: usize,
 ) -> CliResult<Recording> {
-    let reader = LineLimit {
-        inner: reader,
-        run: 0,
-        line: 1,
+    let mut input = Input::new(reader);
+    let mut fields = Vec::new();
+    input.fill();
+    let Some((headers, header_end)) = plain_header(&mut input, &mut fields) else {
+        input.hand_over(false);
+        return read_with_csv(input, name, options, max_rows);
     };
-    let mut csv = csv::ReaderBuilder::new()
-        .has_headers(true)
+    let layout = Layout::new(headers, name, options)?;
+    let mut rows = Vec::new();
+    let mut skipped = Vec::new();
+    // `line`: the file's line at `input.pos`; `record_line`: the `csv` crate's line number of
+    // the next record, the line where the record before it ended (blank lines between do not
+    // count; a record ended by `\r\n` ends at its `\r`, on its own line).
+    let mut line: u64 = if header_end == LineEnd::Eof { 1 } else { 2 };
+    let mut record_line: u64 = if header_end == LineEnd::Lf { 2 } else { 1 };
+    loop {
+        let eof = matches!(input.state, InputState::Eof);
+        let data = input.unread();
+        match next_line(data, eof, &mut fields) {
+            NextLine::Plain { len, end, next } => {
+                if len > 0 {
+                    let Some(text) = data.get(..len).and_then(|t| std::str::from_utf8(t).ok())
+                    else {
+                        // Not reached: a plain line is ASCII.
+                        return Err(cli_err!(Input, "{name} line {line}: not valid UTF-8 text"));
+                    };
+                    check_row_limit(&rows, &skipped, max_rows, name, record_line)?;
+                    let cells = PlainCells {
+                        text,
+                        fields: &fields,
+                    };
+                    let parsed = layout.row(name, record_line, &cells);
+                    keep(parsed, record_line, options, &mut rows, &mut skipped)?;
+                    record_line = if end == LineEnd::Lf { line + 1 } else { line };
+                }
+                if end != LineEnd::Eof {
+                    line += 1;
+                }
+                input.pos += next;
+            }
+            NextLine::More if matches!(input.state, InputState::Open) => input.fill(),
+            NextLine::More if eof => break,
+            NextLine::Other | NextLine::More => {
+                let map = LineMap {
+                    first: Some(record_line),
+                    offset: line - 1,
+                };
+                input.hand_over(true);
+                let mut csv = csv_reader(false, &mut input);
+                read_csv_rows(
+                    &mut csv,
+                    map,
+                    &layout,
+                    name,
+                    options,
+                    max_rows,
+                    &mut rows,
+                    &mut skipped,
+                )?;
+                break;
+            }
+        }
+    }
+    finish(rows, layout.scales, skipped, name)
+}
+
+/// The header, when its line is plain (after a UTF-8 byte order mark, which is dropped), and
+/// how it ends; `None` leaves the file to the `csv` crate.
+fn plain_header<R: Read>(
+    input: &mut Input<R>,
+    fields: &mut Vec<(usize, usize)>,
+) -> Option<(Vec<String>, LineEnd)> {
+    const BOM: &[u8] = b"\xef\xbb\xbf";
+    loop {
+        let eof = matches!(input.state, InputState::Eof);
+        let data = input.unread();
+        let (bom, data) = match data.strip_prefix(BOM) {
+            // The `csv` crate drops the mark when the first read gave more.
+            Some(rest) if input.first_read > Some(BOM.len()) => (true, rest),
+            Some(_) => return None,
+            None => (false, data),
+        };
+        match next_line(data, eof, fields) {
+            NextLine::Plain { len, end, next } if len > 0 => {
+                let text = std::str::from_utf8(data.get(..len)?).ok()?;
+                let headers = fields
+                    .iter()
+                    .map(|&(start, end)| text.get(start..end).unwrap_or("").trim().to_string())
+                    .collect();
+                input.pos += next + if bom { BOM.len() } else { 0 };
+                return Some((headers, end));
+            }
+            NextLine::More if matches!(input.state, InputState::Open) => input.fill(),
+            // Blank lines first, quotes, other text than ASCII, no line end yet at a failed
+            // read: as the `csv` crate reads them.
+            _ => return None,
+        }
+    }
+}
+
+fn csv_reader<R: Read>(has_headers: bool, reader: R) -> csv::Reader<R> {
+    csv::ReaderBuilder::new()
+        .has_headers(has_headers)
         // Field counts are checked per row, so that --skip-bad-rows can skip a ragged one.
         .flexible(true)
         .trim(csv::Trim::All)
-        .from_reader(reader);
+        .from_reader(reader)
+}
+
+/// The whole file read by the `csv` crate.
+fn read_with_csv<R: Read>(
+    input: Input<R>,
+    name: &str,
+    options: &ReadOptions,
+    max_rows: usize,
+) -> CliResult<Recording> {
+    let mut csv = csv_reader(true, input);
     let headers: Vec<String> = csv
         .headers()
-        .map_err(|e| csv_error(name, &e))?
+        .map_err(|e| csv_error(name, &e, |line| line))?
         .iter()
         .enumerate()
         .map(|(i, h)| {
@@ -300,120 +741,235 @@ pub fn read_samples_limited<R: Read>(
             }
         })
         .collect();
-    if headers.iter().all(|h| h.is_empty()) {
-        return Err(cli_err!(Input, "{name} is empty: no header line")
-            .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
-    }
-    if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
-        return Err(
-            cli_err!(Input, "{name} has no header: its first line is numbers")
-                .hint("add a first line naming the columns, e.g. ax,ay,az,mx,my,mz"),
-        );
-    }
-    let mut columns = [None; 6];
-    for (slot, axis) in columns.iter_mut().zip(AXES) {
-        *slot = find_column(&headers, axis)?;
-    }
-    let missing: Vec<&str> = AXES
-        .iter()
-        .zip(&columns)
-        .take(3)
-        .filter(|(_, c)| c.is_none())
-        .map(|(a, _)| *a)
-        .collect();
-    let mag_columns = columns.iter().skip(3).filter(|c| c.is_some()).count();
-    // A magnetometer-only log (what Magneto, MotionCal and most sketches record): no
-    // accelerometer columns at all, in a file read for its magnetometer.
-    let mag_only = missing.len() == 3 && options.require_mag && mag_columns == 3;
-    if !missing.is_empty() && !mag_only {
-        return Err(cli_err!(Input,
-            "{name} has no column {} (columns found: {})",
-            missing.join(", "),
-            headers.join(",")
-        )
-        .hint("accelerometer columns are ax,ay,az, optionally with a unit suffix such as ax_g or ax_mps2"));
-    }
-    let mag_present = columns.iter().skip(3).filter(|c| c.is_some()).count();
-    if mag_present != 0 && mag_present != 3 || (options.require_mag && mag_present == 0) {
-        let missing: Vec<&str> = AXES
-            .iter()
-            .zip(&columns)
-            .skip(3)
-            .filter(|(_, c)| c.is_none())
-            .map(|(a, _)| *a)
-            .collect();
-        return Err(cli_err!(
-            Input,
-            "{name} has no column {} (columns found: {})",
-            missing.join(", "),
-            headers.join(",")
-        )
-        .hint("magnetometer columns are mx,my,mz, optionally with a unit suffix such as mx_uT"));
-    }
-    let unit_of = |range: std::ops::Range<usize>| -> CliResult<Option<f64>> {
-        let units: Vec<Option<f64>> = columns
-            .get(range)
-            .unwrap_or(&[])
-            .iter()
-            .flatten()
-            .map(|(_, u)| *u)
-            .collect();
-        match units.first() {
-            Some(first) if units.iter().any(|u| u != first) => Err(cli_err!(
-                Input,
-                "{name}: the three axes of one sensor have different units"
-            )),
-            Some(first) => Ok(*first),
-            None => Ok(None),
-        }
-    };
-    let accel_unit = unit_of(0..3)?;
-    let mag_unit = unit_of(3..6)?;
-    let find = |n: &str| {
-        headers
-            .iter()
-            .position(|h| h.trim().eq_ignore_ascii_case(n))
-    };
-    let t_col = find("t").or_else(|| find("t_s"));
-    let position_col = find("position");
-    let run_col = find("run");
-
-    let accel_factor = options.accel_scale.unwrap_or(1.0);
-    let mag_factor = options.mag_scale.unwrap_or(1.0);
-    let scales = Scales {
-        accel_to_g: if options.accel_scale.is_some() {
-            Some(1.0)
-        } else {
-            accel_unit
-        },
-        mag_to_ut: if options.mag_scale.is_some() {
-            Some(1.0)
-        } else {
-            mag_unit
-        },
-    };
-
+    let layout = Layout::new(headers, name, options)?;
     let mut rows = Vec::new();
     let mut skipped = Vec::new();
+    read_csv_rows(
+        &mut csv,
+        LineMap::WHOLE_FILE,
+        &layout,
+        name,
+        options,
+        max_rows,
+        &mut rows,
+        &mut skipped,
+    )?;
+    finish(rows, layout.scales, skipped, name)
+}
+
+/// Reads the remaining rows with the `csv` crate.
+#[allow(clippy::too_many_arguments)]
+fn read_csv_rows<R: Read>(
+    csv: &mut csv::Reader<R>,
+    map: LineMap,
+    layout: &Layout,
+    name: &str,
+    options: &ReadOptions,
+    max_rows: usize,
+    rows: &mut Vec<Row>,
+    skipped: &mut Vec<SkippedRow>,
+) -> CliResult<()> {
     let mut record = csv::StringRecord::new();
+    let mut first = true;
     loop {
         match csv.read_record(&mut record) {
             Ok(true) => {}
             Ok(false) => break,
-            Err(e) => return Err(csv_error(name, &e)),
+            Err(e) => return Err(csv_error(name, &e, |line| map.line(line, first))),
         }
-        let line = record.position().map_or(0, |p| p.line());
-        if rows.len() + skipped.len() >= max_rows {
+        let line = record.position().map_or(0, |p| map.line(p.line(), first));
+        first = false;
+        check_row_limit(rows, skipped, max_rows, name, line)?;
+        let parsed = layout.row(name, line, &record);
+        keep(parsed, line, options, rows, skipped)?;
+    }
+    Ok(())
+}
+
+fn check_row_limit(
+    rows: &[Row],
+    skipped: &[SkippedRow],
+    max_rows: usize,
+    name: &str,
+    line: u64,
+) -> CliResult<()> {
+    if rows.len() + skipped.len() >= max_rows {
+        return Err(cli_err!(
+            Input,
+            "{name} has more than {max_rows} data rows (line {line}); longer files are refused"
+        )
+        .hint("a calibration needs minutes of data: split or decimate the file"));
+    }
+    Ok(())
+}
+
+/// Keeps a row, or records it skipped, or refuses the file.
+fn keep(
+    parsed: Result<Row, (BadRow, CliError)>,
+    line: u64,
+    options: &ReadOptions,
+    rows: &mut Vec<Row>,
+    skipped: &mut Vec<SkippedRow>,
+) -> CliResult<()> {
+    match parsed {
+        Ok(row) => rows.push(row),
+        Err((reason, _)) if options.skip_bad_rows => skipped.push(SkippedRow { line, reason }),
+        Err((_, e)) => {
+            return Err(e.hint("fix or remove the row, or pass --skip-bad-rows to skip such rows"))
+        }
+    }
+    Ok(())
+}
+
+fn finish(
+    rows: Vec<Row>,
+    scales: Scales,
+    skipped: Vec<SkippedRow>,
+    name: &str,
+) -> CliResult<Recording> {
+    if rows.is_empty() {
+        return Err(cli_err!(Input, "{name} has a header but no data rows"));
+    }
+    Ok(Recording {
+        rows,
+        scales,
+        skipped,
+    })
+}
+
+/// What the header says: where each column is, its unit, the scales.
+#[derive(Debug)]
+struct Layout {
+    /// How many columns the header has.
+    width: usize,
+    /// Column and unit of each of [`AXES`].
+    columns: [Option<(usize, Option<f64>)>; 6],
+    /// No accelerometer columns, in a file read for its magnetometer.
+    mag_only: bool,
+    /// How many magnetometer columns there are (0 or 3).
+    mag_present: usize,
+    t_col: Option<usize>,
+    position_col: Option<usize>,
+    run_col: Option<usize>,
+    accel_factor: f64,
+    mag_factor: f64,
+    scales: Scales,
+}
+
+impl Layout {
+    fn new(headers: Vec<String>, name: &str, options: &ReadOptions) -> CliResult<Layout> {
+        if headers.iter().all(|h| h.is_empty()) {
+            return Err(cli_err!(Input, "{name} is empty: no header line")
+                .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
+        }
+        if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
+            return Err(
+                cli_err!(Input, "{name} has no header: its first line is numbers")
+                    .hint("add a first line naming the columns, e.g. ax,ay,az,mx,my,mz"),
+            );
+        }
+        let mut columns = [None; 6];
+        for (slot, axis) in columns.iter_mut().zip(AXES) {
+            *slot = find_column(&headers, axis)?;
+        }
+        let missing: Vec<&str> = AXES
+            .iter()
+            .zip(&columns)
+            .take(3)
+            .filter(|(_, c)| c.is_none())
+            .map(|(a, _)| *a)
+            .collect();
+        let mag_columns = columns.iter().skip(3).filter(|c| c.is_some()).count();
+        // A magnetometer-only log (what Magneto, MotionCal and most sketches record): no
+        // accelerometer columns at all, in a file read for its magnetometer.
+        let mag_only = missing.len() == 3 && options.require_mag && mag_columns == 3;
+        if !missing.is_empty() && !mag_only {
+            return Err(cli_err!(Input,
+                "{name} has no column {} (columns found: {})",
+                missing.join(", "),
+                headers.join(",")
+            )
+            .hint("accelerometer columns are ax,ay,az, optionally with a unit suffix such as ax_g or ax_mps2"));
+        }
+        let mag_present = columns.iter().skip(3).filter(|c| c.is_some()).count();
+        if mag_present != 0 && mag_present != 3 || (options.require_mag && mag_present == 0) {
+            let missing: Vec<&str> = AXES
+                .iter()
+                .zip(&columns)
+                .skip(3)
+                .filter(|(_, c)| c.is_none())
+                .map(|(a, _)| *a)
+                .collect();
             return Err(cli_err!(
                 Input,
-                "{name} has more than {max_rows} data rows (line {line}); longer files are refused"
+                "{name} has no column {} (columns found: {})",
+                missing.join(", "),
+                headers.join(",")
             )
-            .hint("a calibration needs minutes of data: split or decimate the file"));
+            .hint(
+                "magnetometer columns are mx,my,mz, optionally with a unit suffix such as mx_uT",
+            ));
         }
-        let cell = |col: usize| record.get(col).unwrap_or("");
+        let unit_of = |range: std::ops::Range<usize>| -> CliResult<Option<f64>> {
+            let units: Vec<Option<f64>> = columns
+                .get(range)
+                .unwrap_or(&[])
+                .iter()
+                .flatten()
+                .map(|(_, u)| *u)
+                .collect();
+            match units.first() {
+                Some(first) if units.iter().any(|u| u != first) => Err(cli_err!(
+                    Input,
+                    "{name}: the three axes of one sensor have different units"
+                )),
+                Some(first) => Ok(*first),
+                None => Ok(None),
+            }
+        };
+        let accel_unit = unit_of(0..3)?;
+        let mag_unit = unit_of(3..6)?;
+        let find = |n: &str| {
+            headers
+                .iter()
+                .position(|h| h.trim().eq_ignore_ascii_case(n))
+        };
+        let t_col = find("t").or_else(|| find("t_s"));
+        let position_col = find("position");
+        let run_col = find("run");
+        let scales = Scales {
+            accel_to_g: if options.accel_scale.is_some() {
+                Some(1.0)
+            } else {
+                accel_unit
+            },
+            mag_to_ut: if options.mag_scale.is_some() {
+                Some(1.0)
+            } else {
+                mag_unit
+            },
+        };
+        Ok(Layout {
+            width: headers.len(),
+            columns,
+            mag_only,
+            mag_present,
+            t_col,
+            position_col,
+            run_col,
+            accel_factor: options.accel_scale.unwrap_or(1.0),
+            mag_factor: options.mag_scale.unwrap_or(1.0),
+            scales,
+        })
+    }
+
+    /// One data row at `line`, or why it cannot be read (the checks in the order of the
+    /// messages: field count, the six axes in turn, position, t, the scales).
+    fn row<C: Cells>(&self, name: &str, line: u64, record: &C) -> Result<Row, (BadRow, CliError)> {
+        let cell = |col: usize| record.cell(col);
         let number = |col: usize, label: &str| -> Result<f64, (BadRow, CliError)> {
             let text = cell(col);
-            let value: f64 = text.parse().map_err(|_| {
+            let value = decimal::parse(text).ok_or_else(|| {
                 (
                     BadRow::NotANumber,
                     cli_err!(
@@ -433,114 +989,97 @@ pub fn read_samples_limited<R: Read>(
             }
             Ok(value)
         };
-        let parsed = (|| -> Result<Row, (BadRow, CliError)> {
-            if record.len() != headers.len() {
-                let reason = if record.len() < headers.len() {
-                    BadRow::TooFewColumns
-                } else {
-                    BadRow::TooManyColumns
-                };
-                return Err((
-                    reason,
-                    cli_err!(
-                        Input,
-                        "{name} line {line}: {} fields where the header has {}",
-                        record.len(),
-                        headers.len()
-                    ),
-                ));
-            }
-            let mut values = [0.0; 6];
-            for ((value, column), axis) in values.iter_mut().zip(&columns).zip(AXES) {
-                if let Some((col, unit)) = column {
-                    *value = number(*col, axis)?;
-                    // Raw counts (no physical unit) can carry a sensor's marker values.
-                    if unit.is_none() {
-                        if let Some(reason) = marker_value(*value, axis.starts_with('m')) {
-                            return Err((
-                                BadRow::Saturated,
-                                cli_err!(
-                                    Input,
-                                    "{name} line {line}, column {axis}: {} is {reason}",
-                                    cell(*col)
-                                ),
-                            ));
-                        }
+        if record.count() != self.width {
+            let reason = if record.count() < self.width {
+                BadRow::TooFewColumns
+            } else {
+                BadRow::TooManyColumns
+            };
+            return Err((
+                reason,
+                cli_err!(
+                    Input,
+                    "{name} line {line}: {} fields where the header has {}",
+                    record.count(),
+                    self.width
+                ),
+            ));
+        }
+        let mut values = [0.0; 6];
+        for ((value, column), axis) in values.iter_mut().zip(&self.columns).zip(AXES) {
+            if let Some((col, unit)) = column {
+                *value = number(*col, axis)?;
+                // Raw counts (no physical unit) can carry a sensor's marker values.
+                if unit.is_none() {
+                    if let Some(reason) = marker_value(*value, axis.starts_with('m')) {
+                        return Err((
+                            BadRow::Saturated,
+                            cli_err!(
+                                Input,
+                                "{name} line {line}, column {axis}: {} is {reason}",
+                                cell(*col)
+                            ),
+                        ));
                     }
                 }
             }
-            let [ax, ay, az, mx, my, mz] = values;
-            let scale3 =
-                |v: [f64; 3], f: f64, first: usize| -> Result<[f64; 3], (BadRow, CliError)> {
-                    let scaled = v.map(|x| x * f);
-                    match scaled.iter().position(|x| !x.is_finite()) {
-                        // A finite reading times a huge --accel-scale/--mag-scale overflows.
-                        Some(k) => Err((
-                            BadRow::NotFinite,
-                            cli_err!(Input,
-                            "{name} line {line}, column {}: {} times the scale {} is not finite",
-                            AXES.get(first + k).unwrap_or(&"?"),
-                            short(v.get(k).copied().unwrap_or(f64::NAN)),
-                            short(f)
-                        ),
-                        )),
-                        None => Ok(scaled),
-                    }
-                };
-            let position = match position_col.map(cell) {
-                None | Some("") => None,
-                Some(text) => match text.parse::<u8>() {
-                    Ok(p @ 1..=6) => Some(p),
-                    _ => {
-                        return Err((
-                            BadRow::BadPosition,
-                            cli_err!(Input,
+        }
+        let [ax, ay, az, mx, my, mz] = values;
+        let scale3 = |v: [f64; 3], f: f64, first: usize| -> Result<[f64; 3], (BadRow, CliError)> {
+            let scaled = v.map(|x| x * f);
+            match scaled.iter().position(|x| !x.is_finite()) {
+                // A finite reading times a huge --accel-scale/--mag-scale overflows.
+                Some(k) => Err((
+                    BadRow::NotFinite,
+                    cli_err!(
+                        Input,
+                        "{name} line {line}, column {}: {} times the scale {} is not finite",
+                        AXES.get(first + k).unwrap_or(&"?"),
+                        short(v.get(k).copied().unwrap_or(f64::NAN)),
+                        short(f)
+                    ),
+                )),
+                None => Ok(scaled),
+            }
+        };
+        let position = match self.position_col.map(cell) {
+            None | Some("") => None,
+            Some(text) => match text.parse::<u8>() {
+                Ok(p @ 1..=6) => Some(p),
+                _ => {
+                    return Err((
+                        BadRow::BadPosition,
+                        cli_err!(
+                            Input,
                             "{name} line {line}, column position: {text:?} is not a position 1-6"
                         ),
-                        ))
-                    }
-                },
-            };
-            Ok(Row {
-                line,
-                t: match t_col {
-                    Some(col) => Some(number(col, "t")?),
-                    None => None,
-                },
-                accel: if mag_only {
-                    [f64::NAN; 3]
-                } else {
-                    scale3([ax, ay, az], accel_factor, 0)?
-                },
-                mag: match mag_present {
-                    3 => Some(scale3([mx, my, mz], mag_factor, 3)?),
-                    _ => None,
-                },
-                position,
-                run: run_col
-                    .map(cell)
-                    .filter(|s| !s.is_empty())
-                    .map(str::to_string),
-            })
-        })();
-        match parsed {
-            Ok(row) => rows.push(row),
-            Err((reason, _)) if options.skip_bad_rows => skipped.push(SkippedRow { line, reason }),
-            Err((_, e)) => {
-                return Err(
-                    e.hint("fix or remove the row, or pass --skip-bad-rows to skip such rows")
-                )
-            }
-        }
+                    ))
+                }
+            },
+        };
+        Ok(Row {
+            line,
+            t: match self.t_col {
+                Some(col) => Some(number(col, "t")?),
+                None => None,
+            },
+            accel: if self.mag_only {
+                [f64::NAN; 3]
+            } else {
+                scale3([ax, ay, az], self.accel_factor, 0)?
+            },
+            mag: match self.mag_present {
+                3 => Some(scale3([mx, my, mz], self.mag_factor, 3)?),
+                _ => None,
+            },
+            position,
+            run: self
+                .run_col
+                .map(cell)
+                .filter(|s| !s.is_empty())
+                .map(str::to_string),
+        })
     }
-    if rows.is_empty() {
-        return Err(cli_err!(Input, "{name} has a header but no data rows"));
-    }
-    Ok(Recording {
-        rows,
-        scales,
-        skipped,
-    })
 }
 
 /// A number for a message: exponent form when plain digits would be long.
@@ -565,7 +1104,8 @@ fn marker_value(value: f64, mag: bool) -> Option<&'static str> {
     }
 }
 
-fn csv_error(name: &str, e: &csv::Error) -> CliError {
+/// The message of a `csv` crate error; `line` maps its line numbers to the file's.
+fn csv_error(name: &str, e: &csv::Error, line: impl Fn(u64) -> u64) -> CliError {
     match e.kind() {
         csv::ErrorKind::UnequalLengths {
             pos,
@@ -574,12 +1114,12 @@ fn csv_error(name: &str, e: &csv::Error) -> CliError {
         } => cli_err!(
             Input,
             "{name} line {}: {len} fields where the header has {expected_len}",
-            pos.as_ref().map_or(0, |p| p.line())
+            pos.as_ref().map_or(0, |p| line(p.line()))
         ),
         csv::ErrorKind::Utf8 { pos, .. } => cli_err!(
             Input,
             "{name} line {}: not valid UTF-8 text",
-            pos.as_ref().map_or(0, |p| p.line())
+            pos.as_ref().map_or(0, |p| line(p.line()))
         ),
         csv::ErrorKind::Io(io) => {
             match io.get_ref().and_then(|e| e.downcast_ref::<LineTooLong>()) {
@@ -689,6 +1229,312 @@ mod tests {
                 reason: BadRow::NotFinite
             }]
         );
+    }
+
+    /// A reader giving `data` in reads of the sizes in `sizes` (in turn, at most what is asked)
+    /// and failing once `fail_at` bytes were given.
+    struct Chunky<'a> {
+        data: &'a [u8],
+        pos: usize,
+        sizes: Vec<usize>,
+        reads: usize,
+        fail_at: Option<usize>,
+    }
+
+    impl Read for Chunky<'_> {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            if self.fail_at.is_some_and(|f| self.pos >= f) {
+                return Err(std::io::Error::other("the disk is on fire"));
+            }
+            let size = self.sizes[self.reads % self.sizes.len()];
+            self.reads += 1;
+            let limit = self.fail_at.unwrap_or(usize::MAX).min(self.data.len());
+            let n = size.min(buf.len()).min(limit - self.pos);
+            buf[..n].copy_from_slice(&self.data[self.pos..self.pos + n]);
+            self.pos += n;
+            Ok(n)
+        }
+    }
+
+    fn outcome(result: CliResult<Recording>) -> String {
+        match result {
+            Ok(r) => format!("{:?}", (r.rows, r.scales, r.skipped)),
+            Err(e) => format!("error {:?}: {} (hint {:?})", e.kind, e.message, e.hint),
+        }
+    }
+
+    /// Reads `data` with the byte-level reader and with the `csv` crate's (the reader as it
+    /// was), through the same kind of reader, and compares everything.
+    fn same_as_csv(
+        data: &[u8],
+        options: &ReadOptions,
+        max_rows: usize,
+        sizes: &[usize],
+        fail_at: Option<usize>,
+    ) {
+        let chunky = || Chunky {
+            data,
+            pos: 0,
+            sizes: sizes.to_vec(),
+            reads: 0,
+            fail_at,
+        };
+        let new = outcome(read_samples_limited(chunky(), "d.csv", options, max_rows));
+        let old = outcome(reference::read_samples_limited(
+            chunky(),
+            "d.csv",
+            options,
+            max_rows,
+        ));
+        assert_eq!(
+            new,
+            old,
+            "input {:?}, {options:?}, max_rows {max_rows}, reads {sizes:?}, fail_at {fail_at:?}",
+            String::from_utf8_lossy(data)
+        );
+    }
+
+    /// xorshift64*: deterministic cases.
+    struct Rng(u64);
+
+    impl Rng {
+        fn below(&mut self, n: usize) -> usize {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as usize % n
+        }
+
+        fn pick<'a>(&mut self, items: &[&'a str]) -> &'a str {
+            items[self.below(items.len())]
+        }
+    }
+
+    fn random_options(rng: &mut Rng) -> (ReadOptions, usize) {
+        let scales = [None, Some(1e-3), Some(1e300), Some(-1e-300), Some(1.0)];
+        let options = ReadOptions {
+            accel_scale: scales[rng.below(scales.len())],
+            mag_scale: scales[rng.below(scales.len())],
+            require_mag: rng.below(2) == 0,
+            skip_bad_rows: rng.below(2) == 0,
+        };
+        let max_rows = [1, 2, 3, 5, 1000][rng.below(5)];
+        (options, max_rows)
+    }
+
+    fn random_reads(rng: &mut Rng) -> (Vec<usize>, Option<usize>, usize) {
+        let sizes = match rng.below(4) {
+            0 => vec![8192],
+            1 => vec![1],
+            2 => vec![1 + rng.below(7), 1 + rng.below(100), 8192],
+            _ => vec![1 + rng.below(3000), 1 + rng.below(8192)],
+        };
+        let fail = rng.below(6) == 0;
+        (sizes, fail.then_some(()).map(|()| 0), usize::from(fail))
+    }
+
+    #[test]
+    fn reads_as_the_csv_crate_did_on_random_files() {
+        // A longer soak: ECOMPASS_CSV_SOAK=<cases>[,<seed>].
+        let soak = std::env::var("ECOMPASS_CSV_SOAK").unwrap_or_default();
+        let mut soak = soak.split(',').map(|s| s.parse::<u64>().ok());
+        let cases = soak.next().flatten().unwrap_or(30_000);
+        let mut rng = Rng(soak.next().flatten().unwrap_or(0x5eed_cafe_f00d_0001));
+        let names = [
+            "t",
+            "ax",
+            "ay",
+            "az",
+            "mx",
+            "my",
+            "mz",
+            "position",
+            "run",
+            "ax_g",
+            "ay_g",
+            "az_g",
+            "mx_uT",
+            "my_uT",
+            "mz_uT",
+            "mx_counts",
+            "t_s",
+            "temp",
+            "AX",
+            " ay ",
+            "\"az\"",
+            "mz_mG",
+            "ax_mps2",
+            "\u{b5}",
+            "\t mx",
+            "my\u{a0}",
+            "\u{feff}ax",
+            "x\x0by",
+        ];
+        let cells = [
+            "0",
+            "1",
+            "-2.5",
+            "1000",
+            "0.001",
+            "-0",
+            "32767",
+            "-32768",
+            "-4096",
+            "1e999",
+            "nan",
+            "inf",
+            "",
+            " 1.5 ",
+            "\t2\x0b",
+            "\x0c3\x0c",
+            "x",
+            "\"3\"",
+            "\"1,2\"",
+            "\"a\nb\"",
+            "\"\"",
+            "\u{b5}",
+            "\u{a0}1",
+            "1\u{a0}",
+            "\x1c1",
+            "\u{feff}1",
+            "+5",
+            ".5",
+            "1e5",
+            "3",
+            "7",
+            "1.25e-3",
+            "123456789012345678901",
+            "9.80665",
+            "-0.000123",
+            "4",
+            "5",
+            "6",
+            "r1",
+            "a\"b",
+            "\r",
+            "\u{ff}",
+        ];
+        let ends = [
+            "\n", "\n", "\n", "\n", "\r\n", "\r\n", "\r", "\n\n", "\r\n\r\n", "\n \n",
+        ];
+        for case in 0..cases {
+            let mut text = String::new();
+            if rng.below(5) == 0 {
+                text.push('\u{feff}');
+            }
+            if rng.below(30) == 0 {
+                text.push_str(rng.pick(&["\n", "\r\n", " \n", "1,2,3\n"]));
+            }
+            let width = match rng.below(3) {
+                0 => 3,
+                1 => 6,
+                _ => 2 + rng.below(8),
+            };
+            let header: Vec<&str> = match rng.below(3) {
+                0 => vec!["t", "ax", "ay", "az", "mx", "my", "mz", "position", "run"],
+                1 => vec!["mx", "my", "mz"],
+                _ => (0..width).map(|_| rng.pick(&names)).collect(),
+            };
+            let width = header.len();
+            text.push_str(&header.join(","));
+            let rows = rng.below(8);
+            for r in 0..=rows {
+                text.push_str(rng.pick(&ends));
+                if r == rows && rng.below(2) == 0 {
+                    break;
+                }
+                let fields = match rng.below(10) {
+                    0 => width.saturating_sub(1),
+                    1 => width + 1,
+                    _ => width,
+                };
+                let row: Vec<String> = (0..fields)
+                    .map(|_| match rng.below(3) {
+                        0 => rng.pick(&cells).to_string(),
+                        _ => format!("{}.{}", rng.below(2000) as i64 - 1000, rng.below(1000)),
+                    })
+                    .collect();
+                text.push_str(&row.join(","));
+            }
+            let mut data = text.into_bytes();
+            if rng.below(40) == 0 && !data.is_empty() {
+                let at = rng.below(data.len());
+                data[at] = [0xff, b'"', b'\r', b'\n', b',', 0][rng.below(6)];
+            }
+            let (options, max_rows) = random_options(&mut rng);
+            let (sizes, fail, _) = random_reads(&mut rng);
+            let fail_at = fail.map(|_| rng.below(data.len() + 1));
+            same_as_csv(&data, &options, max_rows, &sizes, fail_at);
+            if case % 3 == 0 {
+                same_as_csv(&data, &options, max_rows, &[8192], None);
+            }
+        }
+    }
+
+    #[test]
+    fn reads_as_the_csv_crate_did_on_long_lines() {
+        let mut rng = Rng(0x10e6_11e5);
+        let header = "t,ax,ay,az,mx,my,mz,position";
+        let row = "0.02,1.5,-2,1000,200,0,400,";
+        let bad = "0.02,1.5,x,1000,200,0,400,";
+        let long = |n: usize| format!("0.02,{},1,1,1,1,1,", "1".repeat(n));
+        let mut files: Vec<Vec<u8>> = Vec::new();
+        for n in [65_000, 65_530, 65_536, 65_537, 65_540, 70_000, 200_000] {
+            for end in ["\n", "\r\n", "\r"] {
+                let rows: Vec<String> = (0..(n / row.len() + 50))
+                    .map(|i| {
+                        if i == 9 {
+                            bad.to_string()
+                        } else {
+                            row.to_string()
+                        }
+                    })
+                    .collect();
+                // Old-Mac (CR only) and other line ends through the whole file.
+                files.push(format!("{header}{end}{}{end}", rows.join(end)).into_bytes());
+                // A long line after good rows, or after a bad one.
+                files.push(
+                    format!(
+                        "{header}{end}{row}{end}{row}{end}{}{end}{row}{end}",
+                        long(n)
+                    )
+                    .into_bytes(),
+                );
+                files.push(
+                    format!(
+                        "{header}{end}{row}{end}{bad}{end}{}{end}{row}{end}",
+                        long(n)
+                    )
+                    .into_bytes(),
+                );
+                files.push(
+                    format!("{header}{end}{row}{end}\"{}\"{end}{row}{end}", long(n)).into_bytes(),
+                );
+                files.push(format!("{}{end}{row}{end}", "t".repeat(n)).into_bytes());
+                files.push(format!("{header}{end}{}", "\n".repeat(n)).into_bytes());
+            }
+        }
+        // A very long run of short rows (many refills), and a quoted row late in it.
+        let many: Vec<&str> = (0..20_000).map(|_| row).collect();
+        files.push(format!("{header}\n{}\n", many.join("\n")).into_bytes());
+        files.push(
+            format!(
+                "{header}\r\n{}\r\n\"1\",2,3,4,5,6,7,\r\n{row}",
+                many.join("\r\n")
+            )
+            .into_bytes(),
+        );
+        files.push(format!("{header}\n{}\n{bad}\n", many.join("\n")).into_bytes());
+        for data in &files {
+            for _ in 0..3 {
+                let (options, _) = random_options(&mut rng);
+                let max_rows = [5, 1000, 100_000][rng.below(3)];
+                let (sizes, fail, _) = random_reads(&mut rng);
+                let fail_at = fail.map(|_| rng.below(data.len() + 1));
+                same_as_csv(data, &options, max_rows, &sizes, fail_at);
+            }
+            same_as_csv(data, &ReadOptions::default(), MAX_ROWS, &[8192], None);
+        }
     }
 
     #[test]
