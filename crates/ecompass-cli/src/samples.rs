@@ -211,7 +211,13 @@ pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> 
         )
         .hint("a calibration needs minutes of data, not gigabytes: split or decimate the file"));
     }
-    read_samples_from(BufReader::new(file), &path.display().to_string(), options)
+    read_samples_sized(
+        BufReader::new(file),
+        &path.display().to_string(),
+        options,
+        MAX_ROWS,
+        Some(size),
+    )
 }
 
 /// Bytes asked of the reader at a time: the `csv` crate's buffer, so a reader sees the reads it
@@ -532,8 +538,25 @@ fn next_line(data: &[u8], eof: bool, fields: &mut Vec<(usize, usize)>) -> NextLi
 trait Cells {
     /// How many fields the row has.
     fn count(&self) -> usize;
-    /// The cell of column `col`, empty past the last.
-    fn cell(&self, col: usize) -> &str;
+    /// The cell of column `col` (UTF-8 text), empty past the last.
+    fn cell(&self, col: usize) -> &[u8];
+}
+
+/// A cell's text (always UTF-8: a `csv` crate record's, or a plain line's ASCII).
+fn text(cell: &[u8]) -> std::borrow::Cow<'_, str> {
+    String::from_utf8_lossy(cell)
+}
+
+/// `bytes` without the whitespace around it: on ASCII text what `str::trim` trims (Unicode
+/// whitespace, which includes the vertical tab, unlike `u8::is_ascii_whitespace`).
+fn trim_ascii(bytes: &[u8]) -> &[u8] {
+    let space = |b: &u8| matches!(b, b'\t' | b'\n' | 0x0b | 0x0c | b'\r' | b' ');
+    let start = bytes.iter().position(|b| !space(b)).unwrap_or(bytes.len());
+    let end = bytes
+        .iter()
+        .rposition(|b| !space(b))
+        .map_or(start, |e| e + 1);
+    bytes.get(start..end).unwrap_or(&[])
 }
 
 impl Cells for csv::StringRecord {
@@ -541,15 +564,14 @@ impl Cells for csv::StringRecord {
         self.len()
     }
 
-    fn cell(&self, col: usize) -> &str {
-        self.get(col).unwrap_or("")
+    fn cell(&self, col: usize) -> &[u8] {
+        self.get(col).unwrap_or("").as_bytes()
     }
 }
 
-/// A plain line (ASCII: Unicode whitespace there is ASCII whitespace, and `str::trim` trims it as
-/// the `csv` crate does) and its fields.
+/// A plain line (ASCII) and its fields.
 struct PlainCells<'a> {
-    text: &'a str,
+    text: &'a [u8],
     fields: &'a [(usize, usize)],
 }
 
@@ -558,11 +580,11 @@ impl Cells for PlainCells<'_> {
         self.fields.len()
     }
 
-    fn cell(&self, col: usize) -> &str {
+    fn cell(&self, col: usize) -> &[u8] {
         self.fields
             .get(col)
             .and_then(|&(start, end)| self.text.get(start..end))
-            .map_or("", str::trim)
+            .map_or(&[], trim_ascii)
     }
 }
 
@@ -611,6 +633,18 @@ pub fn read_samples_limited<R: Read>(
     options: &ReadOptions,
     max_rows: usize,
 ) -> CliResult<Recording> {
+    read_samples_sized(reader, name, options, max_rows, None)
+}
+
+/// [`read_samples_limited`] of an input of about `size` bytes, when known: the rows are
+/// allocated at once for about that many bytes of lines like the first.
+fn read_samples_sized<R: Read>(
+    reader: R,
+    name: &str,
+    options: &ReadOptions,
+    max_rows: usize,
+    size: Option<u64>,
+) -> CliResult<Recording> {
     let mut input = Input::new(reader);
     let mut fields = Vec::new();
     input.fill();
@@ -632,14 +666,14 @@ pub fn read_samples_limited<R: Read>(
         match next_line(data, eof, &mut fields) {
             NextLine::Plain { len, end, next } => {
                 if len > 0 {
-                    let Some(text) = data.get(..len).and_then(|t| std::str::from_utf8(t).ok())
-                    else {
-                        // Not reached: a plain line is ASCII.
-                        return Err(cli_err!(Input, "{name} line {line}: not valid UTF-8 text"));
-                    };
                     check_row_limit(&rows, &skipped, max_rows, name, record_line)?;
+                    if let (Some(size), 0) = (size, rows.capacity()) {
+                        // A quarter more than the rest of the file in lines like this one.
+                        let rest = usize::try_from(size).unwrap_or(usize::MAX) / (len + 1);
+                        rows.reserve(rest.saturating_add(rest / 4 + 16).min(max_rows));
+                    }
                     let cells = PlainCells {
-                        text,
+                        text: data.get(..len).unwrap_or(&[]),
                         fields: &fields,
                     };
                     let parsed = layout.row(name, record_line, &cells);
@@ -968,8 +1002,9 @@ impl Layout {
     fn row<C: Cells>(&self, name: &str, line: u64, record: &C) -> Result<Row, (BadRow, CliError)> {
         let cell = |col: usize| record.cell(col);
         let number = |col: usize, label: &str| -> Result<f64, (BadRow, CliError)> {
-            let text = cell(col);
-            let value = decimal::parse(text).ok_or_else(|| {
+            let bytes = cell(col);
+            let value = decimal::parse(bytes).ok_or_else(|| {
+                let text = text(bytes);
                 (
                     BadRow::NotANumber,
                     cli_err!(
@@ -979,6 +1014,7 @@ impl Layout {
                 )
             })?;
             if !value.is_finite() {
+                let text = text(bytes);
                 return Err((
                     BadRow::NotFinite,
                     cli_err!(
@@ -1017,7 +1053,7 @@ impl Layout {
                             cli_err!(
                                 Input,
                                 "{name} line {line}, column {axis}: {} is {reason}",
-                                cell(*col)
+                                text(cell(*col))
                             ),
                         ));
                     }
@@ -1042,8 +1078,9 @@ impl Layout {
                 None => Ok(scaled),
             }
         };
-        let position = match self.position_col.map(cell) {
-            None | Some("") => None,
+        let position = match self.position_col.map(cell).map(text) {
+            None => None,
+            Some(text) if text.is_empty() => None,
             Some(text) => match text.parse::<u8>() {
                 Ok(p @ 1..=6) => Some(p),
                 _ => {
@@ -1077,7 +1114,7 @@ impl Layout {
                 .run_col
                 .map(cell)
                 .filter(|s| !s.is_empty())
-                .map(str::to_string),
+                .map(|s| text(s).into_owned()),
         })
     }
 }

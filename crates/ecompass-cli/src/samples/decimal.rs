@@ -15,17 +15,13 @@ const MAX_EXACT: u64 = 1 << 53;
 /// Most digits of the fast path's mantissa: 19 digits fit in a u64 without overflow.
 const MAX_DIGITS: usize = 19;
 
-/// `text` read as `str::parse::<f64>` reads it, `None` where that refuses it.
-pub(super) fn parse(text: &str) -> Option<f64> {
-    match plain(text.as_bytes()) {
+/// `text` read as `str::parse::<f64>` reads it, `None` where that refuses it (or where `text`
+/// is not UTF-8).
+pub(super) fn parse(text: &[u8]) -> Option<f64> {
+    match plain(text) {
         Some(value) => Some(value),
-        None => text.parse().ok(),
+        None => std::str::from_utf8(text).ok()?.parse().ok(),
     }
-}
-
-/// The digit at `s[i]`, if any.
-fn digit(s: &[u8], i: usize) -> Option<u8> {
-    s.get(i).map(|b| b.wrapping_sub(b'0')).filter(|d| *d < 10)
 }
 
 /// The value of a plain decimal `[+-]digits[.digits][(e|E)[+-]digits]` (at least one mantissa
@@ -39,29 +35,42 @@ pub(super) fn plain(s: &[u8]) -> Option<f64> {
         Some((b'+', rest)) => (false, rest),
         _ => (false, s),
     };
+    let len = s.len();
     let mut mantissa: u64 = 0;
     let mut i = 0;
-    while let Some(d) = digit(s, i) {
+    while i < len {
+        let d = s[i].wrapping_sub(b'0');
+        if d > 9 {
+            break;
+        }
         // Wraps only past 19 digits, refused below.
         mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
         i += 1;
     }
     let mut digits = i;
-    let mut fraction: i64 = 0;
-    if s.get(i) == Some(&b'.') {
+    let mut fraction = 0;
+    if i < len && s[i] == b'.' {
         i += 1;
-        while let Some(d) = digit(s, i) {
+        let start = i;
+        while i < len {
+            let d = s[i].wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
             mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
             i += 1;
-            digits += 1;
-            fraction += 1;
         }
+        fraction = i - start;
+        digits += fraction;
     }
-    if digits == 0 || digits > MAX_DIGITS {
+    if digits == 0 || digits > MAX_DIGITS || mantissa > MAX_EXACT {
         return None;
     }
     let mut exponent: i64 = 0;
-    if let Some(b'e' | b'E') = s.get(i) {
+    if i < len {
+        if s[i] | 0x20 != b'e' {
+            return None;
+        }
         i += 1;
         let negative_exponent = match s.get(i) {
             Some(b'-') => {
@@ -74,31 +83,34 @@ pub(super) fn plain(s: &[u8]) -> Option<f64> {
             }
             _ => false,
         };
-        let start = i;
-        while let Some(d) = digit(s, i) {
+        if i == len {
+            return None;
+        }
+        while i < len {
+            let d = s[i].wrapping_sub(b'0');
+            if d > 9 {
+                return None;
+            }
             // Saturates far beyond the fast path's ±22 (which then refuses it).
             if exponent < 100_000 {
                 exponent = exponent * 10 + i64::from(d);
             }
             i += 1;
         }
-        if i == start {
-            return None;
-        }
         if negative_exponent {
             exponent = -exponent;
         }
     }
-    if i != s.len() || mantissa > MAX_EXACT {
-        return None;
-    }
-    let exponent = exponent - fraction;
+    // `fraction` is at most 19.
+    let exponent = exponent - fraction as i64;
     // Exact: at most 2^53.
     let m = mantissa as f64;
-    let value = if exponent >= 0 {
-        m * POW10.get(usize::try_from(exponent).ok()?)?
+    let value = if exponent == 0 {
+        m
+    } else if exponent > 0 {
+        m * *POW10.get(usize::try_from(exponent).ok()?)?
     } else {
-        m / POW10.get(usize::try_from(-exponent).ok()?)?
+        m / *POW10.get(usize::try_from(-exponent).ok()?)?
     };
     Some(if negative { -value } else { value })
 }
@@ -131,7 +143,7 @@ mod tests {
 
     fn same_as_std(text: &str) -> bool {
         let expected = text.parse::<f64>().ok().map(f64::to_bits);
-        let got = parse(text).map(f64::to_bits);
+        let got = parse(text.as_bytes()).map(f64::to_bits);
         assert_eq!(got, expected, "{text:?}");
         if let Some(fast) = plain(text.as_bytes()) {
             assert_eq!(Some(fast.to_bits()), expected, "fast path, {text:?}");
