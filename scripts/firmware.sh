@@ -15,23 +15,9 @@ FW=firmware/qemu-m4f
 TARGET=thumbv7em-none-eabihf
 TIMEOUT="${QEMU_TIMEOUT:-120}"
 
-step() { printf '\n==> %s\n' "$*"; }
-have() { command -v "$1" >/dev/null 2>&1; }
-
-step "tools: qemu-system-arm, arm-none-eabi-size, the $TARGET target"
-if ! have qemu-system-arm || ! have arm-none-eabi-size; then
-    if [ "$(id -u)" = 0 ] && have apt-get; then
-        apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq qemu-system-arm binutils-arm-none-eabi >/dev/null
-    else
-        echo "qemu-system-arm and arm-none-eabi-size are needed:" >&2
-        echo "  apt-get install qemu-system-arm binutils-arm-none-eabi" >&2
-        exit 1
-    fi
-fi
-rustup target add "$TARGET" >/dev/null
-qemu-system-arm --version | head -n 1
-arm-none-eabi-size --version | head -n 1
+# shellcheck source=scripts/arm-tools.sh
+source scripts/arm-tools.sh
+arm_tools "$TARGET"
 
 step "embedded calibration = ecompass-cli export -c $FW/data/calibration.json --format rust"
 cargo run -q -p ecompass-cli -- export -c "$FW/data/calibration.json" --format rust |

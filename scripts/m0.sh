@@ -28,22 +28,9 @@ ELF="$FW/target/elf-m0"
 FLASH_MAX=$((256 * 1024))
 STACK_TOP=0x20004000
 
-step() { printf '\n==> %s\n' "$*"; }
-have() { command -v "$1" >/dev/null 2>&1; }
-
-step "tools: qemu-system-arm, arm-none-eabi-size, the $TARGET target"
-if ! have qemu-system-arm || ! have arm-none-eabi-size; then
-    if [ "$(id -u)" = 0 ] && have apt-get; then
-        apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq qemu-system-arm binutils-arm-none-eabi >/dev/null
-    else
-        echo "qemu-system-arm and arm-none-eabi-size are needed:" >&2
-        echo "  apt-get install qemu-system-arm binutils-arm-none-eabi" >&2
-        exit 1
-    fi
-fi
-rustup target add "$TARGET" >/dev/null
-qemu-system-arm --version | head -n 1
+# shellcheck source=scripts/arm-tools.sh
+source scripts/arm-tools.sh
+arm_tools "$TARGET"
 
 # One instruction per translation block: `-singlestep` until QEMU 8.1 renamed it.
 if qemu-system-arm -accel tcg,help 2>&1 | grep -q one-insn-per-tb; then
