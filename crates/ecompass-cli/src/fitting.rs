@@ -288,18 +288,7 @@ fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: 
     let text = format!(
         "the field is {field:.4} µT in the unit the file states; Earth's field is 22-67 µT at the surface{likely}"
     );
-    if settings.accept_mismatch {
-        result.text.push_str(&format!(
-            "warning: {text} (kept: --accept-field-mismatch)\n"
-        ));
-        return;
-    }
-    result.text.push_str(&format!("verdict: REFUSED: {text}\n"));
-    result.accepted = false;
-    if let Some(q) = result.file.quality.as_mut() {
-        q.refuse();
-        q.unit_refusal = Some(text);
-    }
+    refuse_after_fit(result, settings, text, |q| &mut q.unit_refusal);
 }
 
 /// Largest zero-g offset, g, a fitted accelerometer may need: MEMS accelerometers' datasheets
@@ -326,6 +315,17 @@ fn refuse_implausible_accel_offset(result: &mut FitOutcome, settings: &FitSettin
          are the accelerometer and magnetometer columns swapped? (a magnetometer's hard iron \
          is often this large)"
     );
+    refuse_after_fit(result, settings, text, |q| &mut q.accel_refusal);
+}
+
+/// A refusal by a check after the core's verdict: said in the report and recorded in the field
+/// `slot` picks of the quality record; only a warning with `--accept-field-mismatch`.
+fn refuse_after_fit(
+    result: &mut FitOutcome,
+    settings: &FitSettings,
+    text: String,
+    slot: impl FnOnce(&mut Quality) -> &mut Option<String>,
+) {
     if settings.accept_mismatch {
         result.text.push_str(&format!(
             "warning: {text} (kept: --accept-field-mismatch)\n"
@@ -336,7 +336,7 @@ fn refuse_implausible_accel_offset(result: &mut FitOutcome, settings: &FitSettin
     result.accepted = false;
     if let Some(q) = result.file.quality.as_mut() {
         q.refuse();
-        q.accel_refusal = Some(text);
+        *slot(q) = Some(text);
     }
 }
 
