@@ -2,7 +2,8 @@
 # both need (qemu-system-arm, arm-none-eabi-size and a Rust target), installed with apt-get when
 # they are missing and the script runs as root.
 
-step() { printf '\n==> %s\n' "$*"; }
+: "${ECOMPASS_T0:=$(date +%s)}"; export ECOMPASS_T0
+step() { printf '\n==> [%4ss] %s\n' "$(($(date +%s) - ECOMPASS_T0))" "$*"; }
 have() { command -v "$1" >/dev/null 2>&1; }
 
 # arm_tools TARGET: installs what is missing, adds the Rust target, prints the tool versions.

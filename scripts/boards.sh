@@ -9,7 +9,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+: "${ECOMPASS_T0:=$(date +%s)}"; export ECOMPASS_T0
+step() { printf '\n==> [%4ss] %s\n' "$(($(date +%s) - ECOMPASS_T0))" "$*"; }
 TARGET=thumbv7em-none-eabihf
 TARGET_DIR="$PWD/target/boards"
 rustup target add "$TARGET" >/dev/null

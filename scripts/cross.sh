@@ -28,7 +28,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+: "${ECOMPASS_T0:=$(date +%s)}"; export ECOMPASS_T0
+step() { printf '\n==> [%4ss] %s\n' "$(($(date +%s) - ECOMPASS_T0))" "$*"; }
 have() { command -v "$1" >/dev/null 2>&1; }
 
 PROFILE="${CROSS_PROFILE:-pi}"

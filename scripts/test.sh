@@ -3,7 +3,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+: "${ECOMPASS_T0:=$(date +%s)}"; export ECOMPASS_T0
+step() { printf '\n==> [%4ss] %s\n' "$(($(date +%s) - ECOMPASS_T0))" "$*"; }
 
 step "toolchain, thumbv7em-none-eabihf and thumbv6m-none-eabi targets"
 rustup show active-toolchain
