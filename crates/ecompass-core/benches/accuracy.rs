@@ -33,7 +33,7 @@
 use ecompass_core::fit::axis_search::rank_mag_axes;
 use ecompass_core::fit::procrustes::{nearest_rotation, rotation_angle, Procrustes};
 use ecompass_core::fit::seed::{accel_eq6, mag_plain_ellipsoid};
-use ecompass_core::fit::session::{calibrate, AccelInput, Report, SessionOptions};
+use ecompass_core::fit::session::{calibrate, AccelInput, Calibrator, Report, SessionOptions};
 use ecompass_core::fit::session::{calibrate_shots, Shot, ShotOptions as ShotFitOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, AxisMap, Calibration, Compass, MagCalibration, Vector3};
@@ -94,6 +94,8 @@ struct Row {
     floor: Option<Vec<(f64, f64)>>,
     seed_method: Option<Vec<Option<(f64, f64)>>>,
     ours: Vec<Option<(f64, f64)>>,
+    /// The streaming calibrator's accepted results (session rows).
+    streamed: Option<Vec<Option<(f64, f64)>>>,
     refused: usize,
     other: String,
 }
@@ -106,6 +108,7 @@ impl Row {
             floor: None,
             seed_method: None,
             ours: Vec::new(),
+            streamed: None,
             refused: 0,
             other: "—".into(),
         }
@@ -135,8 +138,12 @@ impl Row {
             ),
             None => ("—".into(), "—".into()),
         };
+        let streamed = self.streamed.as_ref().map_or("—".into(), |v| {
+            let refused = v.iter().filter(|x| x.is_none()).count();
+            format!("{} ({refused} refused)", summary(v))
+        });
         println!(
-            "| {} | {} | {floor} | {} | {} | {worst_ratio} | {} of {seeds} | {} |",
+            "| {} | {} | {floor} | {} | {} | {worst_ratio} | {} of {seeds} | {streamed} | {} |",
             self.label,
             summary(&some(&self.truth)),
             self.seed_method
@@ -275,6 +282,7 @@ fn diagnostics(data: &ScenarioData, report: &Report<f64>, plain: &[Sample<f64>],
 fn session_row(name: &str, seeds: u64) -> Row {
     let mut row = Row::new(name);
     let (mut floors, mut seed_scores) = (Vec::new(), Vec::new());
+    let mut streamed_scores = Vec::new();
     for seed in 1..=seeds {
         let data = scenario(name, seed).generate();
         let truth = score(&data.test_poses, truth_of(&data.truth));
@@ -299,15 +307,40 @@ fn session_row(name: &str, seeds: u64) -> Row {
             .filter(|r| r.verdict.accepted())
             .map(|r| score(&data.test_poses, r.calibration));
         row.push_ours(ours);
+        let mut calibrator: Calibrator<f64> = Calibrator::new(SessionOptions::default());
+        for r in &samples {
+            calibrator.push_recorded(r);
+        }
+        let stream = calibrator.finish();
+        if verbose() {
+            if let Ok(report) = &stream {
+                let plain: Vec<Sample<f64>> = samples.iter().map(|(s, _)| *s).collect();
+                println!("  streamed ({} blocks replaced):", calibrator.replaced());
+                diagnostics(&data, report, &plain, seed);
+            }
+        }
+        let streamed = stream
+            .as_ref()
+            .ok()
+            .filter(|r| r.verdict.accepted())
+            .map(|r| score(&data.test_poses, r.calibration));
+        streamed_scores.push(streamed);
         if verbose() {
             println!(
-                "  {name} seed {seed}: truth {:.3}°, floor {:.3}°, ours {}",
+                "  {name} seed {seed}: truth {:.3}°, floor {:.3}°, ours {}, streamed {}",
                 truth.0,
                 floor.0,
-                ours.map_or("refused".to_string(), |v| format!("{:.3}°", v.0))
+                ours.map_or("refused".to_string(), |v| format!("{:.3}°", v.0)),
+                match &stream {
+                    Ok(r) if r.verdict.accepted() =>
+                        format!("{:.3}°", streamed.map_or(0.0, |v| v.0)),
+                    Ok(r) => format!("refused: {}", r.verdict),
+                    Err(e) => format!("failed: {e}"),
+                }
             );
         }
     }
+    row.streamed = Some(streamed_scores);
     row.floor = Some(floors);
     row.seed_method = Some(seed_scores);
     row
@@ -614,8 +647,8 @@ fn main() {
         chosen
     };
     println!("Heading error over {seeds} seeds per scenario (RMS of per-pose mean error, range over seeds):\n");
-    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused | other |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused | streaming Calibrator (256 blocks) | other |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let started = Instant::now();
     for name in names {
         let row = match name {

@@ -497,12 +497,21 @@ pub struct Blocks<'a, S: ?Sized> {
     pub len: usize,
 }
 
-impl<S: ?Sized> Blocks<'_, S> {
-    /// Calls `f` with every whole block's statistics, in order.
-    fn for_each_block<T: Real, F: FnMut(&Welford<T>)>(&self, mut f: F)
-    where
-        S: Samples<T>,
-    {
+/// Quasi-static poses of unknown orientation for the sphere fit, each the average of a short
+/// block of samples: [`Blocks`] of a recording, or the block means a streaming calibrator keeps.
+pub trait QuasiStatic<T> {
+    /// Calls `f(count, mean, m2)` for every block, in order: its number of samples, mean raw
+    /// reading and per-axis sum of squared deviations from that mean.
+    fn for_each_block<F: FnMut(usize, &Vector3<T>, &Vector3<T>)>(&self, f: F);
+
+    /// Calls `f` with the mean of every block, in order.
+    fn for_each_mean<F: FnMut(&Vector3<T>)>(&self, mut f: F) {
+        self.for_each_block(|_, mean, _| f(mean));
+    }
+}
+
+impl<T: Real, S: Samples<T> + ?Sized> QuasiStatic<T> for Blocks<'_, S> {
+    fn for_each_block<F: FnMut(usize, &Vector3<T>, &Vector3<T>)>(&self, mut f: F) {
         let len = self.len.max(2);
         let mut block = Welford::new();
         self.samples.for_each(|s| {
@@ -510,19 +519,22 @@ impl<S: ?Sized> Blocks<'_, S> {
                 block.add(&s.accel);
             }
             if block.n >= len {
-                f(&block);
+                f(block.n, &block.mean, &block.m2);
                 block = Welford::new();
             }
         });
     }
+}
 
-    /// Calls `f` with the mean of every whole block, in order.
-    pub fn for_each_mean<T: Real, F: FnMut(&Vector3<T>)>(&self, mut f: F)
-    where
-        S: Samples<T>,
-    {
-        self.for_each_block(|b: &Welford<T>| f(&b.mean));
-    }
+/// The blocks of `blocks` as accumulators.
+fn each_welford<T: Real, B: QuasiStatic<T> + ?Sized>(blocks: &B, mut f: impl FnMut(&Welford<T>)) {
+    blocks.for_each_block(|n, mean, m2| {
+        f(&Welford {
+            n,
+            mean: *mean,
+            m2: *m2,
+        })
+    });
 }
 
 /// Collects labelled directions and static poses and fits the accelerometer model.
@@ -736,34 +748,48 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         labelling: Labelling<T>,
     ) -> StillReport {
         let mut labels = StillReport::default();
-        let mut dropped = 0;
         let mut report = crate::fit::still::detect(samples, config, |e| {
             let Event::Segment(s) = e else { return };
-            let added = match labelling {
-                Labelling::Nearest { max_angle } => match s.assign(max_angle) {
-                    Some(a @ Assignment::Position { position, .. }) => {
-                        labels.record(&a);
-                        self.add_segment_as(position, s)
-                    }
-                    Some(a) => {
-                        labels.record(&a);
-                        self.add_pose_segment(s)
-                    }
-                    None => Err(AccelError::NonFinite),
-                },
-                Labelling::Poses => {
-                    labels.unknown += 1;
-                    self.add_pose_segment(s)
-                }
-            };
-            if added.is_err() {
-                dropped += 1;
-            }
+            let _ = self.add_segment(s, labelling, &mut labels);
         });
         report.per_position = labels.per_position;
         report.unknown = labels.unknown;
-        report.dropped = dropped;
+        report.dropped = labels.dropped;
         report
+    }
+
+    /// Adds one still segment labelled as `labelling` says, counting it in `labels` (its
+    /// `per_position`, `unknown` and, when there is no room, `dropped`).
+    ///
+    /// # Errors
+    /// As [`add_segment_as`](Self::add_segment_as) and [`add_pose`](Self::add_pose).
+    pub fn add_segment(
+        &mut self,
+        s: &Segment<T>,
+        labelling: Labelling<T>,
+        labels: &mut StillReport,
+    ) -> Result<(), AccelError<T>> {
+        let added = match labelling {
+            Labelling::Nearest { max_angle } => match s.assign(max_angle) {
+                Some(a @ Assignment::Position { position, .. }) => {
+                    labels.record(&a);
+                    self.add_segment_as(position, s)
+                }
+                Some(a) => {
+                    labels.record(&a);
+                    self.add_pose_segment(s)
+                }
+                None => Err(AccelError::NonFinite),
+            },
+            Labelling::Poses => {
+                labels.unknown += 1;
+                self.add_pose_segment(s)
+            }
+        };
+        if added.is_err() {
+            labels.dropped += 1;
+        }
+        added
     }
 
     fn slots(&self) -> impl Iterator<Item = &Slot<T>> + Clone + '_ {
@@ -848,14 +874,14 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
     /// weighted pose means. The diversity checks (distinct directions, spread) run on the raw
     /// directions before the fit and on the calibrated ones after it.
     pub fn fit_sphere(&self) -> Result<SphereFit<T>, SphereUnavailable<T>> {
-        self.fit_sphere_with::<[crate::fit::Sample<T>]>(None)
+        self.fit_sphere_with::<Blocks<'_, [crate::fit::Sample<T>]>>(None)
     }
 
     /// [`fit_sphere`](Self::fit_sphere) with the quasi-static `blocks` of a recording as
     /// further poses of unknown orientation (see [`Blocks`] for their weights).
-    pub fn fit_sphere_with<S: Samples<T> + ?Sized>(
+    pub fn fit_sphere_with<B: QuasiStatic<T> + ?Sized>(
         &self,
-        blocks: Option<&Blocks<'_, S>>,
+        blocks: Option<&B>,
     ) -> Result<SphereFit<T>, SphereUnavailable<T>> {
         let opts = &self.options;
         let floor = opts.pose_floor * opts.pose_floor;
@@ -866,7 +892,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         let block_limit = opts.max_block_rel_std * opts.max_block_rel_std;
         let each_block = |f: &mut dyn FnMut(&Welford<T>)| {
             if let Some(blocks) = blocks {
-                blocks.for_each_block(|b: &Welford<T>| {
+                each_welford(blocks, |b: &Welford<T>| {
                     if rel_var(b) <= block_limit {
                         f(b)
                     }
@@ -1027,14 +1053,14 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
     /// reason is in [`AccelFit::sphere`]). A mirrored axis map is handled (`P` with a negative
     /// determinant, [`AccelFit::mirrored`]) by eq. 6 and by the Procrustes step alike.
     pub fn fit(&self) -> Result<AccelFit<T>, AccelError<T>> {
-        self.fit_with::<[crate::fit::Sample<T>]>(None)
+        self.fit_with::<Blocks<'_, [crate::fit::Sample<T>]>>(None)
     }
 
     /// [`fit`](Self::fit) with the quasi-static `blocks` of a recording as further poses for the
     /// sphere fit ([`fit_sphere_with`](Self::fit_sphere_with)).
-    pub fn fit_with<S: Samples<T> + ?Sized>(
+    pub fn fit_with<B: QuasiStatic<T> + ?Sized>(
         &self,
-        blocks: Option<&Blocks<'_, S>>,
+        blocks: Option<&B>,
     ) -> Result<AccelFit<T>, AccelError<T>> {
         let sphere = self.fit_sphere_with(blocks);
         match sphere {
@@ -1095,9 +1121,9 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
     /// to the blocks' residuals made the continuous scenarios worse), with Huber
     /// down-weighting at [`AccelOptions::huber`]. `None` with fewer than five
     /// labelled directions (no scatter to estimate), or when the normal matrix is singular.
-    pub fn fit_joint_with<S: Samples<T> + ?Sized>(
+    pub fn fit_joint_with<B: QuasiStatic<T> + ?Sized>(
         &self,
-        blocks: &Blocks<'_, S>,
+        blocks: &B,
         start: &AccelFit<T>,
     ) -> Option<AccelFit<T>> {
         let k = self.slot_count;
@@ -1120,7 +1146,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
         let block_limit = opts.max_block_rel_std * opts.max_block_rel_std;
         let start_cal = start.calibration;
         let (mut excess, mut count) = (T::zero(), 0usize);
-        blocks.for_each_block(|b: &Welford<T>| {
+        each_welford(blocks, |b: &Welford<T>| {
             let r = start_cal.apply(&b.mean).norm() - T::one();
             if rel_var(b) <= block_limit && r.is_finite() {
                 excess += r * r / (floor + rel_var(b));
@@ -1172,7 +1198,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
                 let n = c::<T>(p.n.max(1) as f64);
                 sphere(&p.mean, T::one() / (floor + rel_var(p) / n));
             }
-            blocks.for_each_block(|b: &Welford<T>| {
+            each_welford(blocks, |b: &Welford<T>| {
                 if rel_var(b) <= block_limit {
                     sphere(&b.mean, block_scale / (floor + rel_var(b)));
                 }

@@ -2,8 +2,9 @@
 //! over the still poses of the rotation (or its quasi-static blocks when it never pauses), and
 //! the choice between them.
 
-use super::{all, unlabelled, AccelInput, CalibrateError, Labelled, Recorded, SessionOptions};
-use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labelling};
+use super::batch::{all, unlabelled};
+use super::{AccelInput, CalibrateError, Labelled, Recorded, SessionOptions};
+use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labelling, QuasiStatic};
 use crate::fit::still::{self, StillConfig, StillReport};
 use crate::fit::Samples;
 use crate::{c, AccelCalibration, Real};
@@ -71,20 +72,36 @@ where
     let rotation = unlabelled(mag_data);
     let blocks = Blocks {
         samples: &rotation,
-        len: (options.still.window / 5).max(2),
+        len: block_len(&options.still),
     };
-    // Still poses first; a rotation that never pauses leaves the sphere fit without enough of
-    // them, and its quasi-static blocks stand in.
+    let poses = |f: &mut dyn FnMut(&Vector3<T>)| still_means(&rotation, &options.still, f);
+    let fit = fit_collected(&calibrator, &blocks, &poses)?;
+    Ok((fit.calibration, Some(fit), still))
+}
+
+/// Samples per quasi-static block: a fifth of the still window, at least 2.
+pub(super) fn block_len<T>(still: &StillConfig<T>) -> usize {
+    (still.window / 5).max(2)
+}
+
+/// The accelerometer fit once the positions and still poses are in `calibrator`: still poses
+/// first; a rotation that never pauses leaves the sphere fit without enough of them, and its
+/// quasi-static `blocks` stand in; then eq. 6 or the sphere ([`prefer_exact_positions`]), judged
+/// on the rotation's still `poses`.
+pub(super) fn fit_collected<T: Real, const N: usize, B: QuasiStatic<T> + ?Sized>(
+    calibrator: &AccelCalibrator<T, N>,
+    blocks: &B,
+    poses: Poses<'_, T>,
+) -> Result<AccelFit<T>, CalibrateError<T>> {
     let mut fit = calibrator.fit().map_err(CalibrateError::Accel)?;
     if fit.sphere.is_err() {
-        if let Ok(with_blocks) = calibrator.fit_with(Some(&blocks)) {
+        if let Ok(with_blocks) = calibrator.fit_with(Some(blocks)) {
             if with_blocks.sphere.is_ok() {
                 fit = with_blocks;
             }
         }
     }
-    let fit = prefer_exact_positions(&calibrator, fit, &blocks, &options.still);
-    Ok((fit.calibration, Some(fit), still))
+    Ok(prefer_exact_positions(calibrator, fit, blocks, poses))
 }
 
 /// `calibration` scaled so the mean |A| over the still segments of `samples` is 1 g (unchanged
@@ -94,14 +111,21 @@ pub(super) fn unit_scale<T: Real, S: Samples<T> + ?Sized>(
     samples: &S,
     still: &StillConfig<T>,
 ) -> AccelCalibration<T> {
+    unit_scale_over(calibration, &|f| still_means(samples, still, f))
+}
+
+/// `calibration` scaled so the mean |A| over `poses` is 1 g (unchanged when there are none, or
+/// when the mean is within 1 % of 1 g already).
+pub(super) fn unit_scale_over<T: Real>(
+    calibration: &AccelCalibration<T>,
+    poses: Poses<'_, T>,
+) -> AccelCalibration<T> {
     let (mut sum, mut n) = (T::zero(), 0usize);
-    still::detect(samples, still, |event| {
-        if let still::Event::Segment(segment) = event {
-            let g = calibration.apply(&segment.accel).norm();
-            if g.is_finite() {
-                sum += g;
-                n += 1;
-            }
+    poses(&mut |accel| {
+        let g = calibration.apply(accel).norm();
+        if g.is_finite() {
+            sum += g;
+            n += 1;
         }
     });
     if n == 0 {
@@ -136,30 +160,35 @@ fn unit_error_ms<T: Real>(
     }
 }
 
-/// RMS of `|A| − 1` (g) over the still segments of `samples` under `calibration`, and the
-/// number of segments.
-fn pose_rms<T: Real, S: Samples<T> + ?Sized>(
-    samples: &S,
-    calibration: &AccelCalibration<T>,
-    still: &StillConfig<T>,
-) -> (T, usize) {
-    let (ms, n) = unit_error_ms(calibration, |f| {
-        still::detect(samples, still, |event| {
-            if let still::Event::Segment(segment) = event {
-                f(&segment.accel);
-            }
-        });
-    });
+/// The raw means of the still poses of a recording, visited as often as needed.
+pub(super) type Poses<'a, T> = &'a dyn Fn(&mut dyn FnMut(&Vector3<T>));
+
+/// RMS of `|A| − 1` (g) over `poses` under `calibration`, and their number.
+fn pose_rms<T: Real>(poses: Poses<'_, T>, calibration: &AccelCalibration<T>) -> (T, usize) {
+    let (ms, n) = unit_error_ms(calibration, |f| poses(f));
     (ms.sqrt(), n)
+}
+
+/// The still segments of `samples`, as [`Poses`].
+pub(super) fn still_means<T: Real, S: Samples<T> + ?Sized>(
+    samples: &S,
+    still: &StillConfig<T>,
+    f: &mut dyn FnMut(&Vector3<T>),
+) {
+    still::detect(samples, still, |event| {
+        if let still::Event::Segment(segment) = event {
+            f(&segment.accel);
+        }
+    });
 }
 
 /// Mean square of `|A| − 1` (g²) over the quasi-static blocks of a recording under
 /// `calibration`, and the number of blocks.
-fn block_ms<T: Real, S: Samples<T> + ?Sized>(
-    blocks: &Blocks<'_, S>,
+fn block_ms<T: Real, B: QuasiStatic<T> + ?Sized>(
+    blocks: &B,
     calibration: &AccelCalibration<T>,
 ) -> (T, usize) {
-    unit_error_ms(calibration, |f| blocks.for_each_mean(|mean| f(mean)))
+    unit_error_ms(calibration, |f| blocks.for_each_mean(f))
 }
 
 /// Eq. 6 uses every labelled position whole; the sphere fit uses them only for the rotation.
@@ -180,11 +209,11 @@ fn block_ms<T: Real, S: Samples<T> + ?Sized>(
 ///   of the noise that the sphere's nine parameters absorb (9/n of its mean square): the jitter
 ///   cancels in the difference; a scale or skew error of a few per cent from misplaced
 ///   positions does not.
-fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
+pub(super) fn prefer_exact_positions<T: Real, const N: usize, B: QuasiStatic<T> + ?Sized>(
     calibrator: &AccelCalibrator<T, N>,
     fit: AccelFit<T>,
-    blocks: &Blocks<'_, S>,
-    still: &StillConfig<T>,
+    blocks: &B,
+    poses: Poses<'_, T>,
 ) -> AccelFit<T> {
     if fit.method != AccelMethod::SphereProcrustes {
         return fit;
@@ -192,9 +221,9 @@ fn prefer_exact_positions<T: Real, const N: usize, S: Samples<T> + ?Sized>(
     let Ok(eq6) = calibrator.fit_six_position() else {
         return fit;
     };
-    let (sphere_rms, n) = pose_rms(blocks.samples, &fit.calibration, still);
+    let (sphere_rms, n) = pose_rms(poses, &fit.calibration);
     let keep_eq6 = if n >= 3 {
-        let (eq6_rms, _) = pose_rms(blocks.samples, &eq6.calibration, still);
+        let (eq6_rms, _) = pose_rms(poses, &eq6.calibration);
         eq6_rms <= (sphere_rms * c(EQ6_POSE_RMS_RATIO)).max(c(EQ6_POSE_RMS_FLOOR))
     } else if let Some(joint) = calibrator.fit_joint_with(blocks, &fit) {
         return joint;

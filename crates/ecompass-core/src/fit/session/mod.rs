@@ -26,15 +26,18 @@
 //! No heap: the fits visit the sample sets a bounded number of times.
 
 mod accel_step;
-mod pairs;
+mod batch;
+mod calibrator;
+pub(super) mod pairs;
 mod quality;
 mod shots;
+
+pub use calibrator::{Calibrator, Missing, Progress, Stage, DEFAULT_CAPACITY};
 
 pub use shots::{calibrate_shots, Shot, ShotOptions, Shots};
 
 use crate::fit::accel::{AccelError, AccelFit, AccelOptions};
-use crate::fit::alignment::RunSample;
-use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment};
+use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment, RunSamples};
 use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{
     self, mag_of, AutoFit, EllipsoidError, FitOptions, ModelPolicy, Points,
@@ -44,6 +47,7 @@ use crate::fit::still::{StillConfig, StillReport};
 use crate::fit::verdict::{judge, BodyAxes, Evidence, Expected};
 use crate::fit::{Position, Sample, Samples, Source};
 use crate::{c, degrees, radians, AccelCalibration, Calibration, MagCalibration, Real};
+use accel_step::AccelStep;
 use core::fmt;
 use nalgebra::Matrix3;
 
@@ -97,24 +101,22 @@ pub trait Labelled<T>: Source<Item: Recorded<T>> {}
 
 impl<T, S: Source + ?Sized> Labelled<T> for S where S::Item: Recorded<T> {}
 
-/// Every sample of a recording, labels dropped.
-fn all<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
-    data.map(|r| *r.sample())
-}
-
-/// Only the unlabelled samples of a recording (the rotation part of a session).
-fn unlabelled<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
-    data.filter_map(|r| r.position().is_none().then(|| *r.sample()))
-}
-
 /// Where the accelerometer calibration comes from.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug)]
 pub enum AccelInput<'a, L: ?Sized, T> {
     /// Fit it from these samples (labelled positions, or a continuous recording).
     Fit(&'a L),
     /// Use this calibration as it is.
     Given(AccelCalibration<T>),
 }
+
+impl<L: ?Sized, T: Copy> Clone for AccelInput<'_, L, T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<L: ?Sized, T: Copy> Copy for AccelInput<'_, L, T> {}
 
 /// Settings of [`calibrate`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -238,12 +240,68 @@ where
     A: Labelled<T> + ?Sized,
     M: Labelled<T> + ?Sized,
 {
+    run(
+        &batch::Batch {
+            accel_input,
+            data: mag_data,
+        },
+        options,
+    )
+}
+
+/// What the pipeline reads from a recording, whatever its shape: a whole recording
+/// ([`calibrate`]) or what a [`Calibrator`] kept of a stream.
+trait Front<T: Real> {
+    /// Step 1: the accelerometer calibration, its fit and what the still detector found.
+    fn accelerometer(&self, options: &SessionOptions<T>)
+        -> Result<AccelStep<T>, CalibrateError<T>>;
+    /// The samples the magnetometer fits, the dip fallback and the coverage read (raw).
+    fn samples(&self) -> impl Samples<T> + '_;
+    /// `calibration` scaled so the still poses have |A| = 1 g ([`accel_step::unit_scale`]).
+    fn unit_scale(
+        &self,
+        calibration: &AccelCalibration<T>,
+        options: &SessionOptions<T>,
+    ) -> AccelCalibration<T>;
+    /// The misalignment fit's stillness-weighted pairs under these calibrations.
+    fn dip_pairs(
+        &self,
+        accel: AccelCalibration<T>,
+        mag: MagCalibration<T>,
+        options: &SessionOptions<T>,
+    ) -> impl misalignment::Pairs<T> + Taps + '_;
+    /// The white (sample-to-sample) part of the dip's scatter of single samples under these
+    /// calibrations ([`quality::dip_white_noise`]).
+    fn white_noise(
+        &self,
+        accel: AccelCalibration<T>,
+        mag: MagCalibration<T>,
+        options: &SessionOptions<T>,
+    ) -> Option<T>;
+    /// Whether any sample is in a run.
+    fn has_runs(&self) -> bool;
+    /// The samples in runs, calibrated by `unaligned`.
+    fn run_samples(&self, unaligned: Calibration<T>) -> impl RunSamples<T> + '_;
+    /// Samples the calibration was made from.
+    fn inputs(&self) -> usize;
+}
+
+/// Pairs that average several samples each.
+trait Taps {
+    /// Mean number of samples averaged into a pair over the visits so far.
+    fn mean_taps(&self) -> f64;
+}
+
+/// Steps 2-5 after the front's accelerometer step: the one pipeline.
+fn run<T: Real, F: Front<T>>(
+    front: &F,
+    options: &SessionOptions<T>,
+) -> Result<Report<T>, CalibrateError<T>> {
     // 1. Accelerometer.
-    let (accel_cal, accel_fit, still) =
-        accel_step::fit_accelerometer(accel_input, mag_data, options)?;
+    let (accel_cal, accel_fit, still) = front.accelerometer(options)?;
 
     // 2. Magnetometer ellipsoid.
-    let samples = all(mag_data);
+    let samples = front.samples();
     let (mag, full_model_needed) = fit_magnetometer(
         &mag_of(&samples),
         &options.ellipsoid,
@@ -255,9 +313,8 @@ where
     // 3. Misalignment from the dip. The still samples are found by |A| ≈ 1 g; a given
     // accelerometer calibration may carry an overall scale error (readings in m/s² of an
     // uncalibrated chip), which changes no direction, so it is normalised out for the weights.
-    let weighting_accel = accel_step::unit_scale(&accel_cal, &unlabelled(mag_data), &options.still);
-    let still_pairs =
-        pairs::StillPairs::new(&samples, weighting_accel, unit_mag, options.still, true);
+    let weighting_accel = front.unit_scale(&accel_cal, options);
+    let still_pairs = front.dip_pairs(weighting_accel, unit_mag, options);
     let misalignment = fit_misalignment(&still_pairs, &options.misalignment);
     let mag_cal = compose_mag(&mag, &misalignment);
 
@@ -276,13 +333,7 @@ where
     // inconsistency of the sensors: only the rest is judged.
     if let (Some((_, spread)), Some(white)) = (
         dip.as_mut(),
-        quality::dip_white_noise(&pairs::StillPairs::new(
-            &samples,
-            weighting_accel,
-            mag_cal,
-            options.still,
-            false,
-        )),
+        front.white_noise(weighting_accel, mag_cal, options),
     ) {
         // The fit saw the white noise averaged over its pairs' taps (when it ran: otherwise the
         // spread is the raw samples').
@@ -298,22 +349,9 @@ where
     // 4. Runs: only their own samples (the misalignment was fitted from the still samples;
     // refitting it here from every sample, moving ones included, would let hand motion in).
     let unaligned = Calibration::new(accel_cal, mag_cal);
-    let mut has_runs = false;
-    mag_data.for_each(|r| has_runs |= r.run().is_some());
-    let runs = has_runs.then(|| {
-        // The samples of the runs, calibrated.
-        let run_samples = mag_data.filter_map(|r| {
-            r.run().map(|run| {
-                let s = r.sample();
-                RunSample::new(
-                    unaligned.accel.apply(&s.accel),
-                    unaligned.mag.apply(&s.mag),
-                    Some(run),
-                )
-            })
-        });
-        fit_runs(&run_samples, &options.runs)
-    });
+    let runs = front
+        .has_runs()
+        .then(|| fit_runs(&front.run_samples(unaligned), &options.runs));
     let body_axes = match (&runs, &accel_fit) {
         (Some(Ok(_)), _) | (_, None) => BodyAxes::Known,
         (_, Some(fit)) if fit.method != crate::fit::accel::AccelMethod::SphereOnly => {
@@ -324,10 +362,9 @@ where
     };
 
     // 5. Reference, quality, verdict.
-    let (mut coverage, mut inputs) = (Coverage::new(), 0usize);
+    let mut coverage = Coverage::new();
     samples.for_each(|s| {
         coverage.add(&mag_cal.apply(&s.mag));
-        inputs += 1;
     });
     let judged_accel = accel_fit
         .as_ref()
@@ -343,7 +380,7 @@ where
             coverage,
             runs,
             unaligned,
-            inputs,
+            inputs: front.inputs(),
         },
         judged_accel.copied().as_ref(),
         body_axes,

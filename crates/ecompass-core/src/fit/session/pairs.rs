@@ -35,8 +35,8 @@ const DELAY_LEN: usize = MAX_HALF_WINDOW + SMOOTH_HALF + 1;
 /// 0.03 g). Averaging five samples cuts that noise variance, and so the bias, five-fold; a
 /// centred mean of a steadily turning vector keeps its direction to second order in the turn
 /// over the window, and `a` and `m` are averaged alike.
-pub(super) struct StillPairs<'a, S: ?Sized, T> {
-    samples: &'a S,
+pub(super) struct StillPairs<S, T> {
+    samples: S,
     accel: AccelCalibration<T>,
     mag: MagCalibration<T>,
     still: StillConfig<T>,
@@ -46,9 +46,9 @@ pub(super) struct StillPairs<'a, S: ?Sized, T> {
     pairs: Cell<usize>,
 }
 
-impl<'a, S: ?Sized, T> StillPairs<'a, S, T> {
+impl<S, T> StillPairs<S, T> {
     pub(super) fn new(
-        samples: &'a S,
+        samples: S,
         accel: AccelCalibration<T>,
         mag: MagCalibration<T>,
         still: StillConfig<T>,
@@ -74,7 +74,7 @@ impl<'a, S: ?Sized, T> StillPairs<'a, S, T> {
     }
 }
 
-impl<S: Samples<T> + ?Sized, T: Real> Source for StillPairs<'_, S, T> {
+impl<S: Samples<T>, T: Real> Source for StillPairs<S, T> {
     type Item = misalignment::Pair<T>;
 
     fn for_each<F: FnMut(&Self::Item)>(&self, mut f: F) {
@@ -166,7 +166,7 @@ impl<S: Samples<T> + ?Sized, T: Real> Source for StillPairs<'_, S, T> {
 /// direction, relative to a still sample's, `1 / (1 + (rel_std / threshold)²)`. A still sample
 /// weighs about 1; one that jitters by five times the still threshold weighs 1/26, so where every
 /// sample jitters alike they all weigh alike and none of the orientations is thrown away.
-fn quasi_static_weight<T: Real>(rel_std: T, threshold: T) -> T {
+pub(super) fn quasi_static_weight<T: Real>(rel_std: T, threshold: T) -> T {
     if !(rel_std.is_finite() && threshold > T::zero()) {
         return T::zero();
     }

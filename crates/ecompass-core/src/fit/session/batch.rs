@@ -1,0 +1,104 @@
+//! The pipeline's front for a whole recording ([`calibrate`](super::calibrate)): every sample at
+//! hand, visited as often as a step needs.
+
+use super::{accel_step, pairs, quality, AccelInput, AccelStep, CalibrateError, Front, Labelled};
+use super::{Recorded, SessionOptions, Taps};
+use crate::fit::alignment::{RunSample, RunSamples};
+use crate::fit::{misalignment, Samples};
+use crate::{AccelCalibration, Calibration, MagCalibration, Real};
+
+/// Every sample of a recording, labels dropped.
+pub(super) fn all<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
+    data.map(|r| *r.sample())
+}
+
+/// Only the unlabelled samples of a recording (the rotation part of a session).
+pub(super) fn unlabelled<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
+    data.filter_map(|r| r.position().is_none().then(|| *r.sample()))
+}
+
+/// A whole recording and where its accelerometer calibration comes from.
+pub(super) struct Batch<'a, A: ?Sized, M: ?Sized, T> {
+    pub(super) accel_input: AccelInput<'a, A, T>,
+    pub(super) data: &'a M,
+}
+
+impl<S: Samples<T>, T: Real> Taps for pairs::StillPairs<S, T> {
+    fn mean_taps(&self) -> f64 {
+        pairs::StillPairs::mean_taps(self)
+    }
+}
+
+impl<T, A, M> Front<T> for Batch<'_, A, M, T>
+where
+    T: Real,
+    A: Labelled<T> + ?Sized,
+    M: Labelled<T> + ?Sized,
+{
+    fn accelerometer(
+        &self,
+        options: &SessionOptions<T>,
+    ) -> Result<AccelStep<T>, CalibrateError<T>> {
+        accel_step::fit_accelerometer(self.accel_input, self.data, options)
+    }
+
+    fn samples(&self) -> impl Samples<T> + '_ {
+        all(self.data)
+    }
+
+    fn unit_scale(
+        &self,
+        calibration: &AccelCalibration<T>,
+        options: &SessionOptions<T>,
+    ) -> AccelCalibration<T> {
+        accel_step::unit_scale(calibration, &unlabelled(self.data), &options.still)
+    }
+
+    fn dip_pairs(
+        &self,
+        accel: AccelCalibration<T>,
+        mag: MagCalibration<T>,
+        options: &SessionOptions<T>,
+    ) -> impl misalignment::Pairs<T> + Taps + '_ {
+        pairs::StillPairs::new(all(self.data), accel, mag, options.still, true)
+    }
+
+    fn white_noise(
+        &self,
+        accel: AccelCalibration<T>,
+        mag: MagCalibration<T>,
+        options: &SessionOptions<T>,
+    ) -> Option<T> {
+        let samples = all(self.data);
+        quality::dip_white_noise(&pairs::StillPairs::new(
+            &samples,
+            accel,
+            mag,
+            options.still,
+            false,
+        ))
+    }
+
+    fn has_runs(&self) -> bool {
+        let mut has_runs = false;
+        self.data.for_each(|r| has_runs |= r.run().is_some());
+        has_runs
+    }
+
+    fn run_samples(&self, unaligned: Calibration<T>) -> impl RunSamples<T> + '_ {
+        self.data.filter_map(move |r| {
+            r.run().map(|run| {
+                let s = r.sample();
+                RunSample::new(
+                    unaligned.accel.apply(&s.accel),
+                    unaligned.mag.apply(&s.mag),
+                    Some(run),
+                )
+            })
+        })
+    }
+
+    fn inputs(&self) -> usize {
+        self.data.count()
+    }
+}

@@ -1,0 +1,167 @@
+//! The calibrator's intake: consecutive samples averaged into short blocks, each held back until
+//! the still detector's window centred on it gives its quasi-static weight.
+
+use super::reservoir::Entry;
+use crate::fit::alignment::Run;
+use crate::fit::numeric::Welford;
+use crate::fit::Position;
+use crate::{c, radians, Real};
+use nalgebra::Vector3;
+
+/// A block ends when the field has turned by more than this (degrees) since its first sample:
+/// the mean of a turning vector is shorter by about `θ²/24`, and its direction blurs.
+const MAX_TURN_DEG: f64 = 6.0;
+
+/// Blocks held back for their weight; when more are waiting (short blocks of a fast turn), the
+/// oldest takes the newest window's weight.
+pub(super) const PENDING: usize = 8;
+
+/// The block being filled.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Block<T> {
+    accel: Welford<T>,
+    mag: Welford<T>,
+    /// Index of its first sample.
+    start: usize,
+    /// Direction of its first field reading (relative to the hard-iron estimate then).
+    first: Vector3<T>,
+    position: Option<Position>,
+    run: Option<Run>,
+}
+
+impl<T: Real> Block<T> {
+    pub(super) fn new() -> Self {
+        Block {
+            accel: Welford::new(),
+            mag: Welford::new(),
+            start: 0,
+            first: Vector3::zeros(),
+            position: None,
+            run: None,
+        }
+    }
+
+    /// Whether a sample with these labels and field direction `direction` (unit) may join:
+    /// the same labels, fewer than `len` samples, a turn within [`MAX_TURN_DEG`].
+    pub(super) fn admits(
+        &self,
+        position: Option<Position>,
+        run: Option<Run>,
+        direction: &Vector3<T>,
+        len: usize,
+    ) -> bool {
+        self.accel.n == 0
+            || (self.accel.n < len
+                && self.position == position
+                && self.run == run
+                && self.first.dot(direction) >= radians(c::<T>(MAX_TURN_DEG)).cos())
+    }
+
+    /// Adds sample number `index`.
+    pub(super) fn add(
+        &mut self,
+        index: usize,
+        accel: &Vector3<T>,
+        mag: &Vector3<T>,
+        direction: &Vector3<T>,
+        labels: (Option<Position>, Option<Run>),
+    ) {
+        if self.accel.n == 0 {
+            self.start = index;
+            self.first = *direction;
+            (self.position, self.run) = labels;
+        }
+        self.accel.add(accel);
+        self.mag.add(mag);
+    }
+
+    /// Samples in the block.
+    pub(super) fn len(&self) -> usize {
+        self.accel.n
+    }
+
+    /// Drops the block's samples.
+    pub(super) fn clear(&mut self) {
+        *self = Block::new();
+    }
+
+    /// Closes the block: the entry (without weight or cell yet) and the index of its centre.
+    pub(super) fn take(&mut self) -> Option<(Entry<T>, usize)> {
+        if self.accel.n == 0 {
+            return None;
+        }
+        let n = self.accel.n;
+        let entry = Entry {
+            accel: self.accel.mean,
+            mag: self.mag.mean,
+            accel_m2: self.accel.m2.sum(),
+            count: u16::try_from(n).unwrap_or(u16::MAX),
+            still: T::zero(),
+            position: self.position,
+            run: self.run,
+            key: 0,
+        };
+        let centre = self.start + (n - 1) / 2;
+        *self = Block::new();
+        Some((entry, centre))
+    }
+}
+
+/// Whether the field relative to the hard-iron estimate moved from `a` to `b` by more than a
+/// block may hold: a turn beyond [`MAX_TURN_DEG`] or a change of length beyond 10 %.
+pub(super) fn jumps<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> bool {
+    let (na, nb) = (a.norm(), b.norm());
+    if !(na > T::zero() && nb > T::zero()) {
+        return true;
+    }
+    let ratio = nb / na;
+    a.dot(b) / (na * nb) < radians(c::<T>(MAX_TURN_DEG)).cos()
+        || !(ratio > c(0.9) && ratio < c(1.1))
+}
+
+/// Closed blocks waiting for the window centred on them, oldest first.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Pending<T> {
+    queue: [Option<(Entry<T>, usize)>; PENDING],
+    head: usize,
+    len: usize,
+}
+
+impl<T: Real> Pending<T> {
+    pub(super) fn new() -> Self {
+        Pending {
+            queue: [None; PENDING],
+            head: 0,
+            len: 0,
+        }
+    }
+
+    /// Queues a block; when the queue is full, returns the oldest to be weighed now.
+    pub(super) fn push(&mut self, block: (Entry<T>, usize)) -> Option<(Entry<T>, usize)> {
+        let evicted = (self.len == PENDING).then(|| self.pop()).flatten();
+        if let Some(slot) = self.queue.get_mut((self.head + self.len) % PENDING) {
+            *slot = Some(block);
+            self.len += 1;
+        }
+        evicted
+    }
+
+    /// The oldest block, when its centre is at or before `centre`.
+    pub(super) fn pop_until(&mut self, centre: usize) -> Option<(Entry<T>, usize)> {
+        match self.queue.get(self.head) {
+            Some(Some((_, c))) if self.len > 0 && *c <= centre => self.pop(),
+            _ => None,
+        }
+    }
+
+    /// The oldest block.
+    pub(super) fn pop(&mut self) -> Option<(Entry<T>, usize)> {
+        if self.len == 0 {
+            return None;
+        }
+        let block = self.queue.get_mut(self.head).and_then(Option::take);
+        self.head = (self.head + 1) % PENDING;
+        self.len -= 1;
+        block
+    }
+}

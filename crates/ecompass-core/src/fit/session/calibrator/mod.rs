@@ -1,0 +1,749 @@
+//! The pipeline fed one sample at a time, in fixed memory: [`Calibrator`].
+//!
+//! [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
+//! Table 1 position and run) and does the streaming parts of every step at once:
+//! - the labelled positions go into per-position running means (eq. 6 needs nothing else);
+//! - the still detector runs over the stream and keeps the still segments' means (the sphere's
+//!   poses);
+//! - consecutive samples are averaged into short blocks (a fifth of the still window, cut short
+//!   where the field turns by more than 6°), each weighted by the stillness of the window
+//!   centred on it, and offered to a reservoir of `N` blocks chosen by orientation cell (the
+//!   field direction's cell times the face gravity points through); a crowded cell gives up its
+//!   least still block first.
+//!
+//! [`Calibrator::finish`] runs steps 1-5 of the [pipeline](super) over what was kept: the
+//! accelerometer from the positions, the still poses and the blocks; the ellipsoid, the dip, the
+//! runs and the verdict over the blocks. Memory does not grow with the session: a session of an
+//! hour is reduced to the same `N` blocks as one of a minute, chosen for coverage and stillness.
+//!
+//! ```
+//! use ecompass_core::fit::session::{Calibrator, SessionOptions, Stage};
+//! use ecompass_core::Vector3;
+//! # fn reading(k: usize) -> (Vector3<f64>, Vector3<f64>) {
+//! #     let t = k as f64 * 0.013;
+//! #     let (r, p) = (t * 2.1, (t * 0.7).sin() * 1.3);
+//! #     let g = Vector3::new(-p.sin(), r.sin() * p.cos(), r.cos() * p.cos());
+//! #     let m = Vector3::new((t * 1.3).cos(), (t * 1.3).sin(), (t * 0.4).sin()).normalize();
+//! #     (g * 1000.0, m * 45.0 + Vector3::new(10.0, -4.0, 2.0))
+//! # }
+//! let mut calibrator: Calibrator<f64> = Calibrator::new(SessionOptions::for_rate(50.0));
+//! for k in 0..3000 {
+//!     let (accel, mag) = reading(k); // raw readings of the sensors, in body axes
+//!     let progress = calibrator.push(&accel, &mag);
+//!     if progress.stage == Stage::Ready {
+//!         break;
+//!     }
+//! }
+//! match calibrator.finish() {
+//!     Ok(report) => println!("{}", report.verdict),
+//!     Err(e) => println!("no calibration: {e}"),
+//! }
+//! ```
+
+mod block;
+mod reservoir;
+
+use super::{accel_step, AccelStep, CalibrateError, Front, Recorded, Report, SessionOptions, Taps};
+use crate::fit::accel::{AccelCalibrator, Labelling};
+use crate::fit::alignment::{Run, RunSample, RunSamples};
+use crate::fit::coverage::{self, CELLS};
+use crate::fit::misalignment::{self, gravity_weight, DEFAULT_GRAVITY_TOLERANCE};
+use crate::fit::numeric::Welford;
+use crate::fit::still::{Event, Segment, StillDetector, StillReport};
+use crate::fit::{Position, Sample, Samples, Source};
+use crate::{c, AccelCalibration, Calibration, MagCalibration, Real};
+use block::{Block, Pending};
+use core::fmt;
+use nalgebra::Vector3;
+use reservoir::{key_of, Entry, Reservoir};
+
+/// Blocks a [`Calibrator`] keeps by default: 256 (about 10 KiB in f32, 20 KiB in f64).
+pub const DEFAULT_CAPACITY: usize = 256;
+
+/// Still segments of the rotation a [`Calibrator`] keeps (the longest, when there are more).
+const SEGMENTS: usize = 32;
+
+/// Share of the field directions ([`coverage`] cells) at which [`Stage::Ready`] no longer asks
+/// for more.
+const READY_COVERAGE: f64 = 0.6;
+
+/// Where a [`Calibrator`] stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Stage {
+    /// Fewer samples than one still window: nothing judged yet.
+    Starting,
+    /// Collecting: [`Progress::missing`] says what for.
+    Collecting,
+    /// Enough for a calibration: the field directions are covered and gravity has been seen
+    /// along every body axis both ways (or the accelerometer calibration was given).
+    Ready,
+}
+
+/// What a [`Calibrator`] still lacks for [`Stage::Ready`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Missing<T> {
+    /// Share of field directions still to visit before [`Stage::Ready`] stops asking (0 when
+    /// enough are covered).
+    pub field_directions: T,
+    /// Body axes gravity has not yet pointed along, as the Table 1 positions that would show it
+    /// (`true`: not yet seen, still or quasi-static).
+    pub gravity: [bool; 6],
+}
+
+impl<T: Real> Missing<T> {
+    /// Nothing is missing.
+    pub fn is_nothing(&self) -> bool {
+        !(self.field_directions > T::zero()) && !self.gravity.iter().any(|m| *m)
+    }
+}
+
+impl<T: Real + fmt::Display> fmt::Display for Missing<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.is_nothing() {
+            return f.write_str("nothing");
+        }
+        let mut first = true;
+        if self.field_directions > T::zero() {
+            write!(
+                f,
+                "{:.0} % more field directions",
+                self.field_directions * c(100.0)
+            )?;
+            first = false;
+        }
+        if self.gravity.iter().any(|m| *m) {
+            f.write_str(if first { "" } else { "; " })?;
+            f.write_str("gravity along")?;
+            for (p, _) in Position::ALL.iter().zip(self.gravity).filter(|(_, m)| *m) {
+                write!(f, " {}", gravity_name(*p))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The body axis a Table 1 position points down.
+fn gravity_name(p: Position) -> &'static str {
+    match p {
+        Position::ZDown => "+z",
+        Position::ZUp => "-z",
+        Position::YDown => "+y",
+        Position::YUp => "-y",
+        Position::XDown => "+x",
+        Position::XUp => "-x",
+    }
+}
+
+/// What [`Calibrator::push`] reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress<T> {
+    /// Where the calibrator stands; it only moves forward.
+    pub stage: Stage,
+    /// Samples pushed.
+    pub samples: usize,
+    /// Share of field directions seen so far ([`coverage`] cells of the raw field relative to
+    /// the running hard-iron estimate); it never decreases.
+    pub coverage: T,
+    /// Still segments found.
+    pub still_segments: usize,
+    /// Blocks kept (at most the capacity).
+    pub kept: usize,
+    /// What is still missing.
+    pub missing: Missing<T>,
+}
+
+impl<T: Real + fmt::Display> fmt::Display for Progress<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} samples, field directions {:.0} %, {} still poses, {} blocks kept; missing: {}",
+            self.samples,
+            self.coverage * c(100.0),
+            self.still_segments,
+            self.kept,
+            self.missing
+        )
+    }
+}
+
+/// A still segment of the rotation, as the sphere fit reads it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pose<T> {
+    accel: Vector3<T>,
+    accel_std: Vector3<T>,
+    count: usize,
+}
+
+impl<T: Real> Pose<T> {
+    fn segment(&self) -> Segment<T> {
+        Segment {
+            start: 0,
+            end: self.count,
+            count: self.count,
+            accel: self.accel,
+            accel_std: self.accel_std,
+            mag: Vector3::zeros(),
+            mag_std: Vector3::zeros(),
+        }
+    }
+}
+
+/// The running range of the raw field: its midpoint estimates the hard iron, its half-widths the
+/// axes' scales, until the fit knows better.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Extent<T> {
+    min: Vector3<T>,
+    max: Vector3<T>,
+}
+
+impl<T: Real> Extent<T> {
+    fn add(&mut self, m: &Vector3<T>) {
+        self.min = self.min.inf(m);
+        self.max = self.max.sup(m);
+    }
+    fn centre(&self) -> Vector3<T> {
+        (self.min + self.max) * c::<T>(0.5)
+    }
+    /// Mean half-width over the axes.
+    fn radius(&self) -> T {
+        (self.max - self.min).sum() / c(6.0)
+    }
+    /// `m` relative to the centre, each axis scaled by its half-width (where it has one).
+    fn normalised(&self, m: &Vector3<T>) -> Vector3<T> {
+        let half = (self.max - self.min) * c::<T>(0.5);
+        (m - self.centre()).zip_map(&half, |x, h| if h > T::zero() { x / h } else { x })
+    }
+}
+
+/// The white part of the dip's scatter, accumulated sample by sample under the running
+/// estimates (raw gravity direction, the field relative to [`Extent`]): consecutive samples
+/// are so close in orientation that a calibration error moves both dips alike, and their
+/// difference is the noise ([`super::quality::dip_white_noise`] on the whole recording).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct WhiteNoise<T> {
+    previous: Option<(T, T)>,
+    sum_w: T,
+    sum_d2: T,
+    pairs: usize,
+}
+
+impl<T: Real> WhiteNoise<T> {
+    fn add(&mut self, accel: &Vector3<T>, mag: &Vector3<T>, weight: T) {
+        let denominator = accel.norm() * mag.norm();
+        let sin_dip = accel.dot(mag) / denominator;
+        if !(denominator > T::zero() && sin_dip.is_finite() && weight > T::zero()) {
+            self.previous = None;
+            return;
+        }
+        let dip = sin_dip.max(-T::one()).min(T::one()).asin();
+        if let Some((dip0, w0)) = self.previous {
+            let w = weight.min(w0);
+            let d = dip - dip0;
+            self.sum_w += w;
+            self.sum_d2 += w * d * d;
+            self.pairs += 1;
+        }
+        self.previous = Some((dip, weight));
+    }
+
+    fn value(&self) -> Option<T> {
+        if self.pairs < 16 || !(self.sum_w > T::zero()) {
+            return None;
+        }
+        let white = (self.sum_d2 / self.sum_w / c(2.0)).sqrt();
+        white.is_finite().then_some(white)
+    }
+}
+
+/// A streaming calibration of both sensors in fixed memory (see the [module](self)): `N` blocks
+/// of samples (default [`DEFAULT_CAPACITY`]) plus about 3 KiB (f32) of running statistics.
+#[derive(Debug, Clone)]
+pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
+    options: SessionOptions<T>,
+    given: Option<AccelCalibration<T>>,
+    detector: StillDetector<T>,
+    /// Half the still window: the lag from a window's newest sample to its centre.
+    half: usize,
+    block_len: usize,
+    positions: [Welford<T>; 6],
+    position_error: bool,
+    poses: [Option<Pose<T>>; SEGMENTS],
+    still: StillReport,
+    block: Block<T>,
+    pending: Pending<T>,
+    reservoir: Reservoir<T, N>,
+    extent: Option<Extent<T>>,
+    keyed_centre: Vector3<T>,
+    field_cells: u128,
+    gravity_faces: u8,
+    white: WhiteNoise<T>,
+    last_weight: T,
+    last_labelled: Option<usize>,
+    has_runs: bool,
+    pushed: usize,
+    stage: Stage,
+    /// The last two finite fields relative to the hard-iron estimate, oldest first.
+    recent: [Option<Vector3<T>>; 2],
+    /// The open block began with a jump from the sample before it.
+    block_jumped: bool,
+    spikes: usize,
+}
+
+impl<T: Real, const N: usize> Calibrator<T, N> {
+    /// A calibrator for a stream at the rate `options` were made for
+    /// ([`SessionOptions::for_rate`]).
+    pub fn new(options: SessionOptions<T>) -> Self {
+        let detector = StillDetector::new(options.still);
+        let half = (detector.window_len().saturating_sub(1)) / 2;
+        Calibrator {
+            options,
+            given: None,
+            detector,
+            half,
+            block_len: accel_step::block_len(&options.still),
+            positions: [Welford::new(); 6],
+            position_error: false,
+            poses: [None; SEGMENTS],
+            still: StillReport::default(),
+            block: Block::new(),
+            pending: Pending::new(),
+            reservoir: Reservoir::new(),
+            extent: None,
+            keyed_centre: Vector3::zeros(),
+            field_cells: 0,
+            gravity_faces: 0,
+            white: WhiteNoise {
+                previous: None,
+                sum_w: T::zero(),
+                sum_d2: T::zero(),
+                pairs: 0,
+            },
+            last_weight: T::zero(),
+            last_labelled: None,
+            has_runs: false,
+            pushed: 0,
+            stage: Stage::Starting,
+            recent: [None, None],
+            block_jumped: false,
+            spikes: 0,
+        }
+    }
+
+    /// A calibrator that takes the accelerometer calibration as given (re-fitting the
+    /// magnetometer alone, or a magnetometer-only log with readings already in g).
+    pub fn with_accel(options: SessionOptions<T>, accel: AccelCalibration<T>) -> Self {
+        let mut calibrator = Self::new(options);
+        calibrator.given = Some(accel);
+        calibrator
+    }
+
+    /// Adds one pair of raw readings (body axes) and reports the progress.
+    pub fn push(&mut self, accel: &Vector3<T>, mag: &Vector3<T>) -> Progress<T> {
+        self.push_recorded(&Sample {
+            accel: *accel,
+            mag: *mag,
+        })
+    }
+
+    /// Adds one recorded sample with its labels (a Table 1 position, a run).
+    pub fn push_recorded<R: Recorded<T> + ?Sized>(&mut self, recorded: &R) -> Progress<T> {
+        let s = *recorded.sample();
+        let labels = (recorded.position(), recorded.run());
+        let index = self.pushed;
+        self.pushed += 1;
+        self.has_runs |= labels.1.is_some();
+        if let Some(position) = labels.0 {
+            self.last_labelled = Some(index);
+            if s.accel.iter().all(|x| x.is_finite()) {
+                if let Some(w) = self.positions.get_mut(position_index(position)) {
+                    w.add(&s.accel);
+                }
+            } else {
+                self.position_error = true;
+            }
+        }
+
+        // Stillness, still segments, the white noise of the dip.
+        if let Some(event) = self.detector.push(&s.accel, &s.mag) {
+            self.take_event(event);
+        }
+        if let Some(window) = self.detector.window() {
+            self.last_weight = super::pairs::quasi_static_weight(
+                window.accel_rel_std,
+                self.options.still.accel_threshold,
+            );
+            let scale = window.accel.norm();
+            let extent = self.extent;
+            if let (Some(extent), true) = (extent, scale > T::zero()) {
+                let a = s.accel / scale;
+                let w = self.last_weight * gravity_weight(&a, c(DEFAULT_GRAVITY_TOLERANCE));
+                self.white.add(&a, &extent.normalised(&s.mag), w);
+            }
+            let centre = self.pushed.saturating_sub(1 + self.half);
+            while let Some(block) = self.pending.pop_until(centre) {
+                self.keep(block.0, self.last_weight);
+            }
+        }
+
+        // The block.
+        let finite = s.accel.iter().chain(s.mag.iter()).all(|x| x.is_finite());
+        if finite {
+            match self.extent.as_mut() {
+                Some(e) => e.add(&s.mag),
+                None => {
+                    self.extent = Some(Extent {
+                        min: s.mag,
+                        max: s.mag,
+                    })
+                }
+            }
+            let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
+            let direction = relative
+                .try_normalize(T::zero())
+                .unwrap_or_else(Vector3::zeros);
+            // A lone sample that jumped away from the one before it and back again with this
+            // one is a spike: dropped, not averaged into a block.
+            let jumped = self.recent[1].is_some_and(|p| block::jumps(&p, &relative));
+            let spike = jumped
+                && self.block.len() == 1
+                && self.recent[0].is_some_and(|p| !block::jumps(&p, &relative))
+                && self.block_jumped;
+            if spike {
+                self.block.clear();
+                self.spikes += 1;
+            } else if jumped
+                || !self
+                    .block
+                    .admits(labels.0, labels.1, &direction, self.block_len)
+            {
+                self.close_block();
+            }
+            if self.block.len() == 0 {
+                self.block_jumped = jumped;
+            }
+            self.block.add(index, &s.accel, &s.mag, &direction, labels);
+            self.recent = [self.recent[1], Some(relative)];
+            if spike {
+                // The spike is forgotten: the one before it is this sample's predecessor.
+                self.recent[0] = None;
+            }
+        } else {
+            self.close_block();
+            self.recent = [None, None];
+        }
+        self.progress()
+    }
+
+    /// Where the calibrator stands.
+    pub fn progress(&self) -> Progress<T> {
+        let coverage = c::<T>(self.field_cells.count_ones() as f64) / c(CELLS as f64);
+        let field_directions = (c::<T>(READY_COVERAGE) - coverage).max(T::zero());
+        let mut gravity = [false; 6];
+        if self.given.is_none() {
+            for (i, g) in gravity.iter_mut().enumerate() {
+                let labelled = self.positions.get(i).is_some_and(|w| w.n > 0);
+                *g = !labelled && self.gravity_faces & (1 << i) == 0;
+            }
+        }
+        let missing = Missing {
+            field_directions,
+            gravity,
+        };
+        let stage = if self.pushed < self.detector.window_len() {
+            Stage::Starting
+        } else if missing.is_nothing() {
+            Stage::Ready
+        } else {
+            Stage::Collecting
+        };
+        Progress {
+            stage: stage.max(self.stage),
+            samples: self.pushed,
+            coverage,
+            still_segments: self.still.segments,
+            kept: self.reservoir.len(),
+            missing,
+        }
+    }
+
+    /// Runs the pipeline over what was kept: the calibration with its report and verdict.
+    /// Pushing may go on afterwards (the block being filled is closed early, nothing is lost).
+    ///
+    /// # Errors
+    /// When a fit produces nothing at all ([`CalibrateError`]); a calibration that fails the
+    /// acceptance thresholds comes back with a refusing verdict instead.
+    pub fn finish(&mut self) -> Result<Report<T>, CalibrateError<T>> {
+        self.close_block();
+        while let Some(block) = self.pending.pop() {
+            self.keep(block.0, self.last_weight);
+        }
+        if let Some(event) = self.detector.finish() {
+            self.take_event(event);
+        }
+        self.stage = self.progress().stage;
+        super::run(&*self, &self.options)
+    }
+
+    /// Samples pushed so far.
+    pub fn samples(&self) -> usize {
+        self.pushed
+    }
+
+    /// Lone magnetometer samples dropped as spikes (away from both neighbours, which agree).
+    pub fn spikes(&self) -> usize {
+        self.spikes
+    }
+
+    /// Blocks offered to the reservoir that it turned away or replaced.
+    pub fn replaced(&self) -> usize {
+        self.reservoir.replaced
+    }
+
+    fn take_event(&mut self, event: Event<T>) {
+        match event {
+            Event::TooShort { .. } => self.still.too_short += 1,
+            Event::Segment(segment) => {
+                // Labelled samples went to the positions: a segment of them is no pose.
+                if self.last_labelled.is_some_and(|i| i >= segment.start) {
+                    return;
+                }
+                self.still.segments += 1;
+                let pose = Pose {
+                    accel: segment.accel,
+                    accel_std: segment.accel_std,
+                    count: segment.count,
+                };
+                let slot = self
+                    .poses
+                    .iter_mut()
+                    .min_by_key(|p| p.map_or(0, |p| p.count));
+                match slot {
+                    Some(slot) if slot.is_none_or(|p| p.count < pose.count) => {
+                        if slot.is_some() {
+                            self.still.dropped += 1;
+                        }
+                        *slot = Some(pose);
+                    }
+                    _ => self.still.dropped += 1,
+                }
+            }
+        }
+    }
+
+    fn close_block(&mut self) {
+        if let Some(block) = self.block.take() {
+            if let Some(oldest) = self.pending.push(block) {
+                self.keep(oldest.0, self.last_weight);
+            }
+        }
+    }
+
+    /// Weighs a block, marks its cells and offers it to the reservoir.
+    fn keep(&mut self, mut entry: Entry<T>, still: T) {
+        entry.still = still;
+        let Some(extent) = self.extent else { return };
+        let centre = extent.centre();
+        // The hard-iron estimate moved: the kept blocks' cells are stale.
+        if (centre - self.keyed_centre).norm() > extent.radius() * c(0.125) {
+            self.keyed_centre = centre;
+            self.reservoir
+                .rekey(|e| key_of(&e.accel, &(e.mag - centre)));
+        }
+        let Some(key) = key_of(&entry.accel, &(entry.mag - self.keyed_centre)) else {
+            return;
+        };
+        entry.key = key;
+        if let Some(cell) = coverage::cell_of(&(entry.mag - centre)) {
+            self.field_cells |= 1u128 << cell;
+        }
+        if still >= c(0.5) {
+            self.gravity_faces |= 1 << face_position(&entry.accel);
+        }
+        self.reservoir.offer(entry);
+    }
+}
+
+/// Index of a Table 1 position in [`Position::ALL`].
+fn position_index(p: Position) -> usize {
+    usize::from(p.number()).saturating_sub(1)
+}
+
+/// The index in [`Position::ALL`] of the Table 1 position whose gravity is nearest `accel`.
+fn face_position<T: Real>(accel: &Vector3<T>) -> usize {
+    let (axis, value) = accel
+        .iter()
+        .enumerate()
+        .fold((0, T::zero()), |(best, v), (i, x)| {
+            if x.abs() > v.abs() {
+                (i, *x)
+            } else {
+                (best, v)
+            }
+        });
+    // ALL: z+, z-, y+, y-, x+, x-.
+    let base = match axis {
+        0 => 4,
+        1 => 2,
+        _ => 0,
+    };
+    base + usize::from(value < T::zero())
+}
+
+/// The blocks' dip pairs: both calibrations applied, each weighted by its stillness times the
+/// gravity weight of `| |a| − 1 g |`.
+struct BlockPairs<'a, T, const N: usize> {
+    reservoir: &'a Reservoir<T, N>,
+    accel: AccelCalibration<T>,
+    mag: MagCalibration<T>,
+}
+
+impl<T: Real, const N: usize> Source for BlockPairs<'_, T, N> {
+    type Item = misalignment::Pair<T>;
+
+    fn for_each<F: FnMut(&Self::Item)>(&self, mut f: F) {
+        let tolerance = c(DEFAULT_GRAVITY_TOLERANCE);
+        self.reservoir.for_each(|e| {
+            let a = self.accel.apply(&e.accel);
+            let w = e.still * gravity_weight(&a, tolerance);
+            f(&(a, self.mag.apply(&e.mag), w));
+        });
+    }
+}
+
+impl<T: Real, const N: usize> Taps for BlockPairs<'_, T, N> {
+    fn mean_taps(&self) -> f64 {
+        let (mut samples, mut blocks) = (0usize, 0usize);
+        self.reservoir.for_each(|e| {
+            samples += usize::from(e.count);
+            blocks += 1;
+        });
+        if blocks == 0 {
+            1.0
+        } else {
+            samples as f64 / blocks as f64
+        }
+    }
+}
+
+impl<T: Real, const N: usize> Calibrator<T, N> {
+    /// The kept still segments' mean readings.
+    fn pose_means(&self, f: &mut dyn FnMut(&Vector3<T>)) {
+        for pose in self.poses.iter().flatten() {
+            f(&pose.accel);
+        }
+    }
+}
+
+impl<T: Real, const N: usize> Front<T> for Calibrator<T, N> {
+    fn accelerometer(
+        &self,
+        options: &SessionOptions<T>,
+    ) -> Result<AccelStep<T>, CalibrateError<T>> {
+        if let Some(given) = self.given {
+            return Ok((given, None, None));
+        }
+        if self.position_error {
+            return Err(CalibrateError::Accel(
+                crate::fit::accel::AccelError::NonFinite,
+            ));
+        }
+        let mut calibrator: AccelCalibrator<T, { 2 * SEGMENTS }> =
+            AccelCalibrator::with_options(options.accel);
+        let mut labelled = false;
+        for (position, w) in Position::ALL.iter().zip(self.positions.iter()) {
+            if w.n > 0 {
+                labelled = true;
+                let std = (w.m2 / c::<T>(w.n as f64)).map(|v| v.max(T::zero()).sqrt());
+                let segment = Pose {
+                    accel: w.mean,
+                    accel_std: std,
+                    count: w.n,
+                }
+                .segment();
+                calibrator
+                    .add_segment_as(*position, &segment)
+                    .map_err(CalibrateError::Accel)?;
+            }
+        }
+        // As the whole-recording front does: without labels, the still segments are labelled
+        // by the nearest Table 1 position first; all of them are poses of the rotation too.
+        let mut report = self.still;
+        report.samples = self.pushed;
+        let mut labels = StillReport::default();
+        let mut rotation = StillReport::default();
+        for pose in self.poses.iter().flatten() {
+            let segment = pose.segment();
+            if !labelled {
+                let nearest = Labelling::Nearest {
+                    max_angle: options.position_angle,
+                };
+                let _ = calibrator.add_segment(&segment, nearest, &mut labels);
+            }
+            let _ = calibrator.add_segment(&segment, Labelling::Poses, &mut rotation);
+        }
+        report.per_position = labels.per_position;
+        report.unknown = labels.unknown + rotation.unknown;
+        report.dropped += labels.dropped + rotation.dropped;
+        if !labelled {
+            report.segments *= 2;
+        }
+        let blocks = reservoir::Blocks(&self.reservoir);
+        let poses = |f: &mut dyn FnMut(&Vector3<T>)| self.pose_means(f);
+        let fit = accel_step::fit_collected(&calibrator, &blocks, &poses)?;
+        Ok((fit.calibration, Some(fit), Some(report)))
+    }
+
+    fn samples(&self) -> impl Samples<T> + '_ {
+        self.reservoir.map(|e| e.sample())
+    }
+
+    fn unit_scale(
+        &self,
+        calibration: &AccelCalibration<T>,
+        _options: &SessionOptions<T>,
+    ) -> AccelCalibration<T> {
+        accel_step::unit_scale_over(calibration, &|f| self.pose_means(f))
+    }
+
+    fn dip_pairs(
+        &self,
+        accel: AccelCalibration<T>,
+        mag: MagCalibration<T>,
+        _options: &SessionOptions<T>,
+    ) -> impl misalignment::Pairs<T> + Taps + '_ {
+        BlockPairs {
+            reservoir: &self.reservoir,
+            accel,
+            mag,
+        }
+    }
+
+    fn white_noise(
+        &self,
+        _accel: AccelCalibration<T>,
+        _mag: MagCalibration<T>,
+        _options: &SessionOptions<T>,
+    ) -> Option<T> {
+        self.white.value()
+    }
+
+    fn has_runs(&self) -> bool {
+        self.has_runs
+    }
+
+    fn run_samples(&self, unaligned: Calibration<T>) -> impl RunSamples<T> + '_ {
+        self.reservoir.filter_map(move |e| {
+            e.run.map(|run: Run| {
+                RunSample::new(
+                    unaligned.accel.apply(&e.accel),
+                    unaligned.mag.apply(&e.mag),
+                    Some(run),
+                )
+            })
+        })
+    }
+
+    fn inputs(&self) -> usize {
+        self.pushed
+    }
+}

@@ -1,0 +1,194 @@
+//! The calibrator's fixed-size store: short block means of the stream, chosen by orientation
+//! cell, and the views of them the pipeline's steps read.
+
+use crate::fit::accel::QuasiStatic;
+use crate::fit::alignment::Run;
+use crate::fit::coverage::{self, CELLS};
+use crate::fit::{Position, Sample, Source};
+use crate::Real;
+use nalgebra::Vector3;
+
+/// Orientation cells: the field direction's [`coverage`] cell times the face gravity points
+/// through (the dominant axis of the accelerometer with its sign), so turning about the field
+/// line, which leaves the field direction alone, still reaches new cells.
+pub(super) const KEYS: usize = CELLS * 6;
+
+/// A short block of consecutive samples, averaged.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Entry<T> {
+    /// Mean raw accelerometer reading.
+    pub(super) accel: Vector3<T>,
+    /// Mean raw magnetometer reading.
+    pub(super) mag: Vector3<T>,
+    /// Sum over the axes of the accelerometer's squared deviations from its mean.
+    pub(super) accel_m2: T,
+    /// Samples averaged.
+    pub(super) count: u16,
+    /// Quasi-static weight of the block (1 still, towards 0 moving).
+    pub(super) still: T,
+    /// The Table 1 position its samples were labelled with.
+    pub(super) position: Option<Position>,
+    /// The run its samples belong to.
+    pub(super) run: Option<Run>,
+    /// Its orientation cell (below [`KEYS`]).
+    pub(super) key: u16,
+}
+
+impl<T: Real> Entry<T> {
+    /// The block as one sample.
+    pub(super) fn sample(&self) -> Sample<T> {
+        Sample {
+            accel: self.accel,
+            mag: self.mag,
+        }
+    }
+}
+
+/// The orientation cell of a block: `mag` relative to the current estimate of the hard iron,
+/// `accel` raw. `None` for a zero or non-finite vector.
+pub(super) fn key_of<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<u16> {
+    let cell = coverage::cell_of(mag)?;
+    let (axis, value) = accel
+        .iter()
+        .enumerate()
+        .fold((0, T::zero()), |(best, v), (i, x)| {
+            if x.abs() > v.abs() {
+                (i, *x)
+            } else {
+                (best, v)
+            }
+        });
+    if !(value.abs() > T::zero()) {
+        return None;
+    }
+    let face = 2 * axis + usize::from(value < T::zero());
+    u16::try_from(cell * 6 + face).ok()
+}
+
+/// Up to `N` entries. When it is full, a new entry replaces the least still entry of the most
+/// crowded cell when that cell holds at least two more than the new entry's own, or else the
+/// least still entry of its own cell when it is at least as still: every cell visited keeps an
+/// entry as long as there is room for one per cell, and within a cell the stillest win.
+#[derive(Debug, Clone)]
+pub(super) struct Reservoir<T, const N: usize> {
+    entries: [Option<Entry<T>>; N],
+    len: usize,
+    counts: [u16; KEYS],
+    /// Entries replaced or turned away since the start.
+    pub(super) replaced: usize,
+}
+
+impl<T: Real, const N: usize> Reservoir<T, N> {
+    pub(super) fn new() -> Self {
+        Reservoir {
+            entries: [None; N],
+            len: 0,
+            counts: [0; KEYS],
+            replaced: 0,
+        }
+    }
+
+    pub(super) fn len(&self) -> usize {
+        self.len
+    }
+
+    fn count(&self, key: u16) -> u16 {
+        self.counts.get(usize::from(key)).copied().unwrap_or(0)
+    }
+
+    fn bump(&mut self, key: u16, up: bool) {
+        if let Some(n) = self.counts.get_mut(usize::from(key)) {
+            *n = if up {
+                n.saturating_add(1)
+            } else {
+                n.saturating_sub(1)
+            };
+        }
+    }
+
+    /// Offers an entry; it is kept or turned away as the type's rule says.
+    pub(super) fn offer(&mut self, entry: Entry<T>) {
+        if let Some(slot) = self.entries.get_mut(self.len) {
+            *slot = Some(entry);
+            self.len += 1;
+            self.bump(entry.key, true);
+            return;
+        }
+        self.replaced += 1;
+        let own = self.count(entry.key);
+        let (crowded, most) =
+            self.counts
+                .iter()
+                .enumerate()
+                .fold(
+                    (0usize, 0u16),
+                    |(k, m), (i, n)| if *n > m { (i, *n) } else { (k, m) },
+                );
+        let target = if most > own.saturating_add(1) {
+            u16::try_from(crowded).unwrap_or(entry.key)
+        } else {
+            entry.key
+        };
+        let victim = self
+            .entries
+            .iter()
+            .enumerate()
+            .filter_map(|(i, e)| e.filter(|e| e.key == target).map(|e| (i, e.still)))
+            .fold(None, |best: Option<(usize, T)>, (i, w)| match best {
+                Some((_, bw)) if bw <= w => best,
+                _ => Some((i, w)),
+            });
+        let Some((index, still)) = victim else { return };
+        if target == entry.key && still > entry.still {
+            return;
+        }
+        if let Some(slot) = self.entries.get_mut(index) {
+            if let Some(old) = slot.replace(entry) {
+                self.bump(old.key, false);
+            }
+            self.bump(entry.key, true);
+        }
+    }
+
+    /// Recomputes every entry's cell with `key` (after the hard-iron estimate moved).
+    pub(super) fn rekey(&mut self, key: impl Fn(&Entry<T>) -> Option<u16>) {
+        self.counts = [0; KEYS];
+        for e in self.entries.iter_mut().flatten() {
+            if let Some(k) = key(e) {
+                e.key = k;
+            }
+            if let Some(n) = self.counts.get_mut(usize::from(e.key)) {
+                *n = n.saturating_add(1);
+            }
+        }
+    }
+}
+
+impl<T: Real, const N: usize> Source for Reservoir<T, N> {
+    type Item = Entry<T>;
+
+    fn for_each<F: FnMut(&Entry<T>)>(&self, mut f: F) {
+        for e in self.entries.iter().flatten() {
+            f(e);
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.len
+    }
+}
+
+/// The unlabelled entries as quasi-static blocks for the accelerometer's sphere fit.
+pub(super) struct Blocks<'a, T, const N: usize>(pub(super) &'a Reservoir<T, N>);
+
+impl<T: Real, const N: usize> QuasiStatic<T> for Blocks<'_, T, N> {
+    fn for_each_block<F: FnMut(usize, &Vector3<T>, &Vector3<T>)>(&self, mut f: F) {
+        let third = T::one() / (T::one() + T::one() + T::one());
+        self.0.for_each(|e| {
+            if e.position.is_none() && e.count >= 2 {
+                let m2 = Vector3::repeat(e.accel_m2 * third);
+                f(usize::from(e.count), &e.accel, &m2);
+            }
+        });
+    }
+}
