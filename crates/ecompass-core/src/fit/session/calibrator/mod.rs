@@ -484,6 +484,18 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         super::run(&*self, &self.options)
     }
 
+    /// The blocks kept, as samples (their mean raw readings): what the ellipsoid, the dip and
+    /// the coverage are fitted over; e.g. for [`axis_search`](crate::fit::axis_search) on a
+    /// stream that cannot be replayed.
+    pub fn kept(&self) -> impl Samples<T> + '_ {
+        self.reservoir.map(|e| e.sample())
+    }
+
+    /// The settings it was made with.
+    pub fn options(&self) -> &SessionOptions<T> {
+        &self.options
+    }
+
     /// Samples pushed so far.
     pub fn samples(&self) -> usize {
         self.pushed
