@@ -6,14 +6,13 @@ use crate::cli_err;
 use crate::error::CliResult;
 use crate::location::{compare_fitted, Comparison, FieldModel, Fitted, Judgement, Thresholds};
 use crate::quality::Quality;
-use crate::samples::{Recording, Row};
+use crate::samples::{Recording, Row, Scales};
 use ecompass_core::fit::alignment::{Run, RunKind, MAX_RUNS};
 use ecompass_core::fit::session::{
-    calibrate, calibrate_shots, AccelInput, Acceptance, Problem, Report, SessionOptions, Shot,
-    ShotOptions,
+    calibrate_shots, Acceptance, Calibrator, Problem, Report, SessionOptions, Shot, ShotOptions,
 };
 use ecompass_core::fit::verdict::Expected;
-use ecompass_core::fit::{Position, Sample};
+use ecompass_core::fit::{Position, Sample, Source};
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration, Matrix3, Vector3};
 
 /// What a fit needs besides the data.
@@ -41,6 +40,43 @@ pub struct FitSettings {
     pub auto_axes: bool,
 }
 
+/// Blocks the CLI's session [`Calibrator`] keeps: 4096 (about 400 KiB in f64, on the heap).
+///
+/// The one place this capacity is set: `fit`, `calibrate` (its fit and its live progress) and
+/// magnetometer-only logs all use [`SessionCalibrator`]. The core's default of 256 is sized for
+/// a microcontroller; on a host 4096 costs nothing and keeps the fit within noise of the batch
+/// `ecompass_core::fit::session::calibrate` on every scenario of the core's accuracy benchmark
+/// (at 256 continuous rotations lose accuracy).
+pub const CALIBRATOR_CAPACITY: usize = 4096;
+
+/// The session calibrator of the CLI: f64, [`CALIBRATOR_CAPACITY`] blocks.
+pub type SessionCalibrator = Calibrator<f64, CALIBRATOR_CAPACITY>;
+
+/// A [`SessionCalibrator`] on the heap (it is too large for a thread's stack to hold copies
+/// of), fitting the accelerometer or taking it as `given`.
+pub fn session_calibrator(
+    options: SessionOptions<f64>,
+    given: Option<AccelCalibration<f64>>,
+) -> Box<SessionCalibrator> {
+    Box::new(match given {
+        Some(accel) => SessionCalibrator::with_accel(options, accel),
+        None => SessionCalibrator::new(options),
+    })
+}
+
+/// One row as a core sample in body axes, with its Table 1 label (a missing magnetometer
+/// reading is NaN: the calibrator takes its accelerometer for the positions and nothing else).
+fn recorded(row: &Row, axes: (AxisMap, AxisMap)) -> (Sample<f64>, Option<Position>) {
+    let accel = axes.0.apply(&Vector3::from(row.accel));
+    let mag = row.mag.map_or(Vector3::repeat(f64::NAN), |m| {
+        axes.1.apply(&Vector3::from(m))
+    });
+    (
+        Sample { accel, mag },
+        row.position.and_then(Position::from_number),
+    )
+}
+
 /// Rows with fewer than this many samples and a `run` column are taken as static shots.
 pub const SHOTS_AUTO_MAX_ROWS: usize = 200;
 
@@ -48,34 +84,43 @@ pub const SHOTS_AUTO_MAX_ROWS: usize = 200;
 /// starting with `level` (any case) is a turn about body z on a level surface, any other a
 /// roll about body x while pointing at one target.
 pub fn runs_of(rows: &[Row]) -> CliResult<Vec<Option<Run>>> {
-    let mut names: Vec<&str> = Vec::new();
-    rows.iter()
-        .map(|row| {
-            let Some(name) = row.run.as_deref() else {
-                return Ok(None);
-            };
-            let id = match names.iter().position(|n| *n == name) {
-                Some(i) => i,
-                None => {
-                    if names.len() >= MAX_RUNS {
-                        return Err(cli_err!(
-                            Input,
-                            "line {}: more than {MAX_RUNS} runs (run {name:?})",
-                            row.line
-                        ));
-                    }
-                    names.push(name);
-                    names.len() - 1
+    let mut names = RunNames::default();
+    rows.iter().map(|row| names.run_of(row)).collect()
+}
+
+/// The runs named so far, in the order they first appear (their ids).
+#[derive(Debug, Default, Clone)]
+pub struct RunNames {
+    names: Vec<String>,
+}
+
+impl RunNames {
+    /// The run of `row` ([`runs_of`]'s rule), naming a new one when its value is new.
+    pub fn run_of(&mut self, row: &Row) -> CliResult<Option<Run>> {
+        let Some(name) = row.run.as_deref() else {
+            return Ok(None);
+        };
+        let id = match self.names.iter().position(|n| n == name) {
+            Some(i) => i,
+            None => {
+                if self.names.len() >= MAX_RUNS {
+                    return Err(cli_err!(
+                        Input,
+                        "line {}: more than {MAX_RUNS} runs (run {name:?})",
+                        row.line
+                    ));
                 }
-            };
-            let kind = if name.to_ascii_lowercase().starts_with("level") {
-                RunKind::Level
-            } else {
-                RunKind::Roll
-            };
-            Ok(Some(Run { id: id as u8, kind }))
-        })
-        .collect()
+                self.names.push(name.to_owned());
+                self.names.len() - 1
+            }
+        };
+        let kind = if name.to_ascii_lowercase().starts_with("level") {
+            RunKind::Level
+        } else {
+            RunKind::Roll
+        };
+        Ok(Some(Run { id: id as u8, kind }))
+    }
 }
 
 /// A finished fit: the file to write, the core's report, and its text.
@@ -96,6 +141,9 @@ pub struct FitOutcome {
     /// Whether the accelerometer was fitted from the data (shots, or an `--accel` file), so
     /// that its offset is a measurement that can be judged.
     pub accel_fitted: bool,
+    /// The samples the axis search scores the other magnetometer maps on: a session's kept
+    /// blocks ([`Calibrator::kept`], at most [`CALIBRATOR_CAPACITY`]), or the shots.
+    pub kept: Vec<Sample<f64>>,
 }
 
 /// Rows as core samples in body axes, with their Table 1 labels.
@@ -135,7 +183,54 @@ pub fn fit(
     mag: &Recording,
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
-    let mut result = fit_with_axes(accel, mag, settings)?;
+    let result = fit_with_axes(accel, mag, settings)?;
+    conclude(result, accel, mag, settings)
+}
+
+/// `calibrate`'s fit: `calibrator` was fed every row of `mag` during the capture, in order,
+/// with its labels ([`session_calibrator`] with `settings`' options, the accelerometer fitted),
+/// so the rows are not pushed again. `mag` is kept for what needs the whole recording: a
+/// capture that [`fit`] would take as static shots is fitted as such, and its units and
+/// scales.
+pub fn fit_captured(
+    calibrator: &mut SessionCalibrator,
+    mag: &Recording,
+    settings: &FitSettings,
+) -> CliResult<FitOutcome> {
+    if settings.accel_given.is_some() || settings.auto_axes || takes_shots(mag, settings)? {
+        return fit(Some(mag), mag, settings);
+    }
+    let result = finish_session(calibrator, mag, settings, true)?;
+    conclude(result, Some(mag), mag, settings)
+}
+
+/// The options of a session fit of `mag` under `settings` (as [`fit`] makes them).
+pub fn session_options(mag: &Recording, settings: &FitSettings) -> SessionOptions<f64> {
+    session_options_at(rate_of(mag), &mag.scales, settings)
+}
+
+/// [`session_options`] for a recording at `rate_hz` in the units `scales` state (a capture
+/// not yet taken).
+pub fn session_options_at(
+    rate_hz: f64,
+    scales: &Scales,
+    settings: &FitSettings,
+) -> SessionOptions<f64> {
+    SessionOptions {
+        acceptance: acceptance(settings),
+        expected: expected(settings, scales),
+        ..SessionOptions::for_rate(rate_hz)
+    }
+}
+
+/// The checks after the core's verdict, and the axis suggestion (or, with `--auto-axes`, the
+/// refit with the suggested map, which pushes the retained rows again under the new map).
+fn conclude(
+    mut result: FitOutcome,
+    accel: Option<&Recording>,
+    mag: &Recording,
+    settings: &FitSettings,
+) -> CliResult<FitOutcome> {
     in_microtesla(&mut result.file, mag);
     refuse_implausible_accel_offset(&mut result, settings);
     refuse_implausible_field(&mut result, mag, settings);
@@ -145,7 +240,7 @@ pub fn fit(
     let Some((accel_cal, unit)) = result.axes_suspect.as_ref() else {
         return Ok(result);
     };
-    let Some(found) = axis_suggestion(accel_cal, unit, mag, settings) else {
+    let Some(found) = axis_suggestion(accel_cal, unit, &result.kept) else {
         result.text.push_str(&format!(
             "hint: the dip spread or the sensors' disagreement points at a wrong axis map: \
              {CHECK_AXES}\n"
@@ -196,9 +291,9 @@ fn acceptance(settings: &FitSettings) -> Acceptance<f64> {
 
 /// The verdict's expected field from the model: its dip, and its strength in the
 /// magnetometer's input unit when the recording's unit is known.
-fn expected(settings: &FitSettings, mag: &Recording) -> Option<Expected<f64>> {
+fn expected(settings: &FitSettings, scales: &Scales) -> Option<Expected<f64>> {
     let model = settings.model.as_ref()?;
-    let to_ut = mag.scales.mag_to_ut.filter(|k| k.is_finite() && *k > 0.0);
+    let to_ut = scales.mag_to_ut.filter(|k| k.is_finite() && *k > 0.0);
     Some(Expected {
         dip: model.inclination_deg.to_radians(),
         field: to_ut.map(|k| model.total_ut / k),
@@ -397,15 +492,9 @@ fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
 fn axis_suggestion(
     accel: &AccelCalibration<f64>,
     unit: &MagCalibration<f64>,
-    mag: &Recording,
-    settings: &FitSettings,
+    samples: &[Sample<f64>],
 ) -> Option<ecompass_core::fit::axis_search::AxisCandidate<f64>> {
-    let samples: Vec<Sample<f64>> = to_samples(&mag.rows, settings.axes)
-        .into_iter()
-        .map(|(s, _)| s)
-        .collect();
-    let [best, second] =
-        ecompass_core::fit::axis_search::rank_mag_axes(samples.as_slice(), accel, unit)?;
+    let [best, second] = ecompass_core::fit::axis_search::rank_mag_axes(samples, accel, unit)?;
     let limit = SessionOptions::<f64>::default().acceptance.max_dip_spread;
     (best.map != AxisMap::IDENTITY && best.spread <= limit && second.spread >= 3.0 * best.spread)
         .then_some(best)
@@ -430,45 +519,53 @@ fn fit_with_axes(
         ));
     }
     let runs = runs_of(&mag.rows)?;
-    let has_runs = runs.iter().any(Option::is_some);
-    if settings.shots
-        || (has_runs && mag.rows.len() < SHOTS_AUTO_MAX_ROWS)
-        || looks_like_shots(&mag.rows)
-    {
+    if shots_shape(mag, &runs, settings) {
         return fit_shots(mag, &runs, settings);
     }
-    // With their runs: the core aligns the body axes to them.
-    let mag_samples: Vec<(Sample<f64>, Option<Position>, Option<Run>)> =
-        to_samples(&mag.rows, settings.axes)
-            .into_iter()
-            .zip(runs)
-            .map(|((sample, position), run)| (sample, position, run))
-            .collect();
-    let options = SessionOptions {
-        acceptance: acceptance(settings),
-        expected: expected(settings, mag),
-        ..SessionOptions::for_rate(rate_of(mag))
-    };
-    let accel_samples;
-    let input = match (&settings.accel_given, accel) {
-        (Some(given), _) => AccelInput::Given(*given),
-        (None, Some(recording)) => {
-            accel_samples = to_samples(&recording.rows, settings.axes);
-            AccelInput::Fit(accel_samples.as_slice())
-        }
+    let options = session_options(mag, settings);
+    let given = match (&settings.accel_given, accel) {
+        (Some(given), _) => Some(*given),
+        (None, Some(_)) => None,
         // No accelerometer fit: its readings are taken as calibrated, in the file's unit
         // (shots fit it themselves, above).
         (None, None) => {
             check_accel_unit(mag, settings)?;
             let to_g = mag.scales.accel_to_g.unwrap_or(1.0);
-            AccelInput::Given(AccelCalibration::from_parts(
+            Some(AccelCalibration::from_parts(
                 &(Matrix3::identity() * to_g),
                 &Vector3::zeros(),
             ))
         }
     };
-    let accel_fitted = matches!(input, AccelInput::Fit(_));
-    let report = calibrate(input, mag_samples.as_slice(), &options).map_err(|e| {
+    let accel_fitted = given.is_none();
+    let mut calibrator = session_calibrator(options, given);
+    // A separate accelerometer file goes in first: its labelled positions (or, unlabelled, its
+    // still segments) fit the accelerometer; its magnetometer columns, when it has them, are
+    // the same device's field and join the rotation's. The same file given twice (`calibrate`,
+    // `fit --accel X --mag X`) is pushed once.
+    if let Some(accel) = accel.filter(|a| given.is_none() && !same_recording(a, mag)) {
+        for row in &accel.rows {
+            calibrator.push_recorded(&recorded(row, settings.axes));
+        }
+    }
+    // One pass over the rows, each pushed with its labels; the calibrator keeps at most
+    // CALIBRATOR_CAPACITY blocks. With their runs: the core aligns the body axes to them.
+    for (row, run) in mag.rows.iter().zip(runs) {
+        let (sample, position) = recorded(row, settings.axes);
+        calibrator.push_recorded(&(sample, position, run));
+    }
+    finish_session(&mut calibrator, mag, settings, accel_fitted)
+}
+
+/// The calibration from a fed calibrator, as a [`FitOutcome`] (its kept blocks for the axis
+/// search).
+fn finish_session(
+    calibrator: &mut SessionCalibrator,
+    mag: &Recording,
+    settings: &FitSettings,
+    accel_fitted: bool,
+) -> CliResult<FitOutcome> {
+    let report = calibrator.finish().map_err(|e| {
         let error = cli_err!(Refused, "no calibration could be computed: {e}");
         if mag.rows.len() < 1000 {
             error.hint("if every row is one static shot (survey style), add --shots")
@@ -478,7 +575,29 @@ fn fit_with_axes(
     })?;
     let mut result = outcome(report, mag, settings);
     result.accel_fitted = accel_fitted;
+    let mut kept = Vec::with_capacity(CALIBRATOR_CAPACITY);
+    calibrator.kept().for_each(|s| kept.push(*s));
+    result.kept = kept;
     Ok(result)
+}
+
+/// Whether `mag` is fitted as static shots: `--shots`, runs in fewer than
+/// [`SHOTS_AUTO_MAX_ROWS`] rows, or a file that [`looks_like_shots`].
+fn shots_shape(mag: &Recording, runs: &[Option<Run>], settings: &FitSettings) -> bool {
+    let has_runs = runs.iter().any(Option::is_some);
+    settings.shots
+        || (has_runs && mag.rows.len() < SHOTS_AUTO_MAX_ROWS)
+        || looks_like_shots(&mag.rows)
+}
+
+/// [`shots_shape`] of a whole recording.
+fn takes_shots(mag: &Recording, settings: &FitSettings) -> CliResult<bool> {
+    Ok(shots_shape(mag, &runs_of(&mag.rows)?, settings))
+}
+
+/// Whether two recordings are the same data (one file given as both `--accel` and `--mag`).
+fn same_recording(a: &Recording, b: &Recording) -> bool {
+    std::ptr::eq(a, b) || a.rows == b.rows
 }
 
 /// Fewest rows a shot file is recognised from.
@@ -538,7 +657,7 @@ fn fit_shots(
         .collect();
     let options = ShotOptions {
         acceptance: acceptance(settings),
-        expected: expected(settings, mag),
+        expected: expected(settings, &mag.scales),
         ..ShotOptions::default()
     };
     let result = calibrate_shots(shots.as_slice(), &options).map_err(|e| {
@@ -583,6 +702,10 @@ fn fit_shots(
         accepted,
         axes_suspect: suspect,
         accel_fitted: true,
+        kept: to_samples(&mag.rows, settings.axes)
+            .into_iter()
+            .map(|(s, _)| s)
+            .collect(),
     })
 }
 
@@ -633,6 +756,7 @@ fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitO
         text,
         axes_suspect: suspect,
         accel_fitted: false,
+        kept: Vec::new(),
     }
 }
 

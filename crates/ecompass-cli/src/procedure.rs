@@ -10,10 +10,12 @@
 
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
+use crate::fitting::{session_calibrator, RunNames, SessionCalibrator};
 use crate::guide;
 use crate::samples::Row;
 use crate::source::{Actor, Source, Step};
 use ecompass_core::fit::coverage::Coverage;
+use ecompass_core::fit::session::{Progress, SessionOptions, Stage};
 use ecompass_core::fit::still::{StillConfig, StillDetector};
 use ecompass_core::fit::Position;
 use ecompass_core::{AxisMap, Vector3};
@@ -46,6 +48,9 @@ pub struct Procedure {
     pub roll_runs: usize,
     /// Stops per roll run.
     pub roll_stops: usize,
+    /// The options of the session fit (`crate::fitting::session_options`): the capture feeds
+    /// a calibrator made with them as it goes, shows its progress and hands it to the fit.
+    pub fit_options: SessionOptions<f64>,
 }
 
 /// What the capture collected.
@@ -57,6 +62,57 @@ pub struct Capture {
     pub positions: Vec<Position>,
     /// Field-direction coverage reached in the rotation step.
     pub coverage: f64,
+    /// The calibrator fed every row, in order, with its labels, in physical units (g, µT: the
+    /// source's scales applied), the accelerometer to be fitted; `None` when a run name could
+    /// not be given an id (the fit reports it from the rows).
+    pub calibrator: Option<Box<SessionCalibrator>>,
+}
+
+/// The calibrator fed as the capture goes: rows are pushed once final (a position's or a roll
+/// stop's samples once labelled, a rotation's at once), so the calibrator sees what the fit of
+/// the saved rows would.
+struct Feed {
+    calibrator: Box<SessionCalibrator>,
+    scales: ([f64; 3], [f64; 3]),
+    fed: usize,
+    runs: RunNames,
+}
+
+impl Feed {
+    /// Pushes `rows[self.fed..]`; on a run-naming error the calibrator is dropped.
+    fn settle(feed: &mut Option<Feed>, rows: &[Row]) {
+        let Some(f) = feed.as_mut() else { return };
+        let (sa, sm) = f.scales;
+        for row in &rows[f.fed.min(rows.len())..] {
+            let Ok(run) = f.runs.run_of(row) else {
+                *feed = None;
+                return;
+            };
+            let accel = Vector3::from([0, 1, 2].map(|i| row.accel[i] * sa[i]));
+            let mag = Vector3::from([0, 1, 2].map(|i| row.mag.map_or(f64::NAN, |m| m[i] * sm[i])));
+            let position = row.position.and_then(Position::from_number);
+            f.calibrator
+                .push_recorded(&(ecompass_core::fit::Sample { accel, mag }, position, run));
+        }
+        f.fed = rows.len();
+    }
+}
+
+/// The calibrator's progress as one line of the dialogue: stage, coverage, what is missing.
+fn progress_line(progress: &Progress<f64>) -> String {
+    let stage = match progress.stage {
+        Stage::Starting => "starting",
+        Stage::Collecting => "collecting",
+        Stage::Ready => "ready",
+    };
+    format!(
+        "  calibrator: {stage}, field directions {:.0} %, {} still poses, {} blocks kept; \
+         missing: {}",
+        progress.coverage * 100.0,
+        progress.still_segments,
+        progress.kept,
+        progress.missing
+    )
 }
 
 struct Recorder<'a, S: Source + ?Sized> {
@@ -67,9 +123,22 @@ struct Recorder<'a, S: Source + ?Sized> {
     index: u64,
     rate: f64,
     stop: Arc<AtomicBool>,
+    feed: Option<Feed>,
 }
 
 impl<S: Source + ?Sized> Recorder<'_, S> {
+    /// Feeds the calibrator the rows that are final.
+    fn settle(&mut self) {
+        Feed::settle(&mut self.feed, &self.rows);
+    }
+
+    /// The calibrator's progress line, when it is fed.
+    fn progress_line(&self) -> Option<String> {
+        self.feed
+            .as_ref()
+            .map(|f| progress_line(&f.calibrator.progress()))
+    }
+
     fn next(&mut self) -> CliResult<(Vector3<f64>, Vector3<f64>)> {
         if self.stop.load(Ordering::SeqCst) {
             return Err(CliError::interrupted());
@@ -106,6 +175,12 @@ pub fn capture<S: Source + Actor + ?Sized>(
     out: &mut dyn Write,
 ) -> Result<Capture, (CliError, Capture)> {
     let rate = source.rate_hz();
+    let feed = Feed {
+        calibrator: session_calibrator(procedure.fit_options, None),
+        scales: source.scales(),
+        fed: 0,
+        runs: RunNames::default(),
+    };
     let mut recorder = Recorder {
         source,
         pace: procedure.pace,
@@ -114,6 +189,7 @@ pub fn capture<S: Source + Actor + ?Sized>(
         index: 0,
         rate,
         stop: procedure.stop.clone(),
+        feed: Some(feed),
     };
     let mut captured: Vec<Position> = Vec::new();
     let result = (|| -> CliResult<f64> {
@@ -191,6 +267,10 @@ pub fn capture<S: Source + Actor + ?Sized>(
                 captured.push(position);
                 queue.retain(|p| *p != position);
             }
+            recorder.settle();
+            if let Some(line) = recorder.progress_line() {
+                say(out, &line);
+            }
         }
         say(out, "\nStep 2 of 3: rotate the device slowly through every orientation (all faces up and down, all headings).");
         if procedure.interactive {
@@ -205,12 +285,15 @@ pub fn capture<S: Source + Actor + ?Sized>(
         }
         Ok(coverage)
     })();
+    recorder.settle();
     let rows = std::mem::take(&mut recorder.rows);
+    let calibrator = recorder.feed.take().map(|f| f.calibrator);
     match result {
         Ok(coverage) => Ok(Capture {
             rows,
             positions: captured,
             coverage,
+            calibrator,
         }),
         Err(e) => Err((
             e,
@@ -218,6 +301,7 @@ pub fn capture<S: Source + Actor + ?Sized>(
                 rows,
                 positions: captured,
                 coverage: 0.0,
+                calibrator,
             },
         )),
     }
@@ -261,6 +345,10 @@ fn roll_run<S: Source + Actor + ?Sized>(
             out,
             &format!("  stop {} of {} captured", stop + 1, procedure.roll_stops),
         );
+    }
+    recorder.settle();
+    if let Some(line) = recorder.progress_line() {
+        say(out, &line);
     }
     recorder.source.act(Step::Stop);
     Ok(())
@@ -361,10 +449,12 @@ fn rotation_step<S: Source + Actor + ?Sized>(
     let mut coverage = Coverage::<f64>::new();
     let mut n = 0usize;
     let mut last_draw = Instant::now();
-    let mut drawn = false;
+    // Lines of the live status last drawn (a status line, the calibrator's, the map).
+    let mut drawn: Option<usize> = None;
     let mut last_report = 0usize;
     loop {
         let (_, m) = recorder.next()?;
+        recorder.settle();
         n += 1;
         lo = lo.inf(&m);
         hi = hi.sup(&m);
@@ -383,15 +473,19 @@ fn rotation_step<S: Source + Actor + ?Sized>(
         let pressed = enter.as_ref().is_some_and(|rx| rx.try_recv().is_ok());
         let idle = recorder.source.idle();
         if procedure.interactive && last_draw.elapsed() > Duration::from_millis(500) {
-            if drawn {
-                // Back over the previous status line and map (1 + 7 lines), then redraw.
-                let _ = write!(out, "\x1b[8A\x1b[J");
+            let progress = recorder.progress_line();
+            if let Some(lines) = drawn {
+                // Back over the previous status lines and map (7 lines), then redraw.
+                let _ = write!(out, "\x1b[{lines}A\x1b[J");
             }
-            drawn = true;
+            drawn = Some(8 + usize::from(progress.is_some()));
             say(
                 out,
                 &format!("  {} samples, coverage {:.0} %", n, fraction * 100.0),
             );
+            if let Some(line) = progress {
+                say(out, &line);
+            }
             let _ = write!(out, "{}", guide::coverage_map(&coverage));
             last_draw = Instant::now();
         } else if !procedure.interactive && n - last_report >= 10 * recorder.rate as usize {
@@ -403,6 +497,9 @@ fn rotation_step<S: Source + Actor + ?Sized>(
                     fraction * 100.0
                 ),
             );
+            if let Some(line) = recorder.progress_line() {
+                say(out, &line);
+            }
             last_report = n;
         }
         if done_coverage
@@ -420,8 +517,11 @@ fn rotation_step<S: Source + Actor + ?Sized>(
                     guide::missing_regions(&coverage)
                 ),
             );
+            if let Some(line) = recorder.progress_line() {
+                say(out, &line);
+            }
             // The final map stays on screen (the live one, if any, was drawn above the status).
-            if !(procedure.interactive && drawn) {
+            if !(procedure.interactive && drawn.is_some()) {
                 let _ = write!(out, "{}", guide::coverage_map(&coverage));
             }
             return Ok(fraction);

@@ -102,7 +102,14 @@ fn run_ok(cmd: &mut Command) -> String {
 fn calibrate_simulate_through_the_driver() {
     let dir = temp_dir("calibrate");
     let cal = dir.join("calibration.json");
-    run_ok(bin().args(["calibrate", "--simulate", "-o"]).arg(&cal));
+    let dialogue = run_ok(bin().args(["calibrate", "--simulate", "-o"]).arg(&cal));
+    // The capture feeds the calibrator as it goes and shows its progress: after each position
+    // (gravity faces still missing), and at the end of the rotation.
+    assert!(
+        dialogue.contains("calibrator: collecting") && dialogue.contains("missing: "),
+        "{dialogue}"
+    );
+    assert!(dialogue.contains("calibrator: ready"), "{dialogue}");
     // The files written load back: the calibration validates, the samples parse and refit.
     let file = ecompass_cli::calfile::read(&cal).unwrap();
     assert_eq!(file.field_unit.as_deref(), Some("uT"));
@@ -324,7 +331,14 @@ fn record_fit_heading() {
 fn export_of_a_simulated_calibration() {
     let dir = temp_dir("export");
     let cal = dir.join("calibration.json");
-    run_ok(bin().args(["calibrate", "--simulate", "-o"]).arg(&cal));
+    let dialogue = run_ok(bin().args(["calibrate", "--simulate", "-o"]).arg(&cal));
+    // The capture feeds the calibrator as it goes and shows its progress: after each position
+    // (gravity faces still missing), and at the end of the rotation.
+    assert!(
+        dialogue.contains("calibrator: collecting") && dialogue.contains("missing: "),
+        "{dialogue}"
+    );
+    assert!(dialogue.contains("calibrator: ready"), "{dialogue}");
     let header = run_ok(bin().args(["export", "--format", "c", "-c"]).arg(&cal));
     assert!(header.contains("ECOMPASS_MAG_MATRIX[3][3]"));
     assert!(header.contains("ECOMPASS_REFERENCE_DIP"));

@@ -46,6 +46,22 @@ pub fn run_with(
         Some(source) => source,
         None => LiveSource::open(&args.source)?,
     };
+    let settings = crate::fitting::FitSettings {
+        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
+        accel_given: None,
+        field_ut: args.field_ut,
+        sensor: Some(source.describe()),
+        model,
+        accept_mismatch: args.location.accept_field_mismatch,
+        shots: false,
+        auto_axes: false,
+    };
+    // The fit is in physical units (g, µT): the capture's calibrator is fed scaled readings.
+    let physical = Scales {
+        accel_to_g: Some(1.0),
+        mag_to_ut: Some(1.0),
+    };
+    let fit_options = crate::fitting::session_options_at(source.rate_hz(), &physical, &settings);
     let interactive = !args.plain && std::io::IsTerminal::is_terminal(&std::io::stdout());
     let procedure = Procedure {
         samples_per_position: usize::from(args.samples_per_position),
@@ -60,6 +76,7 @@ pub fn run_with(
             .then(|| Duration::from_secs_f64(1.0 / source.rate_hz())),
         roll_runs: usize::from(args.roll_runs),
         roll_stops: ROLL_STOPS,
+        fit_options,
     };
     // The dialogue never fails; a failure to show it is checked before the calibration is written.
     let mut out = crate::output::Dialogue::new(out);
@@ -112,7 +129,8 @@ pub fn run_with(
     }
     say(&mut out, "\nStep 3 of 3: fit.");
     // Fit in physical units (g, µT), then fold the sensor scales back so the calibration takes
-    // raw counts, as firmware reads them.
+    // raw counts, as firmware reads them. The rows are scaled for what needs the whole
+    // recording (its units, a fit as shots).
     let (accel_scale, mag_scale) = source.scales();
     let scaled: Vec<crate::samples::Row> = capture
         .rows
@@ -126,23 +144,17 @@ pub fn run_with(
         .collect();
     let recording = Recording {
         rows: scaled,
-        scales: Scales {
-            accel_to_g: Some(1.0),
-            mag_to_ut: Some(1.0),
-        },
+        scales: physical,
         skipped: Vec::new(),
     };
-    let settings = crate::fitting::FitSettings {
-        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
-        accel_given: None,
-        field_ut: args.field_ut,
-        sensor: Some(source.describe()),
-        model,
-        accept_mismatch: args.location.accept_field_mismatch,
-        shots: false,
-        auto_axes: false,
+    // The calibrator the capture fed (the rows are not pushed again); without one (a run name
+    // that got no id), the fit of the rows says why.
+    let outcome = match capture.calibrator {
+        Some(mut calibrator) => {
+            crate::fitting::fit_captured(&mut calibrator, &recording, &settings)?
+        }
+        None => crate::fitting::fit(Some(&recording), &recording, &settings)?,
     };
-    let outcome = crate::fitting::fit(Some(&recording), &recording, &settings)?;
     let mut file = outcome.file.clone();
     // The body-axis counts were mapped by `axes`; record them for firmware.
     file.axes = Some(crate::calfile::AxesRecord {

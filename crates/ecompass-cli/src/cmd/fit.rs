@@ -11,7 +11,13 @@ use crate::samples::read_samples;
 pub fn run(args: &FitArgs) -> CliResult<()> {
     let axes = args.input_args.axes()?;
     let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
+    // One file given as both `--accel` and `--mag` is read once (the fit pushes it once).
+    let same_file = args.accel.as_ref().is_some_and(|path| {
+        let canonical = |p| std::fs::canonicalize(p).ok();
+        path == &args.mag || canonical(path).is_some_and(|a| canonical(&args.mag) == Some(a))
+    });
     let accel = match &args.accel {
+        Some(_) if same_file => None,
         Some(path) => Some(read_samples(path, &args.input_args.read_options(false))?),
         None => None,
     };
@@ -35,7 +41,12 @@ pub fn run(args: &FitArgs) -> CliResult<()> {
         shots: args.shots,
         auto_axes: args.auto_axes,
     };
-    let outcome = crate::fitting::fit(accel.as_ref(), &mag, &settings)?;
+    let accel = if same_file {
+        Some(&mag)
+    } else {
+        accel.as_ref()
+    };
+    let outcome = crate::fitting::fit(accel, &mag, &settings)?;
     if args.json {
         let json = serde_json::to_string_pretty(&outcome.file.quality)
             .map_err(|e| cli_err!(Output, "{e}"))?;
