@@ -266,7 +266,6 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     half: usize,
     block_len: usize,
     positions: [Welford<T>; 6],
-    position_error: bool,
     poses: [Option<Pose<T>>; SEGMENTS],
     still: StillReport,
     block: Block<T>,
@@ -282,6 +281,11 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     has_runs: bool,
     pushed: usize,
     stage: Stage,
+    /// Blocks kept since the hard iron was last estimated, and the most field cells reported.
+    since_centre: usize,
+    coverage_max: u32,
+    /// A sphere through the kept blocks has given the hard iron.
+    centre_known: bool,
     /// The last two finite fields relative to the hard-iron estimate, oldest first.
     recent: [Option<Vector3<T>>; 2],
     /// The open block began with a jump from the sample before it.
@@ -302,7 +306,6 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             half,
             block_len: accel_step::block_len(&options.still),
             positions: [Welford::new(); 6],
-            position_error: false,
             poses: [None; SEGMENTS],
             still: StillReport::default(),
             block: Block::new(),
@@ -324,6 +327,9 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             pushed: 0,
             stage: Stage::Starting,
             recent: [None, None],
+            since_centre: 0,
+            coverage_max: 0,
+            centre_known: false,
             block_jumped: false,
             spikes: 0,
         }
@@ -354,12 +360,12 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         self.has_runs |= labels.1.is_some();
         if let Some(position) = labels.0 {
             self.last_labelled = Some(index);
+            // A non-finite reading is skipped like any other (the still detector counts it as
+            // motion): one glitch does not cost the position.
             if s.accel.iter().all(|x| x.is_finite()) {
                 if let Some(w) = self.positions.get_mut(position_index(position)) {
                     w.add(&s.accel);
                 }
-            } else {
-                self.position_error = true;
             }
         }
 
@@ -436,7 +442,8 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
 
     /// Where the calibrator stands.
     pub fn progress(&self) -> Progress<T> {
-        let coverage = c::<T>(self.field_cells.count_ones() as f64) / c(CELLS as f64);
+        let cells = self.field_cells.count_ones().max(self.coverage_max);
+        let coverage = c::<T>(f64::from(cells)) / c(CELLS as f64);
         let field_directions = (c::<T>(READY_COVERAGE) - coverage).max(T::zero());
         let mut gravity = [false; 6];
         if self.given.is_none() {
@@ -554,18 +561,39 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
     fn keep(&mut self, mut entry: Entry<T>, still: T) {
         entry.still = still;
         let Some(extent) = self.extent else { return };
-        let centre = extent.centre();
-        // The hard-iron estimate moved: the kept blocks' cells are stale.
-        if (centre - self.keyed_centre).norm() > extent.radius() * c(0.125) {
-            self.keyed_centre = centre;
-            self.reservoir
-                .rekey(|e| key_of(&e.accel, &(e.mag - centre)));
+        self.since_centre += 1;
+        if self.since_centre >= RECENTRE_BLOCKS || self.reservoir.len() < RECENTRE_BLOCKS {
+            self.since_centre = 0;
+            let sphere = sphere_centre(&self.reservoir);
+            self.centre_known |= sphere.is_some();
+            let centre = sphere.unwrap_or_else(|| extent.centre());
+            // The hard-iron estimate moved: the kept blocks' cells are stale.
+            if (centre - self.keyed_centre).norm() > extent.radius() * c(0.125) {
+                self.keyed_centre = centre;
+                self.reservoir
+                    .rekey(|e| key_of(&e.accel, &(e.mag - centre)));
+                // The coverage seen against the better centre; what was reported stays.
+                self.coverage_max = self.coverage_max.max(self.field_cells.count_ones());
+                let mut cells = 0u128;
+                if sphere.is_some() {
+                    self.reservoir.for_each(|e| {
+                        if let Some(cell) = coverage::cell_of(&(e.mag - centre)) {
+                            cells |= 1u128 << cell;
+                        }
+                    });
+                }
+                self.field_cells = cells;
+            }
         }
         let Some(key) = key_of(&entry.accel, &(entry.mag - self.keyed_centre)) else {
             return;
         };
         entry.key = key;
-        if let Some(cell) = coverage::cell_of(&(entry.mag - centre)) {
+        // Field directions count once the hard iron is known from a sphere through the blocks.
+        if let (true, Some(cell)) = (
+            self.centre_known,
+            coverage::cell_of(&(entry.mag - self.keyed_centre)),
+        ) {
             self.field_cells |= 1u128 << cell;
         }
         if still >= c(0.5) {
@@ -573,6 +601,49 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         }
         self.reservoir.offer(entry);
     }
+}
+
+/// Blocks between two estimates of the hard iron (from the kept blocks, [`sphere_centre`]).
+const RECENTRE_BLOCKS: usize = 32;
+
+/// The centre of the least-squares sphere `|m − c|² = r²` through the kept blocks' fields (the
+/// linear form `2 m·c + k = |m|²`, about their mean for conditioning): far better than the
+/// range's midpoint while the rotation has swept only arcs. `None` with fewer than ten blocks
+/// or a singular system (all fields in one plane).
+fn sphere_centre<T: Real, const N: usize>(reservoir: &Reservoir<T, N>) -> Option<Vector3<T>> {
+    let (mut sum, mut n) = (Vector3::zeros(), 0usize);
+    reservoir.for_each(|e| {
+        sum += e.mag;
+        n += 1;
+    });
+    if n < 10 {
+        return None;
+    }
+    let mean = sum / c::<T>(n as f64);
+    let mut normal = nalgebra::Matrix4::<T>::zeros();
+    let mut rhs = nalgebra::Vector4::<T>::zeros();
+    reservoir.for_each(|e| {
+        let m = e.mag - mean;
+        let x = nalgebra::Vector4::new(m.x + m.x, m.y + m.y, m.z + m.z, T::one());
+        normal += x * x.transpose();
+        rhs += x * m.norm_squared();
+    });
+    let solution = normal.cholesky()?.solve(&rhs);
+    let centre = mean + Vector3::new(solution.x, solution.y, solution.z);
+    let r2 = solution.w + (centre - mean).norm_squared();
+    if !(centre.iter().all(|x| x.is_finite()) && r2 > T::zero()) {
+        return None;
+    }
+    // A sphere through a cluster of noise (the device held in one orientation) is no hard-iron
+    // estimate: the fields must lie on it within a tenth of its radius.
+    let radius = r2.sqrt();
+    let mut sum2 = T::zero();
+    reservoir.for_each(|e| {
+        let d = (e.mag - centre).norm() - radius;
+        sum2 += d * d;
+    });
+    let rms = (sum2 / c::<T>(n as f64)).sqrt();
+    (rms < radius * c(0.1)).then_some(centre)
 }
 
 /// Index of a Table 1 position in [`Position::ALL`].
@@ -653,11 +724,6 @@ impl<T: Real, const N: usize> Front<T> for Calibrator<T, N> {
     ) -> Result<AccelStep<T>, CalibrateError<T>> {
         if let Some(given) = self.given {
             return Ok((given, None, None));
-        }
-        if self.position_error {
-            return Err(CalibrateError::Accel(
-                crate::fit::accel::AccelError::NonFinite,
-            ));
         }
         let mut calibrator: AccelCalibrator<T, { 2 * SEGMENTS }> =
             AccelCalibrator::with_options(options.accel);

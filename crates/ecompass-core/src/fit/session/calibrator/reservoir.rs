@@ -65,17 +65,26 @@ pub(super) fn key_of<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<u1
     u16::try_from(cell * 6 + face).ok()
 }
 
-/// Up to `N` entries. When it is full, a new entry replaces the least still entry of the most
-/// crowded cell when that cell holds at least two more than the new entry's own, or else the
-/// least still entry of its own cell when it is at least as still: every cell visited keeps an
-/// entry as long as there is room for one per cell, and within a cell the stillest win.
+/// Up to `N` entries, balanced over the field directions first and the orientation cells
+/// within them second. When it is full, a new entry takes the place of the least still entry
+/// of the most crowded key of the most crowded field cell, when that cell holds at least two
+/// more entries than the new one's; else, within its own field cell, of the most crowded key
+/// when that holds two more than its own key; else of its own key's least still entry when it
+/// is at least as still. Every field direction visited keeps an entry as long as there is room
+/// for one per direction, and within a cell the stillest win.
 #[derive(Debug, Clone)]
 pub(super) struct Reservoir<T, const N: usize> {
     entries: [Option<Entry<T>>; N],
     len: usize,
     counts: [u16; KEYS],
+    cells: [u16; CELLS],
     /// Entries replaced or turned away since the start.
     pub(super) replaced: usize,
+}
+
+/// The field cell of a key.
+fn cell(key: u16) -> usize {
+    usize::from(key) / 6
 }
 
 impl<T: Real, const N: usize> Reservoir<T, N> {
@@ -84,6 +93,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
             entries: [None; N],
             len: 0,
             counts: [0; KEYS],
+            cells: [0; CELLS],
             replaced: 0,
         }
     }
@@ -97,13 +107,30 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
     }
 
     fn bump(&mut self, key: u16, up: bool) {
-        if let Some(n) = self.counts.get_mut(usize::from(key)) {
+        let step = |n: &mut u16| {
             *n = if up {
                 n.saturating_add(1)
             } else {
                 n.saturating_sub(1)
-            };
+            }
+        };
+        if let Some(n) = self.counts.get_mut(usize::from(key)) {
+            step(n);
         }
+        if let Some(n) = self.cells.get_mut(cell(key)) {
+            step(n);
+        }
+    }
+
+    /// The most crowded key of field cell `c` and its count.
+    fn crowded_key(&self, c: usize) -> (u16, u16) {
+        (0..6u16)
+            .filter_map(|face| u16::try_from(c * 6).ok().map(|k| k + face))
+            .map(|k| (k, self.count(k)))
+            .fold(
+                (0, 0),
+                |best, (k, n)| if n > best.1 { (k, n) } else { best },
+            )
     }
 
     /// Offers an entry; it is kept or turned away as the type's rule says.
@@ -115,9 +142,10 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
             return;
         }
         self.replaced += 1;
-        let own = self.count(entry.key);
+        let own_cell = cell(entry.key);
+        let own = self.cells.get(own_cell).copied().unwrap_or(0);
         let (crowded, most) =
-            self.counts
+            self.cells
                 .iter()
                 .enumerate()
                 .fold(
@@ -125,9 +153,14 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
                     |(k, m), (i, n)| if *n > m { (i, *n) } else { (k, m) },
                 );
         let target = if most > own.saturating_add(1) {
-            u16::try_from(crowded).unwrap_or(entry.key)
+            self.crowded_key(crowded).0
         } else {
-            entry.key
+            let (key, n) = self.crowded_key(own_cell);
+            if n > self.count(entry.key).saturating_add(1) {
+                key
+            } else {
+                entry.key
+            }
         };
         let victim = self
             .entries
@@ -153,13 +186,16 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
     /// Recomputes every entry's cell with `key` (after the hard-iron estimate moved).
     pub(super) fn rekey(&mut self, key: impl Fn(&Entry<T>) -> Option<u16>) {
         self.counts = [0; KEYS];
-        for e in self.entries.iter_mut().flatten() {
+        self.cells = [0; CELLS];
+        for i in 0..N {
+            let Some(Some(e)) = self.entries.get_mut(i) else {
+                continue;
+            };
             if let Some(k) = key(e) {
                 e.key = k;
             }
-            if let Some(n) = self.counts.get_mut(usize::from(e.key)) {
-                *n = n.saturating_add(1);
-            }
+            let k = e.key;
+            self.bump(k, true);
         }
     }
 }
