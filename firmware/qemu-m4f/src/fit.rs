@@ -1,8 +1,11 @@
 //! On-device calibration (feature `fit`): a stored six-position + rotation session, read straight
-//! from flash, through the core's fixed-size fits (`fit::session::calibrate`), and the stack
-//! those fits need.
+//! from flash, pushed one sample at a time into the core's streaming `fit::session::Calibrator`
+//! (as a sensor loop would) or given whole to the batch `fit::session::calibrate`, and the stack
+//! they need.
 
-use ecompass_core::fit::session::{calibrate, AccelInput, CalibrateError, Report, SessionOptions};
+use ecompass_core::fit::session::{
+    calibrate, AccelInput, CalibrateError, Calibrator, Progress, Report, SessionOptions,
+};
 use ecompass_core::fit::{Position, Sample, Source};
 use ecompass_core::{AccelCalibration, Calibration, MagCalibration, Real, Vector3};
 
@@ -15,6 +18,13 @@ pub mod stream;
 #[rustfmt::skip] // generated: compared byte for byte with the generator's output
 #[path = "generated/fit_expected.rs"]
 pub mod expected;
+
+/// Blocks the streaming calibrator keeps (chosen by the generator, which computed the expected
+/// results with the same capacity).
+pub const CAPACITY: usize = expected::CAPACITY;
+
+/// The firmware's streaming calibrator.
+pub type StreamCalibrator = Calibrator<f32, CAPACITY>;
 
 /// One stored reading: raw counts in body axes, and the Table 1 position (1-6) or 0.
 pub struct RawSample {
@@ -138,9 +148,46 @@ impl Source for Stored<'_> {
     }
 }
 
-/// The whole calibration of a stored session, as the host runs it.
+/// A stored reading as the calibrator takes it: `f32` readings and the Table 1 position.
+pub fn recorded(s: &RawSample) -> (Sample<f32>, Option<Position>) {
+    let v = |c: [i16; 3]| Vector3::new(f32::from(c[0]), f32::from(c[1]), f32::from(c[2]));
+    let sample = Sample {
+        accel: v(s.accel),
+        mag: v(s.mag),
+    };
+    (sample, Position::from_number(s.position))
+}
+
+/// A new streaming calibrator for a stream at `rate_hz`.
 #[inline(never)]
+pub fn start(rate_hz: f64) -> StreamCalibrator {
+    Calibrator::new(SessionOptions::for_rate(rate_hz))
+}
+
+/// One sample into the streaming calibrator, as a sensor loop would push it.
+#[inline(never)]
+pub fn push(calibrator: &mut StreamCalibrator, sample: &RawSample) -> Progress<f32> {
+    calibrator.push_recorded(&recorded(sample))
+}
+
+/// The streaming calibrator's result.
+#[inline(never)]
+pub fn finish(calibrator: &mut StreamCalibrator) -> Result<Report<f32>, CalibrateError<f32>> {
+    calibrator.finish()
+}
+
+/// The streaming calibration of a stored session: every sample pushed in order, then `finish`.
 pub fn run(samples: &[RawSample], rate_hz: f64) -> Result<Report<f32>, CalibrateError<f32>> {
+    let mut calibrator = start(rate_hz);
+    for s in samples {
+        push(&mut calibrator, s);
+    }
+    finish(&mut calibrator)
+}
+
+/// The whole calibration of a stored session by the batch `calibrate`, as the host runs it.
+#[inline(never)]
+pub fn run_batch(samples: &[RawSample], rate_hz: f64) -> Result<Report<f32>, CalibrateError<f32>> {
     let stored = Stored(samples);
     calibrate(
         AccelInput::Fit(&stored),
@@ -154,12 +201,19 @@ pub fn run(samples: &[RawSample], rate_hz: f64) -> Result<Report<f32>, Calibrate
 pub fn stack_used<R>(f: impl FnOnce() -> R) -> (R, usize) {
     const PAINT: u32 = 0xC0FF_EE11;
     const DEPTH: usize = 96 * 1024;
+    extern "C" {
+        // cortex-m-rt's linker script: the first free RAM address after .data and .bss.
+        static __sheap: u32;
+    }
     let sp = cortex_m::register::msp::read() as usize;
     // A margin for this frame's own spills below the stack pointer just read.
     let top = sp - 256;
-    let bottom = top - DEPTH;
-    // SAFETY: [bottom, top) is free stack: below the stack pointer, inside RAM (memory.x gives
-    // 4 MiB; the stack grows down from its top and .data/.bss sit at its bottom, far below), and
+    // Only the address of the linker symbol is taken (no read: safe since Rust 1.82).
+    let heap = core::ptr::addr_of!(__sheap) as usize;
+    // 96 KiB, or down to the end of .bss when the stack is smaller (a 16 KiB micro:bit layout).
+    let bottom = top.saturating_sub(DEPTH).max((heap + 3) & !3);
+    // SAFETY: [bottom, top) is free stack: below the stack pointer and above the end of .data
+    // and .bss (cortex-m-rt puts the stack at the top of RAM, growing down towards them), and
     // no interrupt is enabled that could be using it. Painting it changes nothing live, and the
     // reads after `f` only look at memory `f` may have used as stack.
     #[allow(unsafe_code)]

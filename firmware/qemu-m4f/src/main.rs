@@ -251,14 +251,18 @@ mod on_device {
     use ecompass_core::fit::accel::AccelCalibrator;
     use ecompass_core::fit::coverage::Coverage;
     use ecompass_core::fit::ellipsoid::{self, mag_of, FitOptions};
-    use ecompass_core::fit::session::Report;
+    use ecompass_core::fit::session::{CalibrateError, Progress, Report};
     use ecompass_core::fit::still::StillConfig;
     use ecompass_core::fit::still::StillDetector;
     use ecompass_core::fit::Source;
     use ecompass_core::{Calibration, Compass};
-    use qemu_m4f::fit::expected::{HEADING_BOUND_RAD, HOST_F32, HOST_F64, PARAM_BOUND};
+    use qemu_m4f::fit::expected::{
+        BATCH_F32, BATCH_F64, HEADING_BOUND_RAD, PARAM_BOUND, STREAM_COUNTS, STREAM_F32, STREAM_F64,
+    };
     use qemu_m4f::fit::stream::{FIT_RATE_HZ, FIT_STREAM};
-    use qemu_m4f::fit::{run, stack_used, FitResult, Stored};
+    use qemu_m4f::fit::{
+        finish, push, run_batch, stack_used, start, FitResult, Stored, StreamCalibrator, CAPACITY,
+    };
     use qemu_m4f::heading_cases::HEADING_CASES;
     use qemu_m4f::{Out, Ticks, ACCEL_AXES, INSTRUCTIONS_PER_TICK, MAG_AXES};
 
@@ -342,51 +346,54 @@ mod on_device {
             .map_or(0, |i| i + 1)
     }
 
-    pub fn check_fit(out: &mut Out, ticks: &Ticks) -> bool {
-        let samples = FIT_STREAM.len() as u32;
-        let mut report = None;
-        let (elapsed, stack) = stack_used(|| {
-            ticks.measure(|| {
-                report = Some(run(&FIT_STREAM, FIT_RATE_HZ));
-            })
-        });
-        let Some(Ok(report)) = report else {
-            out.str("FAIL: the on-device calibration produced nothing\n");
-            return false;
+    /// The figures of a report, or why there are none.
+    fn figures(
+        out: &mut Out,
+        name: &str,
+        report: &Result<Report<f32>, CalibrateError<f32>>,
+    ) -> Option<FitResult<f32>> {
+        let fitted = match report {
+            Ok(report) => FitResult::of(report),
+            Err(_) => None,
         };
-        let Some(fitted) = FitResult::of(&report) else {
-            out.str("FAIL: the on-device calibration has no reference field\n");
-            return false;
-        };
-        let instructions = u64::from(elapsed) * u64::from(INSTRUCTIONS_PER_TICK);
-        out.str("on-device calibration: ")
-            .u32(samples)
-            .str(" samples (six positions + rotation), verdict ")
+        if fitted.is_none() {
+            out.str("FAIL: ")
+                .str(name)
+                .str(" produced no calibration with a reference field\n");
+        }
+        fitted
+    }
+
+    /// `fitted` against the host's f32 result (bit for bit) and f64 result (within the bounds).
+    fn compare(
+        out: &mut Out,
+        name: &str,
+        fitted: &FitResult<f32>,
+        host_f32: &FitResult<f32>,
+        host_f64: &FitResult<f64>,
+    ) -> bool {
+        let mismatches = fitted
+            .numbers()
+            .iter()
+            .zip(host_f32.numbers().iter())
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count() as u32;
+        out.str(name)
+            .str(": verdict ")
             .str(if fitted.accepted {
                 "accepted"
             } else {
                 "refused"
             })
-            .str("\n");
-        let bits_equal = fitted
-            .numbers()
-            .iter()
-            .zip(HOST_F32.numbers().iter())
-            .all(|(a, b)| a.to_bits() == b.to_bits());
-        let mismatches = fitted
-            .numbers()
-            .iter()
-            .zip(HOST_F32.numbers().iter())
-            .filter(|(a, b)| a.to_bits() != b.to_bits())
-            .count() as u32;
-        out.str("fit bit-exact with host f32: ")
-            .str(if bits_equal { "yes" } else { "NO" })
+            .str("; bit-exact with host f32: ")
+            .str(if mismatches == 0 { "yes" } else { "NO" })
             .str(" (")
             .u32(33 - mismatches)
             .str("/33 numbers)\n");
-        let params = param_diff(&HOST_F64, &widen(&fitted));
-        let (heading, compared) = heading_diff(fitted.calibration(), HOST_F64.calibration());
-        out.str("fit vs host f64: parameters within ")
+        let params = param_diff(host_f64, &widen(fitted));
+        let (heading, compared) = heading_diff(fitted.calibration(), host_f64.calibration());
+        out.str(name)
+            .str(" vs host f64: parameters within ")
             .u32((params * 1e9) as u32)
             .str("e-9 relative (bound ")
             .u32((PARAM_BOUND * 1e9) as u32)
@@ -397,6 +404,156 @@ mod on_device {
             .str(" readings (bound ")
             .u32((HEADING_BOUND_RAD * 1e9) as u32)
             .str(" nrad)\n");
+        mismatches == 0 && params <= PARAM_BOUND && heading <= HEADING_BOUND_RAD && compared > 100
+    }
+
+    pub fn check_fit(out: &mut Out, ticks: &Ticks) -> bool {
+        let stream = check_stream(out, ticks);
+        let batch = check_batch(out, ticks);
+        stream && batch
+    }
+
+    /// The streaming calibrator, fed one stored sample at a time, then `finish`: the result
+    /// against the host's, instructions per `push` and for `finish`, their stack high water.
+    fn check_stream(out: &mut Out, ticks: &Ticks) -> bool {
+        const SAMPLES: usize = FIT_STREAM.len();
+        let samples = SAMPLES as u32;
+        // Pass 1, timed call by call: each push, then finish (SysTick: 40 instructions a tick).
+        let empty = {
+            let mut t: [u32; 16] = core::array::from_fn(|_| ticks.measure(|| {}));
+            t.sort_unstable();
+            t[8]
+        };
+        let (started, stack_start) = stack_used(|| start(FIT_RATE_HZ));
+        let mut calibrator = started;
+        let mut per_push = [0u32; SAMPLES];
+        for (t, s) in per_push.iter_mut().zip(FIT_STREAM.iter()) {
+            *t = ticks
+                .measure(|| {
+                    black_box(push(&mut calibrator, black_box(s)));
+                })
+                .saturating_sub(empty);
+        }
+        let mut report = None;
+        let finish_ticks = ticks
+            .measure(|| report = Some(finish(&mut calibrator)))
+            .saturating_sub(empty);
+        let progress = calibrator.progress();
+        let counts = [
+            progress.kept,
+            progress.still_segments,
+            calibrator.spikes(),
+            calibrator.replaced(),
+        ];
+        // Pass 2, a second calibrator: the stack high water of the whole push loop (timed as a
+        // whole for the mean) and of finish.
+        let mut second = start(FIT_RATE_HZ);
+        let (loop_ticks, stack_push) = stack_used(|| {
+            ticks.measure(|| {
+                for s in FIT_STREAM.iter() {
+                    black_box(push(&mut second, black_box(s)));
+                }
+            })
+        });
+        let (second_report, stack_finish) = stack_used(|| finish(&mut second));
+
+        let Some(report) = report else {
+            return false;
+        };
+        let (Some(fitted), Some(again)) = (
+            figures(out, "Calibrator", &report),
+            figures(out, "Calibrator (second run)", &second_report),
+        ) else {
+            return false;
+        };
+        let name = "Calibrator<f32, N>";
+        out.str("on-device calibration, streaming: ")
+            .u32(samples)
+            .str(" samples (six positions + rotation) pushed one at a time, N = ")
+            .u32(CAPACITY as u32)
+            .str("; kept ")
+            .u32(counts[0] as u32)
+            .str(" blocks, ")
+            .u32(counts[1] as u32)
+            .str(" still poses, ")
+            .u32(counts[2] as u32)
+            .str(" spikes, ")
+            .u32(counts[3] as u32)
+            .str(" replaced (host ")
+            .u32(STREAM_COUNTS[0] as u32)
+            .str(", ")
+            .u32(STREAM_COUNTS[1] as u32)
+            .str(", ")
+            .u32(STREAM_COUNTS[2] as u32)
+            .str(", ")
+            .u32(STREAM_COUNTS[3] as u32)
+            .str(")\n");
+        let pass = compare(out, name, &fitted, &STREAM_F32, &STREAM_F64);
+        let same = fitted
+            .numbers()
+            .iter()
+            .zip(again.numbers().iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            out.str("FAIL: the second calibrator gave another result\n");
+        }
+        let total: u64 = per_push.iter().map(|t| u64::from(*t)).sum();
+        per_push.sort_unstable();
+        let tick = u64::from(INSTRUCTIONS_PER_TICK);
+        let instr = |t: u32| (u64::from(t) * tick) as u32;
+        out.str("calibrator push: instructions median ")
+            .u32(instr(per_push[SAMPLES / 2]))
+            .str(", max ")
+            .u32(instr(per_push[SAMPLES - 1]))
+            .str(", min ")
+            .u32(instr(per_push[0]))
+            .str(" (one call each, 40-instruction resolution); mean ")
+            .u32((total * tick / SAMPLES as u64) as u32)
+            .str(" (sum of the calls), ")
+            .u32((u64::from(loop_ticks) * tick / SAMPLES as u64) as u32)
+            .str(" (the whole loop timed)\n");
+        out.str("calibrator finish: ")
+            .u32(instr(finish_ticks))
+            .str(" instructions\n");
+        out.str("calibrator stack high water: push ")
+            .u32(stack_push as u32)
+            .str(" B, finish ")
+            .u32(stack_finish as u32)
+            .str(" B, new ")
+            .u32(stack_start as u32)
+            .str(" B\n");
+        out.str("calibrator size_of: Calibrator<f32, ")
+            .u32(CAPACITY as u32)
+            .str("> ")
+            .u32(core::mem::size_of::<StreamCalibrator>() as u32)
+            .str(" B, Result<Report<f32>, CalibrateError<f32>> ")
+            .u32(core::mem::size_of::<Result<Report<f32>, CalibrateError<f32>>>() as u32)
+            .str(" B, Progress<f32> ")
+            .u32(core::mem::size_of::<Progress<f32>>() as u32)
+            .str(" B\n");
+        pass && same && counts == STREAM_COUNTS
+    }
+
+    /// The batch `calibrate` over the stored session, as before the streaming calibrator.
+    fn check_batch(out: &mut Out, ticks: &Ticks) -> bool {
+        let samples = FIT_STREAM.len() as u32;
+        let mut report = None;
+        let (elapsed, stack) = stack_used(|| {
+            ticks.measure(|| {
+                report = Some(run_batch(&FIT_STREAM, FIT_RATE_HZ));
+            })
+        });
+        let Some(report) = report else {
+            return false;
+        };
+        let Some(fitted) = figures(out, "calibrate", &report) else {
+            return false;
+        };
+        let instructions = u64::from(elapsed) * u64::from(INSTRUCTIONS_PER_TICK);
+        out.str("on-device calibration, batch: ")
+            .u32(samples)
+            .str(" samples through fit::session::calibrate\n");
+        let pass = compare(out, "calibrate", &fitted, &BATCH_F32, &BATCH_F64);
         out.str("cost fit::session::calibrate: ")
             .u32((instructions / 1000) as u32)
             .str(" thousand instructions for ")
@@ -433,7 +590,7 @@ mod on_device {
         // rotation): the stack does not grow with the sample count.
         let short = FIT_STREAM.len() - (FIT_STREAM.len() - first_unlabelled()) / 2;
         let (_, stack_short) =
-            stack_used(|| black_box(run(&FIT_STREAM[..short], FIT_RATE_HZ)).is_ok());
+            stack_used(|| black_box(run_batch(&FIT_STREAM[..short], FIT_RATE_HZ)).is_ok());
         out.str("ram fit::session::calibrate: stack high water ")
             .u32(stack as u32)
             .str(" bytes (")
@@ -449,6 +606,6 @@ mod on_device {
             .str(", Coverage<f32> ")
             .u32(core::mem::size_of::<Coverage<f32>>() as u32)
             .str(" bytes\n");
-        bits_equal && params <= PARAM_BOUND && heading <= HEADING_BOUND_RAD && compared > 100
+        pass
     }
 }

@@ -1,6 +1,7 @@
-//! Size probe, heading path + fits: `size-heading-runtime` with the calibration produced on the
-//! device by `fit::session::calibrate` over a stored session. The session here is a few samples
-//! behind `black_box`, so the probe holds the fits' code, not the test data.
+//! Size probe, heading path + calibrator: `size-heading-runtime` with the calibration produced on
+//! the device by the streaming `fit::session::Calibrator<f32, CAPACITY>`, its samples pushed one
+//! at a time, then `finish`. The session here is a few samples behind `black_box`, so the probe
+//! holds the calibrator's code, not the test data.
 #![no_std]
 #![no_main]
 
