@@ -5,7 +5,10 @@
 #      the size probes for thumbv7em-none-eabihf;
 #   3. runs the QEMU test (exit status non-zero on any mismatch, panic, fault or timeout);
 #   4. prints the cost figures: instructions per call (from the QEMU run, `-icount shift=0` +
-#      SysTick) and .text/.rodata/.data/.bss of every build (arm-none-eabi-size).
+#      SysTick) and .text/.rodata/.data/.bss of every build (arm-none-eabi-size), and a summary
+#      of the streaming calibrator (fit::session::Calibrator<f32, N>, fed one sample at a time):
+#      flash of heading + calibrator (size-fit - size-base), its state (size_of), the stack high
+#      water of push and of finish, instructions per push (median, max) and for finish.
 # Installs qemu-system-arm and binutils-arm-none-eabi with apt-get when they are missing and it
 # runs as root. Set QEMU_TIMEOUT (seconds, default 120) to change the per-run timeout.
 set -euo pipefail
@@ -69,9 +72,12 @@ fi
 
 step "QEMU test: heading only"
 run_qemu "$FW/target/elf/qemu-m4f.elf"
+fit_log=$(mktemp)
+trap 'rm -f "$fit_log"' EXIT
 if $has_fit; then
     step "QEMU test: heading + on-device calibration"
-    run_qemu "$FW/target/elf/qemu-m4f-fit.elf"
+    # pipefail: a failing run fails the pipeline, and set -e the script.
+    run_qemu "$FW/target/elf/qemu-m4f-fit.elf" | tee "$fit_log"
 fi
 
 step "sizes (bytes; arm-none-eabi-size -A; flash = .vector_table + .text + .rodata + .data)"
@@ -100,5 +106,10 @@ echo
 echo "core heading path, constant calibration (size-heading - size-base): $(($(flash size-heading) - base)) bytes of flash"
 echo "core heading path, run-time calibration (size-heading-runtime - size-base): $(($(flash size-heading-runtime) - base)) bytes of flash"
 if [ -f "$FW/target/elf/size-fit-fit.elf" ]; then
-    echo "core heading path + fits (size-fit - size-base): $(($(flash size-fit-fit) - base)) bytes of flash"
+    echo "core heading path + streaming calibrator (size-fit - size-base): $(($(flash size-fit-fit) - base)) bytes of flash"
+fi
+if [ -s "$fit_log" ]; then
+    echo
+    echo "streaming calibrator (Cortex-M4F, from the QEMU run above):"
+    grep '^calibrator ' "$fit_log" | sed 's/^/  /'
 fi

@@ -2,8 +2,10 @@
 # The core on a Cortex-M0+ class target (thumbv6m-none-eabi: ARMv6-M, no FPU, no atomic
 # read-modify-write): the firmware crate firmware/qemu-m4f, unchanged, built for that target.
 #   1. builds the QEMU test and the size probes (size-base, size-heading, size-heading-runtime,
-#      and size-fit with the `fit` feature) for thumbv6m-none-eabi; the stack top is put at the end
-#      of the micro:bit's 16 KiB of RAM (the crate's memory.x is the 4 MiB of mps2-an386);
+#      and size-fit with the `fit` feature: the streaming Calibrator, then the heading) for
+#      thumbv6m-none-eabi; the stack top is put at the end of the micro:bit's 16 KiB of RAM (the
+#      crate's memory.x is the 4 MiB of mps2-an386). The calibration is built, not run: its
+#      `finish` needs about 39 KB of stack on the M4F, more than the micro:bit has;
 #   2. runs the QEMU test on `-machine microbit` (nRF51, a Cortex-M0 CPU model: an instruction
 #      outside ARMv6-M faults): every embedded reading must match the host's f32 result bit for bit;
 #   3. counts the instructions of one heading call on the micro:bit: each size probe runs with one
@@ -136,4 +138,4 @@ base=$(flash size-base)
 echo
 echo "core heading path, constant calibration (size-heading - size-base): $(($(flash size-heading) - base)) bytes of flash"
 echo "core heading path, run-time calibration (size-heading-runtime - size-base): $(($(flash size-heading-runtime) - base)) bytes of flash"
-echo "core heading path + fits (size-fit - size-base): $(($(flash size-fit-fit) - base)) bytes of flash"
+echo "core heading path + streaming calibrator (size-fit - size-base): $(($(flash size-fit-fit) - base)) bytes of flash"
