@@ -27,8 +27,8 @@ const SEED: u64 = 6;
 /// Sample rate of the shortened session.
 const RATE_HZ: f64 = 25.0;
 /// Blocks the firmware's `Calibrator<f32, CAPACITY>` keeps (written into the expected file, which
-/// the firmware takes it from). 128: its state is 6.6 KiB in f32 (256 would be 12 KiB); see
-/// docs/PERFORMANCE.md for both.
+/// the firmware takes it from). 128: its state is 9 800 B in f32 (256: 14 920 B, 64: 7 240 B but
+/// a 3x larger heading error); see docs/PERFORMANCE.md.
 const CAPACITY: usize = 128;
 
 /// Largest accepted relative difference of every calibration parameter between the firmware's
