@@ -4,7 +4,7 @@
 // sample pushed in order with its position, then `finish`) and the batch `calibrate`.
 // On the host, f32 vs f64 (largest relative parameter difference, largest heading
 // difference over the test-pose readings; RMS heading error against the simulator's true
-// poses, f32 and f64): Calibrator 1.39e-6, 1.08e-6 rad; 0.199 deg, 0.199 deg;
+// poses, f32 and f64): Calibrator 1.39e-6, 2.26e-6 rad; 0.253 deg, 0.253 deg;
 // calibrate 1.39e-6, 4.22e-7 rad; 0.167 deg, 0.167 deg. Counts in f64: [128, 4, 0, 297].
 use crate::fit::FitResult;
 
@@ -26,16 +26,16 @@ pub const STREAM_COUNTS: [usize; 4] = [128, 4, 0, 297];
 pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
     accel_matrix: [[0.0009839634, 1.4298927e-5, 1.4139181e-5], [-1.6346769e-6, 0.00097425014, -2.120716e-6], [-1.557931e-5, 2.1371268e-6, 0.0009780906]],
     accel_offset: [-0.038117923, 0.024920553, -0.035788357],
-    mag_matrix: [[0.99278045, 0.009413033, -0.011438985], [-0.0062070107, 0.96981734, -0.03328276], [0.0009444469, 0.042216957, 1.0370953]],
-    mag_offset: [74.27189, -106.34924, -43.661755],
-    field: 316.3429,
-    dip: 1.1520833,
-    field_rms: 0.0033913285,
+    mag_matrix: [[0.99217206, 0.0104958145, -0.011489806], [-0.0064579076, 0.9699905, -0.032400444], [-0.00043584197, 0.042669658, 1.0375751]],
+    mag_offset: [74.09806, -106.51139, -44.01883],
+    field: 316.2711,
+    dip: 1.1519967,
+    field_rms: 0.0036472685,
     dip_spread: 0.0,
-    coverage: 0.5694444,
-    heading_uncertainty: 0.005793056,
-    mag_used: 127,
-    mag_rejected: 1,
+    coverage: 0.5833333,
+    heading_uncertainty: 0.005671636,
+    mag_used: 128,
+    mag_rejected: 0,
     accepted: true,
 };
 
@@ -43,16 +43,16 @@ pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
 pub const STREAM_F64: FitResult<f64> = FitResult::<f64> {
     accel_matrix: [[0.0009839634740247624, 1.4298933207526677e-5, 1.4139184929971689e-5], [-1.6346783620998146e-6, 0.0009742500833624107, -2.120715076150367e-6], [-1.5579310447755242e-5, 2.137127321793244e-6, 0.0009780907644764665]],
     accel_offset: [-0.03811790756729455, 0.024920499957275407, -0.03578836167783741],
-    mag_matrix: [[0.9927803719077605, 0.009413162733537971, -0.011439311067683295], [-0.006207206341070324, 0.9698172793335765, -0.03328284589489016], [0.0009447391753845498, 0.042217024701910216, 1.0370950619159842]],
-    mag_offset: [74.27188466241131, -106.34923559730161, -43.66175916048601],
-    field: 316.34290008470435,
-    dip: 1.1520828775310925,
-    field_rms: 0.0033913338222359025,
+    mag_matrix: [[0.9921719721236546, 0.010495966980484037, -0.011490195660940549], [-0.006457836721890146, 0.9699910415438895, -0.03240049020305303], [-0.00043619506117133043, 0.04266973600561826, 1.0375744746066036]],
+    mag_offset: [74.09809893247072, -106.51148727427086, -44.01884742401211],
+    field: 316.2711297358048,
+    dip: 1.1519964975703743,
+    field_rms: 0.0036472419619653484,
     dip_spread: 0.0,
-    coverage: 0.5694444444444444,
-    heading_uncertainty: 0.005793040013781082,
-    mag_used: 127,
-    mag_rejected: 1,
+    coverage: 0.5833333333333334,
+    heading_uncertainty: 0.0056716511565803145,
+    mag_used: 128,
+    mag_rejected: 0,
     accepted: true,
 };
 
