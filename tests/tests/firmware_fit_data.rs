@@ -259,7 +259,12 @@ fn compare(data: &ScenarioData, r32: &Report<f32>, r64: &Report<f64>) -> [f64; 4
     let params = param_diff(&c64, &c32);
     let (heading, n) = heading_diff(data, c64, c32);
     assert!(n > 1000, "only {n} readings compared");
-    [params, heading, heading_error(data, c32), heading_error(data, c64)]
+    [
+        params,
+        heading,
+        heading_error(data, c32),
+        heading_error(data, c64),
+    ]
 }
 
 fn expected_file(data: &ScenarioData) -> (String, [f64; 2], [f64; 2]) {
@@ -267,7 +272,10 @@ fn expected_file(data: &ScenarioData) -> (String, [f64; 2], [f64; 2]) {
     let (s64, counts64) = stream_fit::<f64>(data);
     let b32 = fit::<f32>(data);
     let b64 = fit::<f64>(data);
-    assert!(s32.verdict.accepted(), "the Calibrator's f32 fit is refused");
+    assert!(
+        s32.verdict.accepted(),
+        "the Calibrator's f32 fit is refused"
+    );
     let [sp, sh, se32, se64] = compare(data, &s32, &s64);
     let [bp, bh, be32, be64] = compare(data, &b32, &b64);
     let text = format!(

@@ -341,3 +341,43 @@ fn a_given_accelerometer_calibration_fits_the_magnetometer_alone() {
     let e = heading_error(&data, report.calibration);
     assert!(report.verdict.accepted() && e < 0.5, "{e:.3}°\n{report}");
 }
+
+#[test]
+#[ignore]
+fn scratch() {
+    for (name, data) in [
+        ("continuous 2", Scenario::continuous(2, 0.03).generate()),
+        ("harsh 2", Scenario::harsh(2).generate()),
+    ] {
+        let samples = session::<f64>(&data);
+        let t = truth(&data);
+        let mut cal: Calibrator<f64, 256> = Calibrator::new(SessionOptions::default());
+        for r in &samples {
+            cal.push_recorded(r);
+        }
+        let report = cal.finish().unwrap();
+        println!("{name}: weights {:?}", cal.debug_weights());
+        println!(
+            "{name}: {:.3}°, accel-only {:.3}°, mag-only {:.3}°\n{report}",
+            heading_error(&data, report.calibration),
+            heading_error(&data, Calibration::new(report.calibration.accel, t.mag)),
+            heading_error(&data, Calibration::new(t.accel, report.calibration.mag)),
+        );
+        let unit = report.mag.fit.ellipsoid.mag_calibration();
+        for loss in [
+            ecompass_core::fit::misalignment::Loss::LeastSquares,
+            ecompass_core::fit::misalignment::Loss::Tukey(4.685),
+        ] {
+            for unweighted in [false, true] {
+                let opts = ecompass_core::fit::misalignment::MisalignmentOptions {
+                    loss,
+                    ..Default::default()
+                };
+                match cal.debug_misalignment(report.calibration.accel, unit, &opts, unweighted) {
+                    Ok(m) => println!("{loss:?} unweighted {unweighted}: angle {:.2}°, observability {:.3}, used {}", m.angle_deg(), m.observability, m.samples_used),
+                    Err(e) => println!("{loss:?} unweighted {unweighted}: {e}"),
+                }
+            }
+        }
+    }
+}

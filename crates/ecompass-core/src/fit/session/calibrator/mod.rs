@@ -503,6 +503,40 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         &self.options
     }
 
+    #[doc(hidden)]
+    pub fn debug_misalignment(
+        &self,
+        accel: AccelCalibration<T>,
+        mag: MagCalibration<T>,
+        options: &misalignment::MisalignmentOptions<T>,
+        unweighted: bool,
+    ) -> Result<misalignment::Misalignment<T>, misalignment::MisalignmentError<T>> {
+        let pairs = BlockPairs {
+            reservoir: &self.reservoir,
+            accel,
+            mag,
+        };
+        if unweighted {
+            misalignment::fit_misalignment(
+                &pairs.map(|(a, m, w)| (*a, *m, if *w > T::zero() { T::one() } else { T::zero() })),
+                options,
+            )
+        } else {
+            misalignment::fit_misalignment(&pairs, options)
+        }
+    }
+
+    #[doc(hidden)]
+    pub fn debug_weights(&self) -> [T; 4] {
+        let mut out = [T::zero(); 4];
+        self.reservoir.for_each(|e| {
+            let i = if e.position.is_some() { 0 } else { 2 };
+            out[i] += e.still;
+            out[i + 1] += T::one();
+        });
+        out
+    }
+
     /// Samples pushed so far.
     pub fn samples(&self) -> usize {
         self.pushed
@@ -673,7 +707,9 @@ fn face_position<T: Real>(accel: &Vector3<T>) -> usize {
 }
 
 /// The blocks' dip pairs: both calibrations applied, each weighted by its stillness times the
-/// gravity weight of `| |a| − 1 g |`.
+/// gravity weight of `| |a| − 1 g |` times its number of samples: a block weighs what its
+/// samples weigh in the whole recording's dip fit, so the robust scale (a weighted median of
+/// the residuals) is not drawn to the short blocks of the still positions.
 struct BlockPairs<'a, T, const N: usize> {
     reservoir: &'a Reservoir<T, N>,
     accel: AccelCalibration<T>,
@@ -687,7 +723,7 @@ impl<T: Real, const N: usize> Source for BlockPairs<'_, T, N> {
         let tolerance = c(DEFAULT_GRAVITY_TOLERANCE);
         self.reservoir.for_each(|e| {
             let a = self.accel.apply(&e.accel);
-            let w = e.still * gravity_weight(&a, tolerance);
+            let w = e.still * gravity_weight(&a, tolerance) * c::<T>(f64::from(e.count));
             f(&(a, self.mag.apply(&e.mag), w));
         });
     }
