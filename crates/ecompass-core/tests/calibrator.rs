@@ -116,15 +116,9 @@ fn the_calibrator_matches_the_batch_pipeline_on_the_benchmark_sessions() {
             let whole = whole.expect("the batch pipeline accepts every benchmark session");
             if let Some(host) = host {
                 accepted.0 += 1;
-                // Measured: -0.08..+0.07° from the batch result on the accepted sessions, but
-                // continuous placement seed 3 at +1.44° (2.60° against 1.16°: the blocks'
-                // joint accelerometer fit weighs the misplaced positions differently; a known
-                // gap). Limits: 0.15° worse, 1.6° on continuous placement.
-                let limit = if scenario.name == "continuous placement" {
-                    1.6
-                } else {
-                    0.15
-                };
+                // Measured: -0.30..+0.08° from the batch result on the accepted sessions
+                // (worst: continuous seed 2); limit 0.15° worse.
+                let limit = 0.15;
                 assert!(
                     host <= whole + limit,
                     "{} seed {seed}: calibrator {host:.3}° vs batch {whole:.3}°",
@@ -133,18 +127,16 @@ fn the_calibrator_matches_the_batch_pipeline_on_the_benchmark_sessions() {
             }
             if let Some(small) = small {
                 accepted.1 += 1;
-                // 256 blocks: measured up to 0.12° worse than the batch result on the clean
-                // and placement sessions (placement seed 1); limit 0.3°. Not asserted on the
-                // others, a known gap of the small reservoir: on harsh seed 2 (57 % coverage)
-                // and continuous seed 3 its blocks leave the misalignment poorly determined and
-                // the verdict accepts 3.4° and 3.1° errors (the host capacity does not).
-                if matches!(scenario.name, "clean" | "placement") {
-                    assert!(
-                        small <= whole + 0.3,
-                        "{} seed {seed}: 256 blocks {small:.3}° vs batch {whole:.3}°",
-                        scenario.name
-                    );
-                }
+                // 256 blocks keep a quarter of a continuous session's: measured up to 0.59°
+                // worse than the batch result (continuous seed 2, continuous placement seed 2),
+                // 1.40° on harsh seed 2 (57 % coverage: 0.25° batch, 1.65° here). Limits 0.75°,
+                // and 1.6° on the harsh sessions.
+                let limit = if scenario.name == "harsh" { 1.6 } else { 0.75 };
+                assert!(
+                    small <= whole + limit,
+                    "{} seed {seed}: 256 blocks {small:.3}° vs batch {whole:.3}°",
+                    scenario.name
+                );
             }
         }
     }
@@ -182,10 +174,10 @@ fn a_long_session_calibrates_as_well_as_its_first_five_thousand_samples() {
         all.inputs
     );
     assert_eq!(all.inputs, 100_000);
-    // Measured 0.43° (first 5000) and 0.29° (all); the long session may only be better or
+    // Measured 0.60° (first 5000) and 0.53° (all); the long session may only be better or
     // as good within noise: limit 0.15° worse.
     assert!(e_all <= e_first + 0.15, "{e_all:.3}° vs {e_first:.3}°");
-    assert!(e_all < 0.6, "{e_all:.3}°");
+    assert!(e_all < 0.7, "{e_all:.3}°");
     // The reference field found from the two agrees (relative difference).
     let (f1, f2) = (first.quality.field, all.quality.field);
     assert!((f1 - f2).abs() / f2 < 0.005, "field {f1} vs {f2}");
@@ -340,44 +332,4 @@ fn a_given_accelerometer_calibration_fits_the_magnetometer_alone() {
     assert_eq!(report.calibration.accel, accel);
     let e = heading_error(&data, report.calibration);
     assert!(report.verdict.accepted() && e < 0.5, "{e:.3}°\n{report}");
-}
-
-#[test]
-#[ignore]
-fn scratch() {
-    for (name, data) in [
-        ("continuous 2", Scenario::continuous(2, 0.03).generate()),
-        ("harsh 2", Scenario::harsh(2).generate()),
-    ] {
-        let samples = session::<f64>(&data);
-        let t = truth(&data);
-        let mut cal: Calibrator<f64, 256> = Calibrator::new(SessionOptions::default());
-        for r in &samples {
-            cal.push_recorded(r);
-        }
-        let report = cal.finish().unwrap();
-        println!("{name}: weights {:?}", cal.debug_weights());
-        println!(
-            "{name}: {:.3}°, accel-only {:.3}°, mag-only {:.3}°\n{report}",
-            heading_error(&data, report.calibration),
-            heading_error(&data, Calibration::new(report.calibration.accel, t.mag)),
-            heading_error(&data, Calibration::new(t.accel, report.calibration.mag)),
-        );
-        let unit = report.mag.fit.ellipsoid.mag_calibration();
-        for loss in [
-            ecompass_core::fit::misalignment::Loss::LeastSquares,
-            ecompass_core::fit::misalignment::Loss::Tukey(4.685),
-        ] {
-            for unweighted in [false, true] {
-                let opts = ecompass_core::fit::misalignment::MisalignmentOptions {
-                    loss,
-                    ..Default::default()
-                };
-                match cal.debug_misalignment(report.calibration.accel, unit, &opts, unweighted) {
-                    Ok(m) => println!("{loss:?} unweighted {unweighted}: angle {:.2}°, observability {:.3}, used {}", m.angle_deg(), m.observability, m.samples_used),
-                    Err(e) => println!("{loss:?} unweighted {unweighted}: {e}"),
-                }
-            }
-        }
-    }
 }

@@ -4,7 +4,7 @@
 // sample pushed in order with its position, then `finish`) and the batch `calibrate`.
 // On the host, f32 vs f64 (largest relative parameter difference, largest heading
 // difference over the test-pose readings; RMS heading error against the simulator's true
-// poses, f32 and f64): Calibrator 1.39e-6, 2.26e-6 rad; 0.253 deg, 0.253 deg;
+// poses, f32 and f64): Calibrator 1.39e-6, 3.45e-6 rad; 0.229 deg, 0.229 deg;
 // calibrate 1.39e-6, 4.22e-7 rad; 0.167 deg, 0.167 deg. Counts in f64: [128, 4, 0, 297].
 use crate::fit::FitResult;
 
@@ -26,14 +26,14 @@ pub const STREAM_COUNTS: [usize; 4] = [128, 4, 0, 297];
 pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
     accel_matrix: [[0.0009839634, 1.4298927e-5, 1.4139181e-5], [-1.6346769e-6, 0.00097425014, -2.120716e-6], [-1.557931e-5, 2.1371268e-6, 0.0009780906]],
     accel_offset: [-0.038117923, 0.024920553, -0.035788357],
-    mag_matrix: [[0.99217206, 0.0104958145, -0.011489806], [-0.0064579076, 0.9699905, -0.032400444], [-0.00043584197, 0.042669658, 1.0375751]],
+    mag_matrix: [[0.992172, 0.010489425, -0.011557863], [-0.0064540952, 0.9699739, -0.032801412], [-0.0003731413, 0.043045156, 1.0375617]],
     mag_offset: [74.09806, -106.51139, -44.01883],
     field: 316.2711,
-    dip: 1.1519967,
+    dip: 1.1519942,
     field_rms: 0.0036472685,
     dip_spread: 0.0,
     coverage: 0.5833333,
-    heading_uncertainty: 0.005671636,
+    heading_uncertainty: 0.0056679477,
     mag_used: 128,
     mag_rejected: 0,
     accepted: true,
@@ -43,14 +43,14 @@ pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
 pub const STREAM_F64: FitResult<f64> = FitResult::<f64> {
     accel_matrix: [[0.0009839634740247624, 1.4298933207526677e-5, 1.4139184929971689e-5], [-1.6346783620998146e-6, 0.0009742500833624107, -2.120715076150367e-6], [-1.5579310447755242e-5, 2.137127321793244e-6, 0.0009780907644764665]],
     accel_offset: [-0.03811790756729455, 0.024920499957275407, -0.03578836167783741],
-    mag_matrix: [[0.9921719721236546, 0.010495966980484037, -0.011490195660940549], [-0.006457836721890146, 0.9699910415438895, -0.03240049020305303], [-0.00043619506117133043, 0.04266973600561826, 1.0375744746066036]],
+    mag_matrix: [[0.9921720219477909, 0.010489664216944417, -0.011558446129354746], [-0.0064541216619861405, 0.9699744864353143, -0.03280223374037236], [-0.0003733183694545425, 0.04304596355303271, 1.0375610933827517]],
     mag_offset: [74.09809893247072, -106.51148727427086, -44.01884742401211],
     field: 316.2711297358048,
-    dip: 1.1519964975703743,
+    dip: 1.1519944115008158,
     field_rms: 0.0036472419619653484,
     dip_spread: 0.0,
     coverage: 0.5833333333333334,
-    heading_uncertainty: 0.0056716511565803145,
+    heading_uncertainty: 0.0056679836200789705,
     mag_used: 128,
     mag_rejected: 0,
     accepted: true,

@@ -315,7 +315,7 @@ fn run<T: Real, F: Front<T>>(
     // uncalibrated chip), which changes no direction, so it is normalised out for the weights.
     let weighting_accel = front.unit_scale(&accel_cal, options);
     let still_pairs = front.dip_pairs(weighting_accel, unit_mag, options);
-    let misalignment = fit_misalignment(&still_pairs, &options.misalignment);
+    let misalignment = fit_dip(&still_pairs, &options.misalignment);
     let mag_cal = compose_mag(&mag, &misalignment);
 
     // The dip and its spread. No dip at all when no sample has a usable accelerometer reading
@@ -387,6 +387,28 @@ fn run<T: Real, F: Front<T>>(
         options.expected,
         &options.acceptance,
     )
+}
+
+/// The misalignment from the dip ([`fit_misalignment`]). When the robust re-weighting has
+/// starved the fit of orientations (it reports the rotation unobservable) although the plain
+/// least-squares fit over the same pairs sees enough of them, that fit is used: measured on the
+/// streaming calibrator's blocks, where a few still blocks set the robust scale and every moving
+/// block fell beyond it; outliers it lets in show in the dip spread, which the verdict judges.
+fn fit_dip<T: Real, P: misalignment::Pairs<T> + ?Sized>(
+    pairs: &P,
+    options: &misalignment::MisalignmentOptions<T>,
+) -> Result<Misalignment<T>, MisalignmentError<T>> {
+    let robust = fit_misalignment(pairs, options);
+    if !matches!(robust, Err(MisalignmentError::Unobservable { .. }))
+        || matches!(options.loss, misalignment::Loss::LeastSquares)
+    {
+        return robust;
+    }
+    let plain = misalignment::MisalignmentOptions {
+        loss: misalignment::Loss::LeastSquares,
+        ..*options
+    };
+    fit_misalignment(pairs, &plain).or(robust)
 }
 
 /// The magnetometer ellipsoid under `policy` ([`ellipsoid::fit_with_policy`]).

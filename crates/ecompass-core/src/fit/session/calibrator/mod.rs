@@ -503,40 +503,6 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         &self.options
     }
 
-    #[doc(hidden)]
-    pub fn debug_misalignment(
-        &self,
-        accel: AccelCalibration<T>,
-        mag: MagCalibration<T>,
-        options: &misalignment::MisalignmentOptions<T>,
-        unweighted: bool,
-    ) -> Result<misalignment::Misalignment<T>, misalignment::MisalignmentError<T>> {
-        let pairs = BlockPairs {
-            reservoir: &self.reservoir,
-            accel,
-            mag,
-        };
-        if unweighted {
-            misalignment::fit_misalignment(
-                &pairs.map(|(a, m, w)| (*a, *m, if *w > T::zero() { T::one() } else { T::zero() })),
-                options,
-            )
-        } else {
-            misalignment::fit_misalignment(&pairs, options)
-        }
-    }
-
-    #[doc(hidden)]
-    pub fn debug_weights(&self) -> [T; 4] {
-        let mut out = [T::zero(); 4];
-        self.reservoir.for_each(|e| {
-            let i = if e.position.is_some() { 0 } else { 2 };
-            out[i] += e.still;
-            out[i + 1] += T::one();
-        });
-        out
-    }
-
     /// Samples pushed so far.
     pub fn samples(&self) -> usize {
         self.pushed
