@@ -94,8 +94,10 @@ struct Row {
     floor: Option<Vec<(f64, f64)>>,
     seed_method: Option<Vec<Option<(f64, f64)>>>,
     ours: Vec<Option<(f64, f64)>>,
-    /// The streaming calibrator's accepted results (session rows).
+    /// The streaming calibrator's accepted results (session rows): 256 blocks, and 4096 (the
+    /// command-line tool's capacity).
     streamed: Option<Vec<Option<(f64, f64)>>>,
+    streamed_host: Option<Vec<Option<(f64, f64)>>>,
     refused: usize,
     other: String,
 }
@@ -109,6 +111,7 @@ impl Row {
             seed_method: None,
             ours: Vec::new(),
             streamed: None,
+            streamed_host: None,
             refused: 0,
             other: "—".into(),
         }
@@ -138,12 +141,15 @@ impl Row {
             ),
             None => ("—".into(), "—".into()),
         };
-        let streamed = self.streamed.as_ref().map_or("—".into(), |v| {
-            let refused = v.iter().filter(|x| x.is_none()).count();
-            format!("{} ({refused} refused)", summary(v))
-        });
+        let column = |v: &Option<Vec<Option<(f64, f64)>>>| {
+            v.as_ref().map_or("—".to_string(), |v| {
+                let refused = v.iter().filter(|x| x.is_none()).count();
+                format!("{} ({refused} refused)", summary(v))
+            })
+        };
+        let (streamed, host) = (column(&self.streamed), column(&self.streamed_host));
         println!(
-            "| {} | {} | {floor} | {} | {} | {worst_ratio} | {} of {seeds} | {streamed} | {} |",
+            "| {} | {} | {floor} | {} | {} | {worst_ratio} | {} of {seeds} | {streamed} | {host} | {} |",
             self.label,
             summary(&some(&self.truth)),
             self.seed_method
@@ -282,7 +288,7 @@ fn diagnostics(data: &ScenarioData, report: &Report<f64>, plain: &[Sample<f64>],
 fn session_row(name: &str, seeds: u64) -> Row {
     let mut row = Row::new(name);
     let (mut floors, mut seed_scores) = (Vec::new(), Vec::new());
-    let mut streamed_scores = Vec::new();
+    let (mut streamed_scores, mut host_scores) = (Vec::new(), Vec::new());
     for seed in 1..=seeds {
         let data = scenario(name, seed).generate();
         let truth = score(&data.test_poses, truth_of(&data.truth));
@@ -325,6 +331,17 @@ fn session_row(name: &str, seeds: u64) -> Row {
             .filter(|r| r.verdict.accepted())
             .map(|r| score(&data.test_poses, r.calibration));
         streamed_scores.push(streamed);
+        let mut host: Box<Calibrator<f64, 4096>> =
+            Box::new(Calibrator::new(SessionOptions::default()));
+        for r in &samples {
+            host.push_recorded(r);
+        }
+        host_scores.push(
+            host.finish()
+                .ok()
+                .filter(|r| r.verdict.accepted())
+                .map(|r| score(&data.test_poses, r.calibration)),
+        );
         if verbose() {
             println!(
                 "  {name} seed {seed}: truth {:.3}°, floor {:.3}°, ours {}, streamed {}",
@@ -341,6 +358,7 @@ fn session_row(name: &str, seeds: u64) -> Row {
         }
     }
     row.streamed = Some(streamed_scores);
+    row.streamed_host = Some(host_scores);
     row.floor = Some(floors);
     row.seed_method = Some(seed_scores);
     row
@@ -647,8 +665,8 @@ fn main() {
         chosen
     };
     println!("Heading error over {seeds} seeds per scenario (RMS of per-pose mean error, range over seeds):\n");
-    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused | streaming Calibrator (256 blocks) | other |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| scenario | true parameters | six-face floor | seed method as printed | ecompass (accepted runs) | worst ecompass / floor | refused | streaming Calibrator (256 blocks) | streaming Calibrator (4096 blocks, as the CLI) | other |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     let started = Instant::now();
     for name in names {
         let row = match name {
