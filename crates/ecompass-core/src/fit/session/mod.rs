@@ -390,18 +390,21 @@ fn run<T: Real, F: Front<T>>(
 }
 
 /// The misalignment from the dip ([`fit_misalignment`]). When the robust re-weighting has
-/// starved the fit of orientations (it reports the rotation unobservable) although the plain
-/// least-squares fit over the same pairs sees enough of them, that fit is used: measured on the
-/// streaming calibrator's blocks, where a few still blocks set the robust scale and every moving
-/// block fell beyond it; outliers it lets in show in the dip spread, which the verdict judges.
+/// starved the fit of orientations (it reports the rotation unobservable) or keeps re-weighting
+/// without settling (not converged), although the plain least-squares fit over the same pairs
+/// sees enough of them, that fit is used: measured on the streaming calibrator's blocks, where a
+/// few still blocks set the robust scale and the moving ones fell beyond it; outliers it lets
+/// in show in the dip spread, which the verdict judges.
 fn fit_dip<T: Real, P: misalignment::Pairs<T> + ?Sized>(
     pairs: &P,
     options: &misalignment::MisalignmentOptions<T>,
 ) -> Result<Misalignment<T>, MisalignmentError<T>> {
     let robust = fit_misalignment(pairs, options);
-    if !matches!(robust, Err(MisalignmentError::Unobservable { .. }))
-        || matches!(options.loss, misalignment::Loss::LeastSquares)
-    {
+    let starved = matches!(
+        robust,
+        Err(MisalignmentError::Unobservable { .. } | MisalignmentError::NotConverged { .. })
+    );
+    if !starved || matches!(options.loss, misalignment::Loss::LeastSquares) {
         return robust;
     }
     let plain = misalignment::MisalignmentOptions {

@@ -574,15 +574,15 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                     .rekey(|e| key_of(&e.accel, &(e.mag - centre)));
                 // The coverage seen against the better centre; what was reported stays.
                 self.coverage_max = self.coverage_max.max(self.field_cells.count_ones());
-                let mut cells = 0u128;
                 if sphere.is_some() {
+                    let mut cells = 0u128;
                     self.reservoir.for_each(|e| {
                         if let Some(cell) = coverage::cell_of(&(e.mag - centre)) {
                             cells |= 1u128 << cell;
                         }
                     });
+                    self.field_cells = cells;
                 }
-                self.field_cells = cells;
             }
         }
         let Some(key) = key_of(&entry.accel, &(entry.mag - self.keyed_centre)) else {
