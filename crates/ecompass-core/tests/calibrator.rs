@@ -140,9 +140,11 @@ fn the_calibrator_matches_the_batch_pipeline_on_the_benchmark_sessions() {
             }
         }
     }
-    // The one refusal at the host capacity: harsh seed 2 (57 % coverage), whose dip fit on the
-    // blocks finds a 47° misalignment that the verdict refuses; the batch pipeline accepts it.
-    assert_eq!(accepted, (14, 15), "accepted (host, 256) of 15");
+    // At most one refusal at the host capacity: harsh seed 2 (57 % coverage) sits on a knife's
+    // edge; in a release build its dip fit on the blocks finds a 47° misalignment, which the
+    // verdict refuses, in a debug build (other rounding) 0.25° (the batch pipeline: 0.25°).
+    assert!(accepted.0 >= 14, "accepted {} of 15 at the host capacity", accepted.0);
+    assert_eq!(accepted.1, 15, "accepted at 256 blocks");
 }
 
 /// A session of 100 000 samples (the positions, then 33 minutes of rotation) is reduced to the
