@@ -23,7 +23,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use ecompass_cli::samples::{read_samples, ReadOptions};
 use ecompass_core::fit::accel::AccelCalibrator;
 use ecompass_core::fit::ellipsoid::{fit_auto, mag_of, FitOptions};
-use ecompass_core::fit::session::{calibrate, AccelInput, SessionOptions};
+use ecompass_core::fit::session::{calibrate, AccelInput, Calibrator, SessionOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::Vector3;
 use ecompass_sim::Scenario;
@@ -125,6 +125,40 @@ fn bench(c: &mut Criterion) {
                 )
             })
         });
+    }
+
+    // The streaming calibrator over the same sessions: every sample pushed, then `finish`, at
+    // the firmware's capacity and at the command-line tool's.
+    for n in SIZES.into_iter().filter(|n| *n >= 10_000) {
+        let samples = &whole[..n];
+        group.bench_with_input(
+            BenchmarkId::new("calibrator_256", n),
+            samples,
+            |b, samples| {
+                b.iter(|| {
+                    let mut calibrator: Box<Calibrator<f64, 256>> =
+                        Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
+                    for r in samples {
+                        calibrator.push_recorded(r);
+                    }
+                    black_box(calibrator.finish().unwrap())
+                })
+            },
+        );
+        group.bench_with_input(
+            BenchmarkId::new("calibrator_4096", n),
+            samples,
+            |b, samples| {
+                b.iter(|| {
+                    let mut calibrator: Box<Calibrator<f64, 4096>> =
+                        Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
+                    for r in samples {
+                        calibrator.push_recorded(r);
+                    }
+                    black_box(calibrator.finish().unwrap())
+                })
+            },
+        );
     }
 
     // The fit command on files: six positions, and a 300k-sample rotation.

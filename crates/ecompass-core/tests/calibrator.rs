@@ -143,7 +143,11 @@ fn the_calibrator_matches_the_batch_pipeline_on_the_benchmark_sessions() {
     // At most one refusal at the host capacity: harsh seed 2 (57 % coverage) sits on a knife's
     // edge; in a release build its dip fit on the blocks finds a 47° misalignment, which the
     // verdict refuses, in a debug build (other rounding) 0.25° (the batch pipeline: 0.25°).
-    assert!(accepted.0 >= 14, "accepted {} of 15 at the host capacity", accepted.0);
+    assert!(
+        accepted.0 >= 14,
+        "accepted {} of 15 at the host capacity",
+        accepted.0
+    );
     assert_eq!(accepted.1, 15, "accepted at 256 blocks");
 }
 
