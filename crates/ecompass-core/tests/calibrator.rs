@@ -339,3 +339,41 @@ fn a_given_accelerometer_calibration_fits_the_magnetometer_alone() {
     let e = heading_error(&data, report.calibration);
     assert!(report.verdict.accepted() && e < 0.5, "{e:.3}°\n{report}");
 }
+
+#[test]
+fn a_magnetometer_only_stream_fits_the_ellipsoid_without_gravity() {
+    // No accelerometer at all (NaN, as a magnetometer-only log reads): the hard and soft iron
+    // from the field alone, no dip, the misalignment not estimated.
+    let data = Scenario::clean(9).generate();
+    let samples = session::<f64>(&data);
+    let t = truth(&data);
+    let mut calibrator: Calibrator<f64, 256> =
+        Calibrator::with_accel(SessionOptions::default(), t.accel);
+    for r in &samples {
+        calibrator.push(&Vector3::repeat(f64::NAN), &r.0.mag);
+    }
+    let report = calibrator.finish().expect("a calibration");
+    assert!(report.misalignment.is_err(), "{report}");
+    assert!(report.calibration.reference.is_none(), "{report}");
+    assert_eq!(report.inputs, samples.len());
+    // The field's magnitude after calibration is constant (|M| residual), as from the batch fit.
+    let whole = calibrate(
+        AccelInput::<[Sample<f64>], f64>::Given(t.accel),
+        &samples
+            .iter()
+            .map(|r| Sample {
+                accel: Vector3::repeat(f64::NAN),
+                mag: r.0.mag,
+            })
+            .collect::<Vec<_>>()[..],
+        &SessionOptions::default(),
+    )
+    .expect("a batch calibration");
+    println!(
+        "|M| RMS: calibrator {:.3} %, batch {:.3} %",
+        report.quality.field_rms * 100.0,
+        whole.quality.field_rms * 100.0
+    );
+    // Measured 0.24 % (blocks) and 0.53 % (samples: their noise is not averaged); limit 1 %.
+    assert!(report.quality.field_rms < 0.01, "{report}");
+}

@@ -27,6 +27,8 @@ pub(super) struct Block<T> {
     first: Vector3<T>,
     position: Option<Position>,
     run: Option<Run>,
+    /// Its samples have accelerometer readings (else it is of a magnetometer-only log).
+    accel_ok: bool,
 }
 
 impl<T: Real> Block<T> {
@@ -38,22 +40,26 @@ impl<T: Real> Block<T> {
             first: Vector3::zeros(),
             position: None,
             run: None,
+            accel_ok: true,
         }
     }
 
     /// Whether a sample with these labels and field direction `direction` (unit) may join:
-    /// the same labels, fewer than `len` samples, a turn within [`MAX_TURN_DEG`].
+    /// the same labels, an accelerometer reading as the others have (or not), fewer than `len`
+    /// samples, a turn within [`MAX_TURN_DEG`].
     pub(super) fn admits(
         &self,
         position: Option<Position>,
         run: Option<Run>,
         direction: &Vector3<T>,
         len: usize,
+        accel_ok: bool,
     ) -> bool {
         self.accel.n == 0
             || (self.accel.n < len
                 && self.position == position
                 && self.run == run
+                && self.accel_ok == accel_ok
                 && self.first.dot(direction) >= radians(c::<T>(MAX_TURN_DEG)).cos())
     }
 
@@ -65,11 +71,13 @@ impl<T: Real> Block<T> {
         mag: &Vector3<T>,
         direction: &Vector3<T>,
         labels: (Option<Position>, Option<Run>),
+        accel_ok: bool,
     ) {
         if self.accel.n == 0 {
             self.start = index;
             self.first = *direction;
             (self.position, self.run) = labels;
+            self.accel_ok = accel_ok;
         }
         self.accel.add(accel);
         self.mag.add(mag);

@@ -392,8 +392,11 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         }
 
         // The block.
-        let finite = s.accel.iter().chain(s.mag.iter()).all(|x| x.is_finite());
-        if finite {
+        // A magnetometer-only log (no accelerometer reading, as NaN) still feeds the ellipsoid:
+        // its blocks carry a zero accelerometer, which no gravity step uses.
+        let accel_ok = s.accel.iter().all(|x| x.is_finite());
+        let accel = if accel_ok { s.accel } else { Vector3::zeros() };
+        if s.mag.iter().all(|x| x.is_finite()) {
             match self.extent.as_mut() {
                 Some(e) => e.add(&s.mag),
                 None => {
@@ -420,14 +423,15 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             } else if jumped
                 || !self
                     .block
-                    .admits(labels.0, labels.1, &direction, self.block_len)
+                    .admits(labels.0, labels.1, &direction, self.block_len, accel_ok)
             {
                 self.close_block();
             }
             if self.block.len() == 0 {
                 self.block_jumped = jumped;
             }
-            self.block.add(index, &s.accel, &s.mag, &direction, labels);
+            self.block
+                .add(index, &accel, &s.mag, &direction, labels, accel_ok);
             self.recent = [self.recent[1], Some(relative)];
             if spike {
                 // The spike is forgotten: the one before it is this sample's predecessor.

@@ -45,7 +45,7 @@ impl<T: Real> Entry<T> {
 }
 
 /// The orientation cell of a block: `mag` relative to the current estimate of the hard iron,
-/// `accel` raw. `None` for a zero or non-finite vector.
+/// `accel` raw (zero: no reading). `None` for a zero or non-finite `mag`.
 pub(super) fn key_of<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<u16> {
     let cell = coverage::cell_of(mag)?;
     let (axis, value) = accel
@@ -58,10 +58,12 @@ pub(super) fn key_of<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<u1
                 (best, v)
             }
         });
-    if !(value.abs() > T::zero()) {
-        return None;
-    }
-    let face = 2 * axis + usize::from(value < T::zero());
+    // No accelerometer reading (a magnetometer-only log): the field cell alone.
+    let face = if value.abs() > T::zero() {
+        2 * axis + usize::from(value < T::zero())
+    } else {
+        0
+    };
     u16::try_from(cell * 6 + face).ok()
 }
 
@@ -221,7 +223,7 @@ impl<T: Real, const N: usize> QuasiStatic<T> for Blocks<'_, T, N> {
     fn for_each_block<F: FnMut(usize, &Vector3<T>, &Vector3<T>)>(&self, mut f: F) {
         let third = T::one() / (T::one() + T::one() + T::one());
         self.0.for_each(|e| {
-            if e.position.is_none() && e.count >= 2 {
+            if e.position.is_none() && e.count >= 2 && e.accel.norm() > T::zero() {
                 let m2 = Vector3::repeat(e.accel_m2 * third);
                 f(usize::from(e.count), &e.accel, &m2);
             }
