@@ -140,9 +140,15 @@ fn the_calibrator_matches_the_batch_pipeline_on_the_benchmark_sessions() {
             }
         }
     }
-    // The one refusal at the host capacity: harsh seed 2 (57 % coverage), whose dip fit on the
-    // blocks finds a 47° misalignment that the verdict refuses; the batch pipeline accepts it.
-    assert_eq!(accepted, (14, 15), "accepted (host, 256) of 15");
+    // At most one refusal at the host capacity: harsh seed 2 (57 % coverage) sits on a knife's
+    // edge; in a release build its dip fit on the blocks finds a 47° misalignment, which the
+    // verdict refuses, in a debug build (other rounding) 0.25° (the batch pipeline: 0.25°).
+    assert!(
+        accepted.0 >= 14,
+        "accepted {} of 15 at the host capacity",
+        accepted.0
+    );
+    assert_eq!(accepted.1, 15, "accepted at 256 blocks");
 }
 
 /// A session of 100 000 samples (the positions, then 33 minutes of rotation) is reduced to the
@@ -332,4 +338,42 @@ fn a_given_accelerometer_calibration_fits_the_magnetometer_alone() {
     assert_eq!(report.calibration.accel, accel);
     let e = heading_error(&data, report.calibration);
     assert!(report.verdict.accepted() && e < 0.5, "{e:.3}°\n{report}");
+}
+
+#[test]
+fn a_magnetometer_only_stream_fits_the_ellipsoid_without_gravity() {
+    // No accelerometer at all (NaN, as a magnetometer-only log reads): the hard and soft iron
+    // from the field alone, no dip, the misalignment not estimated.
+    let data = Scenario::clean(9).generate();
+    let samples = session::<f64>(&data);
+    let t = truth(&data);
+    let mut calibrator: Calibrator<f64, 256> =
+        Calibrator::with_accel(SessionOptions::default(), t.accel);
+    for r in &samples {
+        calibrator.push(&Vector3::repeat(f64::NAN), &r.0.mag);
+    }
+    let report = calibrator.finish().expect("a calibration");
+    assert!(report.misalignment.is_err(), "{report}");
+    assert!(report.calibration.reference.is_none(), "{report}");
+    assert_eq!(report.inputs, samples.len());
+    // The field's magnitude after calibration is constant (|M| residual), as from the batch fit.
+    let whole = calibrate(
+        AccelInput::<[Sample<f64>], f64>::Given(t.accel),
+        &samples
+            .iter()
+            .map(|r| Sample {
+                accel: Vector3::repeat(f64::NAN),
+                mag: r.0.mag,
+            })
+            .collect::<Vec<_>>()[..],
+        &SessionOptions::default(),
+    )
+    .expect("a batch calibration");
+    println!(
+        "|M| RMS: calibrator {:.3} %, batch {:.3} %",
+        report.quality.field_rms * 100.0,
+        whole.quality.field_rms * 100.0
+    );
+    // Measured 0.24 % (blocks) and 0.53 % (samples: their noise is not averaged); limit 1 %.
+    assert!(report.quality.field_rms < 0.01, "{report}");
 }
