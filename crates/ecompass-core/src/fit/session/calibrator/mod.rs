@@ -1,44 +1,4 @@
 //! The pipeline fed one sample at a time, in fixed memory: [`Calibrator`].
-//!
-//! [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
-//! Table 1 position and run) and does the streaming parts of every step at once:
-//! - the labelled positions go into per-position running means (eq. 6 needs nothing else);
-//! - the still detector runs over the stream and keeps the still segments' means (the sphere's
-//!   poses);
-//! - consecutive samples are averaged into short blocks (a fifth of the still window, cut short
-//!   where the field turns by more than 6°), each weighted by the stillness of the window
-//!   centred on it, and offered to a reservoir of `N` blocks chosen by orientation cell (the
-//!   field direction's cell times the face gravity points through); a crowded cell gives up its
-//!   least still block first.
-//!
-//! [`Calibrator::finish`] runs steps 1-5 of the [pipeline](super) over what was kept: the
-//! accelerometer from the positions, the still poses and the blocks; the ellipsoid, the dip, the
-//! runs and the verdict over the blocks. Memory does not grow with the session: a session of an
-//! hour is reduced to the same `N` blocks as one of a minute, chosen for coverage and stillness.
-//!
-//! ```
-//! use ecompass_core::fit::session::{Calibrator, SessionOptions, Stage};
-//! use ecompass_core::Vector3;
-//! # fn reading(k: usize) -> (Vector3<f64>, Vector3<f64>) {
-//! #     let t = k as f64 * 0.013;
-//! #     let (r, p) = (t * 2.1, (t * 0.7).sin() * 1.3);
-//! #     let g = Vector3::new(-p.sin(), r.sin() * p.cos(), r.cos() * p.cos());
-//! #     let m = Vector3::new((t * 1.3).cos(), (t * 1.3).sin(), (t * 0.4).sin()).normalize();
-//! #     (g * 1000.0, m * 45.0 + Vector3::new(10.0, -4.0, 2.0))
-//! # }
-//! let mut calibrator: Calibrator<f64> = Calibrator::new(SessionOptions::for_rate(50.0));
-//! for k in 0..3000 {
-//!     let (accel, mag) = reading(k); // raw readings of the sensors, in body axes
-//!     let progress = calibrator.push(&accel, &mag);
-//!     if progress.stage == Stage::Ready {
-//!         break;
-//!     }
-//! }
-//! match calibrator.finish() {
-//!     Ok(report) => println!("{}", report.verdict),
-//!     Err(e) => println!("no calibration: {e}"),
-//! }
-//! ```
 
 mod block;
 mod reservoir;
@@ -255,8 +215,48 @@ impl<T: Real> WhiteNoise<T> {
     }
 }
 
-/// A streaming calibration of both sensors in fixed memory (see the [module](self)): `N` blocks
-/// of samples (default [`DEFAULT_CAPACITY`]) plus about 3 KiB (f32) of running statistics.
+/// A streaming calibration of both sensors in fixed memory: `N` blocks of samples (default
+/// [`DEFAULT_CAPACITY`]) plus about 3 KiB (f32) of running statistics.
+///
+/// [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
+/// Table 1 position and run) and does the streaming parts of every step at once:
+/// - the labelled positions go into per-position running means (eq. 6 needs nothing else);
+/// - the still detector runs over the stream and keeps the still segments' means (the sphere's
+///   poses);
+/// - consecutive samples are averaged into short blocks (a fifth of the still window, cut short
+///   where the field turns by more than 6°), each weighted by the stillness of the window
+///   centred on it, and offered to a reservoir of `N` blocks chosen by orientation cell (the
+///   field direction's cell times the face gravity points through); a crowded cell gives up its
+///   least still block first.
+///
+/// [`Calibrator::finish`] runs steps 1-5 of the [pipeline](crate::fit::session) over what was kept: the
+/// accelerometer from the positions, the still poses and the blocks; the ellipsoid, the dip, the
+/// runs and the verdict over the blocks. Memory does not grow with the session: a session of an
+/// hour is reduced to the same `N` blocks as one of a minute, chosen for coverage and stillness.
+///
+/// ```
+/// use ecompass_core::fit::session::{Calibrator, SessionOptions, Stage};
+/// use ecompass_core::Vector3;
+/// # fn reading(k: usize) -> (Vector3<f64>, Vector3<f64>) {
+/// #     let t = k as f64 * 0.013;
+/// #     let (r, p) = (t * 2.1, (t * 0.7).sin() * 1.3);
+/// #     let g = Vector3::new(-p.sin(), r.sin() * p.cos(), r.cos() * p.cos());
+/// #     let m = Vector3::new((t * 1.3).cos(), (t * 1.3).sin(), (t * 0.4).sin()).normalize();
+/// #     (g * 1000.0, m * 45.0 + Vector3::new(10.0, -4.0, 2.0))
+/// # }
+/// let mut calibrator: Calibrator<f64> = Calibrator::new(SessionOptions::for_rate(50.0));
+/// for k in 0..3000 {
+///     let (accel, mag) = reading(k); // raw readings of the sensors, in body axes
+///     let progress = calibrator.push(&accel, &mag);
+///     if progress.stage == Stage::Ready {
+///         break;
+///     }
+/// }
+/// match calibrator.finish() {
+///     Ok(report) => println!("{}", report.verdict),
+///     Err(e) => println!("no calibration: {e}"),
+/// }
+/// ```
 #[derive(Debug, Clone)]
 pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     options: SessionOptions<T>,
