@@ -2,7 +2,10 @@
 //! short six-position + rotation session as raw counts, and the host's calibration of it.
 //!
 //! The test fails when a checked-in file differs from what this generator writes; refresh with
-//! `UPDATE_GOLDEN=1 cargo test -p ecompass-tests --test firmware_fit_data`.
+//! `UPDATE_GOLDEN=1 cargo test -p ecompass-tests --test firmware_fit_data` (the debug build, as CI
+//! runs it: the f32 values, which the firmware matches bit for bit, are the same in every build,
+//! but the f64 Calibrator's, compared within bounds, differ from a release build's in the eighth
+//! digit: its fits amplify a last-bit difference of the f64 arithmetic between the builds).
 //!
 //! - `src/generated/fit_stream.rs`: the session of the simulated device of the heading test
 //!   (`ecompass-sim`, scenario `clean`, seed [`SEED`]), shortened to fit a small flash budget:

@@ -4,7 +4,7 @@
 // sample pushed in order with its position, then `finish`) and the batch `calibrate`.
 // On the host, f32 vs f64 (largest relative parameter difference, largest heading
 // difference over the test-pose readings; RMS heading error against the simulator's true
-// poses, f32 and f64): Calibrator 1.39e-6, 3.45e-6 rad; 0.229 deg, 0.229 deg;
+// poses, f32 and f64): Calibrator 1.39e-6, 2.55e-6 rad; 0.229 deg, 0.229 deg;
 // calibrate 1.39e-6, 4.22e-7 rad; 0.167 deg, 0.167 deg. Counts in f64: [128, 4, 0, 297].
 use crate::fit::FitResult;
 
@@ -43,14 +43,14 @@ pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
 pub const STREAM_F64: FitResult<f64> = FitResult::<f64> {
     accel_matrix: [[0.0009839634740247624, 1.4298933207526677e-5, 1.4139184929971689e-5], [-1.6346783620998146e-6, 0.0009742500833624107, -2.120715076150367e-6], [-1.5579310447755242e-5, 2.137127321793244e-6, 0.0009780907644764665]],
     accel_offset: [-0.03811790756729455, 0.024920499957275407, -0.03578836167783741],
-    mag_matrix: [[0.9921720219477909, 0.010489664216944417, -0.011558446129354746], [-0.0064541216619861405, 0.9699744864353143, -0.03280223374037236], [-0.0003733183694545425, 0.04304596355303271, 1.0375610933827517]],
+    mag_matrix: [[0.992172022033348, 0.010489647962455221, -0.01155817576346971], [-0.006454093985701901, 0.9699745310193146, -0.032801166572315736], [-0.00037356938050750026, 0.04304496287057702, 1.037561130132298]],
     mag_offset: [74.09809893247072, -106.51148727427086, -44.01884742401211],
     field: 316.2711297358048,
-    dip: 1.1519944115008158,
+    dip: 1.1519943619160844,
     field_rms: 0.0036472419619653484,
     dip_spread: 0.0,
     coverage: 0.5833333333333334,
-    heading_uncertainty: 0.0056679836200789705,
+    heading_uncertainty: 0.00566796092748905,
     mag_used: 128,
     mag_rejected: 0,
     accepted: true,
