@@ -17,7 +17,7 @@ use core::fmt;
 use nalgebra::Vector3;
 use reservoir::{key_of, Entry, Reservoir};
 
-/// Blocks a [`Calibrator`] keeps by default: 256 (about 10 KiB in f32, 20 KiB in f64).
+/// Blocks a [`Calibrator`] keeps by default: 256 (a `Calibrator<f32>` is then about 15 KiB).
 pub const DEFAULT_CAPACITY: usize = 256;
 
 /// Still segments of the rotation a [`Calibrator`] keeps (the longest, when there are more).
@@ -216,7 +216,8 @@ impl<T: Real> WhiteNoise<T> {
 }
 
 /// A streaming calibration of both sensors in fixed memory: `N` blocks of samples (default
-/// [`DEFAULT_CAPACITY`]) plus about 3 KiB (f32) of running statistics.
+/// [`DEFAULT_CAPACITY`], about 40 bytes each in f32) plus about 4.7 KiB (f32) of running
+/// statistics: `Calibrator<f32, 128>` is 9 952 bytes.
 ///
 /// [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
 /// Table 1 position and run) and does the streaming parts of every step at once:
