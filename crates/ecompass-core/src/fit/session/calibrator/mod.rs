@@ -15,7 +15,7 @@ use crate::{c, AccelCalibration, Calibration, MagCalibration, Real};
 use block::{Block, Pending};
 use core::fmt;
 use nalgebra::Vector3;
-use reservoir::{key_of, Entry, Reservoir};
+use reservoir::{dominant_axis, key_of, Entry, Reservoir};
 
 /// Blocks a [`Calibrator`] keeps by default: 256 (a `Calibrator<f32>` is then about 15 KiB).
 pub const DEFAULT_CAPACITY: usize = 256;
@@ -658,23 +658,15 @@ fn position_index(p: Position) -> usize {
 
 /// The index in [`Position::ALL`] of the Table 1 position whose gravity is nearest `accel`.
 fn face_position<T: Real>(accel: &Vector3<T>) -> usize {
-    let (axis, value) = accel
-        .iter()
-        .enumerate()
-        .fold((0, T::zero()), |(best, v), (i, x)| {
-            if x.abs() > v.abs() {
-                (i, *x)
-            } else {
-                (best, v)
-            }
-        });
     // ALL: z+, z-, y+, y-, x+, x-.
-    let base = match axis {
-        0 => 4,
-        1 => 2,
-        _ => 0,
-    };
-    base + usize::from(value < T::zero())
+    dominant_axis(accel).map_or(0, |(axis, negative)| {
+        let base = match axis {
+            0 => 4,
+            1 => 2,
+            _ => 0,
+        };
+        base + usize::from(negative)
+    })
 }
 
 /// The blocks' dip pairs: both calibrations applied, each weighted by its stillness times the

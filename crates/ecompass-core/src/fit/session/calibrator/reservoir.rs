@@ -48,23 +48,25 @@ impl<T: Real> Entry<T> {
 /// `accel` raw (zero: no reading). `None` for a zero or non-finite `mag`.
 pub(super) fn key_of<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<u16> {
     let cell = coverage::cell_of(mag)?;
-    let (axis, value) = accel
+    // No accelerometer reading (a magnetometer-only log): the field cell alone.
+    let face = dominant_axis(accel).map_or(0, |(axis, negative)| 2 * axis + usize::from(negative));
+    u16::try_from(cell * 6 + face).ok()
+}
+
+/// The axis (0 x, 1 y, 2 z) of the largest component of `v` and whether it is negative; `None`
+/// for a zero or non-finite vector.
+pub(super) fn dominant_axis<T: Real>(v: &Vector3<T>) -> Option<(usize, bool)> {
+    let (axis, value) = v
         .iter()
         .enumerate()
-        .fold((0, T::zero()), |(best, v), (i, x)| {
-            if x.abs() > v.abs() {
+        .fold((0, T::zero()), |(best, b), (i, x)| {
+            if x.abs() > b.abs() {
                 (i, *x)
             } else {
-                (best, v)
+                (best, b)
             }
         });
-    // No accelerometer reading (a magnetometer-only log): the field cell alone.
-    let face = if value.abs() > T::zero() {
-        2 * axis + usize::from(value < T::zero())
-    } else {
-        0
-    };
-    u16::try_from(cell * 6 + face).ok()
+    (value.abs() > T::zero()).then_some((axis, value < T::zero()))
 }
 
 /// Up to `N` entries, balanced over the field directions first and the orientation cells
