@@ -40,7 +40,7 @@ use crate::fit::accel::{AccelError, AccelFit, AccelOptions};
 use crate::fit::alignment::{fit_runs, AlignError, AlignOptions, Run, RunAlignment, RunSamples};
 use crate::fit::coverage::Coverage;
 use crate::fit::ellipsoid::{
-    self, mag_of, AutoFit, EllipsoidError, FitOptions, ModelPolicy, Points,
+    self, mag_of, AutoFit, Ellipsoid, EllipsoidError, EllipsoidFit, FitOptions, ModelPolicy, Points,
 };
 use crate::fit::misalignment::{self, fit_misalignment, Misalignment, MisalignmentError};
 use crate::fit::still::{StillConfig, StillReport};
@@ -278,6 +278,19 @@ trait Front<T: Real> {
         mag: MagCalibration<T>,
         options: &SessionOptions<T>,
     ) -> Option<T>;
+    /// The white (sample-to-sample) noise of the field relative to its strength, and the mean
+    /// of `1/k` over the points the ellipsoid is fitted to (`k` samples averaged into each):
+    /// `None` when every point is one sample. The ellipsoid over block means sees the noise
+    /// divided by `√k`; the rejection and the judged residual are the per-sample ones.
+    fn field_white_noise(&self) -> Option<(T, T)> {
+        None
+    }
+    /// The samples behind the fitted points, `(used, rejected)`, a point rejected when its
+    /// residual from `ellipsoid` exceeds `limit` (as the fit rejects): `None` when every point
+    /// is one sample. A block of `k` samples rejected is `k` samples rejected.
+    fn outlier_samples(&self, _ellipsoid: &Ellipsoid<T>, _limit: T) -> Option<(usize, usize)> {
+        None
+    }
     /// Whether any sample is in a run.
     fn has_runs(&self) -> bool;
     /// The samples in runs, calibrated by `unaligned`.
@@ -302,9 +315,17 @@ fn run<T: Real, F: Front<T>>(
 
     // 2. Magnetometer ellipsoid.
     let samples = front.samples();
+    // Points that average several samples scatter less than the samples: outliers are judged
+    // against the samples' scatter (the white noise as the robust scale's floor), as over the
+    // whole recording.
+    let field_white = front.field_white_noise();
+    let mut ellipsoid_options = options.ellipsoid;
+    if let Some((white, _)) = field_white {
+        ellipsoid_options.min_sigma = ellipsoid_options.min_sigma.max(white);
+    }
     let (mag, full_model_needed) = fit_magnetometer(
         &mag_of(&samples),
-        &options.ellipsoid,
+        &ellipsoid_options,
         ModelPolicy::WhenItFitsBetter,
     )?;
     let ellipsoid = mag.fit.ellipsoid;
@@ -381,6 +402,7 @@ fn run<T: Real, F: Front<T>>(
             runs,
             unaligned,
             inputs: front.inputs(),
+            field: field_figures(front, &mag.fit, field_white, &ellipsoid_options),
         },
         judged_accel.copied().as_ref(),
         body_axes,
@@ -450,6 +472,29 @@ struct Finished<T> {
     runs: Option<Result<RunAlignment<T>, AlignError<T>>>,
     unaligned: Calibration<T>,
     inputs: usize,
+    /// The |M| residual (relative RMS) and the points used and rejected, per sample.
+    field: (T, usize, usize),
+}
+
+/// The ellipsoid's residual and its used and rejected points as a fit over the samples would
+/// count them ([`Front::field_white_noise`], [`Front::outlier_samples`]); a fit over single
+/// samples as it is.
+fn field_figures<T: Real, F: Front<T>>(
+    front: &F,
+    fit: &EllipsoidFit<T>,
+    white: Option<(T, T)>,
+    options: &FitOptions<T>,
+) -> (T, usize, usize) {
+    // The residual of a single sample: a block mean of `k` has lost `(1 − 1/k)·σ²` of the
+    // white noise, which a sample carries.
+    let rms = white.map_or(fit.rms, |(white, inv_taps)| {
+        let lost = white * white * (T::one() - inv_taps).max(T::zero());
+        (fit.rms * fit.rms + lost).sqrt()
+    });
+    let (used, rejected) = front
+        .outlier_samples(&fit.ellipsoid, options.reject * fit.sigma)
+        .unwrap_or((fit.used, fit.rejected));
+    (rms, used, rejected)
 }
 
 /// The last step of every input shape: the reference stored with the calibration, the run
@@ -477,9 +522,10 @@ fn finish<T: Real>(
     if !calibration.is_valid() {
         return Err(CalibrateError::InvalidResult);
     }
+    let (field_rms, mag_used, mag_rejected) = done.field;
     let quality = Quality {
         field,
-        field_rms: done.mag.fit.rms,
+        field_rms,
         dip,
         dip_spread,
         coverage: done.coverage.fraction(),
@@ -489,8 +535,8 @@ fn finish<T: Real>(
             judged_accel,
             dip,
         ),
-        mag_used: done.mag.fit.used,
-        mag_rejected: done.mag.fit.rejected,
+        mag_used,
+        mag_rejected,
     };
     let verdict = judge(
         &Evidence {

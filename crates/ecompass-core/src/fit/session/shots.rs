@@ -183,6 +183,7 @@ pub fn calibrate_shots<T: Real, S: Shots<T> + ?Sized>(
             runs: Some(runs),
             unaligned,
             inputs: count,
+            field: (mag.fit.rms, mag.fit.used, mag.fit.rejected),
         },
         None,
         body_axes,

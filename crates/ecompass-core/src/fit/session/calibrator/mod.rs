@@ -7,6 +7,7 @@ use super::{accel_step, AccelStep, CalibrateError, Front, Recorded, Report, Sess
 use crate::fit::accel::{AccelCalibrator, Labelling};
 use crate::fit::alignment::{Run, RunSample, RunSamples};
 use crate::fit::coverage::{self, CELLS};
+use crate::fit::ellipsoid::Ellipsoid;
 use crate::fit::misalignment::{self, gravity_weight, DEFAULT_GRAVITY_TOLERANCE};
 use crate::fit::numeric::Welford;
 use crate::fit::still::{Event, Segment, StillDetector, StillReport};
@@ -215,6 +216,59 @@ impl<T: Real> WhiteNoise<T> {
     }
 }
 
+/// The white (sample-to-sample) noise of the raw field, from second differences of consecutive
+/// quasi-static samples: a steady turn cancels in `m₊ − 2m + m₋`, white noise of σ per axis
+/// leaves `6σ²` on each of the three axes. The blocks average it away, so the ellipsoid over
+/// them would see a smaller scatter than the samples have; this is the per-sample figure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FieldNoise<T> {
+    /// The last two fields relative to the hard-iron estimate, oldest first.
+    previous: [Option<Vector3<T>>; 2],
+    sum_w: T,
+    sum_d2: T,
+    triples: usize,
+}
+
+impl<T: Real> FieldNoise<T> {
+    fn new() -> Self {
+        FieldNoise {
+            previous: [None, None],
+            sum_w: T::zero(),
+            sum_d2: T::zero(),
+            triples: 0,
+        }
+    }
+
+    /// Adds the field relative to the hard-iron estimate (`None`: no reading), weighted by the
+    /// stillness of its window. A jump (a spike, a block-breaking turn) breaks the chain.
+    fn add(&mut self, relative: Option<Vector3<T>>, weight: T) {
+        let Some(m) = relative else {
+            self.previous = [None, None];
+            return;
+        };
+        if let [Some(a), Some(b)] = self.previous {
+            let smooth = !block::jumps(&a, &b) && !block::jumps(&b, &m);
+            if smooth && weight > T::zero() {
+                let d = m - b - b + a;
+                self.sum_w += weight;
+                self.sum_d2 += weight * d.norm_squared();
+                self.triples += 1;
+            }
+        }
+        let [_, last] = self.previous;
+        self.previous = [last, Some(m)];
+    }
+
+    /// The noise per axis (input units), with at least 16 triples.
+    fn value(&self) -> Option<T> {
+        if self.triples < 16 || !(self.sum_w > T::zero()) {
+            return None;
+        }
+        let sigma = (self.sum_d2 / self.sum_w / c(18.0)).sqrt();
+        sigma.is_finite().then_some(sigma)
+    }
+}
+
 /// A streaming calibration of both sensors in fixed memory: `N` blocks of samples (default
 /// [`DEFAULT_CAPACITY`], about 40 bytes each in f32) plus about 4.7 KiB (f32) of running
 /// statistics: `Calibrator<f32, 128>` is 9 952 bytes.
@@ -277,6 +331,7 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     field_cells: u128,
     gravity_faces: u8,
     white: WhiteNoise<T>,
+    field_noise: FieldNoise<T>,
     last_weight: T,
     last_labelled: Option<usize>,
     has_runs: bool,
@@ -322,6 +377,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                 sum_d2: T::zero(),
                 pairs: 0,
             },
+            field_noise: FieldNoise::new(),
             last_weight: T::zero(),
             last_labelled: None,
             has_runs: false,
@@ -408,6 +464,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                 }
             }
             let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
+            self.field_noise.add(Some(relative), self.last_weight);
             let direction = relative
                 .try_normalize(T::zero())
                 .unwrap_or_else(Vector3::zeros);
@@ -441,6 +498,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         } else {
             self.close_block();
             self.recent = [None, None];
+            self.field_noise.add(None, T::zero());
         }
         self.progress()
     }
@@ -802,6 +860,36 @@ impl<T: Real, const N: usize> Front<T> for Calibrator<T, N> {
         _options: &SessionOptions<T>,
     ) -> Option<T> {
         self.white.value()
+    }
+
+    fn field_white_noise(&self) -> Option<(T, T)> {
+        let sigma = self.field_noise.value()?;
+        let (mut sum_r, mut sum_inv, mut n) = (T::zero(), T::zero(), 0usize);
+        self.reservoir.for_each(|e| {
+            sum_r += (e.mag - self.keyed_centre).norm();
+            sum_inv += T::one() / c::<T>(f64::from(e.count.max(1)));
+            n += 1;
+        });
+        let count = c::<T>(n as f64);
+        let relative = sigma / (sum_r / count);
+        let inv_taps = sum_inv / count;
+        (n > 0 && relative.is_finite()).then_some((relative, inv_taps))
+    }
+
+    fn outlier_samples(&self, ellipsoid: &Ellipsoid<T>, limit: T) -> Option<(usize, usize)> {
+        let (mut used, mut rejected) = (0usize, 0usize);
+        self.reservoir.for_each(|e| {
+            let r = ellipsoid.residual(&e.mag);
+            if !r.is_finite() {
+                return;
+            }
+            if r.abs() > limit {
+                rejected += usize::from(e.count);
+            } else {
+                used += usize::from(e.count);
+            }
+        });
+        Some((used, rejected))
     }
 
     fn has_runs(&self) -> bool {
