@@ -2,8 +2,9 @@
 //! truth: the same accuracy on the benchmark's session shapes, fixed memory over long sessions,
 //! monotone progress, f32 and f64, bad readings.
 
+use ecompass_core::fit::ellipsoid::EllipsoidError;
 use ecompass_core::fit::session::{
-    calibrate, AccelInput, Calibrator, Report, SessionOptions, Stage,
+    calibrate, AccelInput, CalibrateError, Calibrator, Report, SessionOptions, Stage,
 };
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::{AccelCalibration, Calibration, Compass, MagCalibration, Real, Vector3};
@@ -376,4 +377,43 @@ fn a_magnetometer_only_stream_fits_the_ellipsoid_without_gravity() {
     );
     // Measured 0.24 % (blocks) and 0.53 % (samples: their noise is not averaged); limit 1 %.
     assert!(report.quality.field_rms < 0.01, "{report}");
+}
+
+#[test]
+fn identical_readings_are_refused_as_the_batch_refuses_them() {
+    // One reading over and over: every block's field sits at the hard-iron estimate and has no
+    // direction, yet the blocks are kept, so the ellipsoid step names the problem (the points
+    // are all the same) as over the whole recording, not "0 valid points".
+    let reading = Sample {
+        accel: Vector3::new(12.0, -30.0, 1001.0),
+        mag: Vector3::new(231.0, -12.0, 455.0),
+    };
+    let samples: Vec<Recorded<f64>> = (0..2000).map(|_| (reading, None)).collect();
+    // A magnetometer log with its accelerometer taken as calibrated (in mg): as `fit` without
+    // --accel.
+    let accel = AccelCalibration::new(
+        [[0.001, 0.0, 0.0], [0.0, 0.001, 0.0], [0.0, 0.0, 0.001]],
+        [0.0; 3],
+    );
+    let mut calibrator: Calibrator<f64, 256> =
+        Calibrator::with_accel(SessionOptions::default(), accel);
+    for r in &samples {
+        calibrator.push_recorded(r);
+    }
+    assert!(calibrator.progress().kept > 0);
+    let streamed = calibrator.finish().map(|r| r.verdict.accepted());
+    let whole = calibrate(
+        AccelInput::<[Recorded<f64>], f64>::Given(accel),
+        &samples[..],
+        &SessionOptions::default(),
+    )
+    .map(|r| r.verdict.accepted());
+    assert_eq!(streamed, whole);
+    assert!(
+        matches!(
+            streamed,
+            Err(CalibrateError::Mag(EllipsoidError::Identical))
+        ),
+        "{streamed:?}"
+    );
 }

@@ -648,10 +648,10 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                 }
             }
         }
-        let Some(key) = key_of(&entry.accel, &(entry.mag - self.keyed_centre)) else {
-            return;
-        };
-        entry.key = key;
+        // A field at the hard-iron estimate itself has no direction (every reading so far the
+        // same): the block is kept all the same, in the first cell, so the ellipsoid step sees
+        // the points and names what is wrong with them instead of finding none.
+        entry.key = key_of(&entry.accel, &(entry.mag - self.keyed_centre)).unwrap_or(0);
         // Field directions count once the hard iron is known from a sphere through the blocks.
         if let (true, Some(cell)) = (
             self.centre_known,
