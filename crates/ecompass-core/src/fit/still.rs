@@ -297,6 +297,20 @@ impl<T: Real, const CAP: usize> StillDetector<T, CAP> {
         })
     }
 
+    /// The current window's mean accelerometer reading and the variance about it relative
+    /// to the mean's square (the square of [`WindowStats::accel_rel_std`], without its square
+    /// roots: what a per-sample weight needs); `None` until the window is full.
+    pub fn accel_window(&self) -> Option<(Vector3<T>, T)> {
+        let (mean, var, _, _) = self.raw?;
+        let norm2 = mean.norm_squared();
+        let rel_var = if norm2 > T::zero() {
+            var / norm2
+        } else {
+            T::max_value().unwrap_or_else(T::one)
+        };
+        Some((mean, rel_var))
+    }
+
     fn slot(&self, index: usize) -> Option<&(Vector3<T>, Vector3<T>)> {
         self.ring.get(index % CAP.max(1))
     }

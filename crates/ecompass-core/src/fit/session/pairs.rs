@@ -141,8 +141,8 @@ impl<S: Samples<T>, T: Real> Source for StillPairs<S, T> {
                 *slot = pair;
             }
             pushed += 1;
-            if let Some(window) = detector.window() {
-                last_weight = quasi_static_weight(window.accel_rel_std, self.still.accel_threshold);
+            if let Some((_, rel_var)) = detector.accel_window() {
+                last_weight = quasi_static_weight(rel_var, self.still.accel_threshold);
                 // The window now ends at `pushed − 1`; its centre is `pushed − 1 − half`.
                 while emitted + lag < pushed {
                     emit(pair_at(&delay, emitted, pushed), last_weight);
@@ -161,15 +161,15 @@ impl<S: Samples<T>, T: Real> Source for StillPairs<S, T> {
     }
 }
 
-/// The weight of a sample in the dip fit from the relative RMS deviation `rel_std` of the
-/// accelerometer about its local mean: the inverse of the variance it adds to the gravity
+/// The weight of a sample in the dip fit from the relative variance `rel_var` of the
+/// accelerometer about its local mean (the square of its relative RMS deviation `rel_std`,
+/// [`StillDetector::accel_window`]): the inverse of the variance it adds to the gravity
 /// direction, relative to a still sample's, `1 / (1 + (rel_std / threshold)²)`. A still sample
 /// weighs about 1; one that jitters by five times the still threshold weighs 1/26, so where every
 /// sample jitters alike they all weigh alike and none of the orientations is thrown away.
-pub(super) fn quasi_static_weight<T: Real>(rel_std: T, threshold: T) -> T {
-    if !(rel_std.is_finite() && threshold > T::zero()) {
+pub(super) fn quasi_static_weight<T: Real>(rel_var: T, threshold: T) -> T {
+    if !(rel_var.is_finite() && threshold > T::zero()) {
         return T::zero();
     }
-    let r = rel_std / threshold;
-    T::one() / (T::one() + r * r)
+    T::one() / (T::one() + rel_var / (threshold * threshold))
 }

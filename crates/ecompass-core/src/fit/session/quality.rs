@@ -5,6 +5,7 @@ use crate::fit::accel::{AccelFit, AccelMethod};
 use crate::fit::ellipsoid::EllipsoidFit;
 use crate::fit::misalignment::{Misalignment, MisalignmentError, Pairs};
 use crate::{c, Real};
+use nalgebra::Vector3;
 
 /// Weighted mean and RMS spread of the dip over `(a, m, w)` pairs (used when the misalignment
 /// fit did not give them, and for shots); `None` when no pair has a usable accelerometer
@@ -36,30 +37,67 @@ pub(super) fn dip_statistics<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Option
 /// is independent from sample to sample; a smooth change of the dip (a magnet passing, a
 /// misalignment) hardly moves consecutive samples apart. `None` with fewer than 16 pairs.
 pub(super) fn dip_white_noise<T: Real, P: Pairs<T> + ?Sized>(pairs: &P) -> Option<T> {
-    let (mut sum_w, mut sum_d2, mut n) = (T::zero(), T::zero(), 0usize);
-    let mut previous: Option<(T, T)> = None;
-    pairs.for_each_pair(|a, m, w| {
+    let mut steps = DipSteps::new();
+    pairs.for_each_pair(|a, m, w| steps.add(a, m, w));
+    steps.white_noise()
+}
+
+/// The running sums of [`dip_white_noise`], one pair of readings at a time (the streaming
+/// calibrator feeds it as the samples arrive, the batch pipeline from its pairs).
+///
+/// The step between consecutive dips δ₀, δ₁ is taken as `sin(δ₁ − δ₀)`
+/// (`sin δ₁ cos δ₀ − cos δ₁ sin δ₀`: a square root per reading instead of an arcsine): it is
+/// short of the angle by `d³/6`, a relative error below 0.17 % for steps up to 0.1 rad
+/// (5.7°), far below the noise figure's own sampling error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct DipSteps<T> {
+    /// The last reading's (sin δ, cos δ, weight); `None` after a gap.
+    previous: Option<(T, T, T)>,
+    sum_w: T,
+    sum_d2: T,
+    pairs: usize,
+}
+
+impl<T: Real> DipSteps<T> {
+    /// No readings yet.
+    pub(super) fn new() -> Self {
+        DipSteps {
+            previous: None,
+            sum_w: T::zero(),
+            sum_d2: T::zero(),
+            pairs: 0,
+        }
+    }
+
+    /// Adds the next reading: gravity direction `a`, field `m` (any scale), weight `w`. A
+    /// zero, non-finite or unweighted reading breaks the chain of consecutive pairs.
+    pub(super) fn add(&mut self, a: &Vector3<T>, m: &Vector3<T>, w: T) {
         let denominator = a.norm() * m.norm();
         let sin_dip = a.dot(m) / denominator;
         if !(denominator > T::zero() && sin_dip.is_finite() && w > T::zero()) {
-            previous = None;
+            self.previous = None;
             return;
         }
-        let dip = sin_dip.max(-T::one()).min(T::one()).asin();
-        if let Some((dip0, w0)) = previous {
+        let sin_dip = sin_dip.max(-T::one()).min(T::one());
+        let cos_dip = (T::one() - sin_dip * sin_dip).sqrt();
+        if let Some((sin0, cos0, w0)) = self.previous {
             let weight = w.min(w0);
-            let d = dip - dip0;
-            sum_w += weight;
-            sum_d2 += weight * d * d;
-            n += 1;
+            let d = sin_dip * cos0 - cos_dip * sin0;
+            self.sum_w += weight;
+            self.sum_d2 += weight * d * d;
+            self.pairs += 1;
         }
-        previous = Some((dip, w));
-    });
-    if n < 16 || !(sum_w > T::zero()) {
-        return None;
+        self.previous = Some((sin_dip, cos_dip, w));
     }
-    let white = (sum_d2 / sum_w / c(2.0)).sqrt();
-    white.is_finite().then_some(white)
+
+    /// The white noise of the dip (radians) from the pairs so far; `None` with fewer than 16.
+    pub(super) fn white_noise(&self) -> Option<T> {
+        if self.pairs < 16 || !(self.sum_w > T::zero()) {
+            return None;
+        }
+        let white = (self.sum_d2 / self.sum_w / c(2.0)).sqrt();
+        white.is_finite().then_some(white)
+    }
 }
 
 /// The calibration's own heading uncertainty (1σ, radians): an error of the calibrated field

@@ -5,12 +5,14 @@ use super::reservoir::Entry;
 use crate::fit::alignment::Run;
 use crate::fit::numeric::Welford;
 use crate::fit::Position;
-use crate::{c, radians, Real};
+use crate::{c, Real};
 use nalgebra::Vector3;
 
-/// A block ends when the field has turned by more than this (degrees) since its first sample:
-/// the mean of a turning vector is shorter by about `θ²/24`, and its direction blurs.
-const MAX_TURN_DEG: f64 = 6.0;
+/// `cos 6°`: a block ends when the field has turned by more than 6° since its first sample
+/// (the mean of a turning vector is shorter by about `θ²/24`, and its direction blurs). A
+/// constant: the intake compares with it twice a sample, where a cosine would cost more than
+/// the rest of the comparison.
+const MAX_TURN_COS: f64 = 0.994_521_895_368_273_3;
 
 /// Blocks held back for their weight; when more are waiting (short blocks of a fast turn), the
 /// oldest takes the newest window's weight.
@@ -46,7 +48,7 @@ impl<T: Real> Block<T> {
 
     /// Whether a sample with these labels and field direction `direction` (unit) may join:
     /// the same labels, an accelerometer reading as the others have (or not), fewer than `len`
-    /// samples, a turn within [`MAX_TURN_DEG`].
+    /// samples, a turn within 6° ([`MAX_TURN_COS`]).
     pub(super) fn admits(
         &self,
         position: Option<Position>,
@@ -60,7 +62,7 @@ impl<T: Real> Block<T> {
                 && self.position == position
                 && self.run == run
                 && self.accel_ok == accel_ok
-                && self.first.dot(direction) >= radians(c::<T>(MAX_TURN_DEG)).cos())
+                && self.first.dot(direction) >= c::<T>(MAX_TURN_COS))
     }
 
     /// Adds sample number `index`.
@@ -115,16 +117,15 @@ impl<T: Real> Block<T> {
     }
 }
 
-/// Whether the field relative to the hard-iron estimate moved from `a` to `b` by more than a
-/// block may hold: a turn beyond [`MAX_TURN_DEG`] or a change of length beyond 10 %.
-pub(super) fn jumps<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> bool {
-    let (na, nb) = (a.norm(), b.norm());
+/// Whether the field relative to the hard-iron estimate moved from `a` to `b` (each with its
+/// length) by more than a block may hold: a turn beyond 6° ([`MAX_TURN_COS`]) or a change of
+/// length beyond 10 %.
+#[inline]
+pub(super) fn jumps<T: Real>((a, na): (Vector3<T>, T), (b, nb): (Vector3<T>, T)) -> bool {
     if !(na > T::zero() && nb > T::zero()) {
         return true;
     }
-    let ratio = nb / na;
-    a.dot(b) / (na * nb) < radians(c::<T>(MAX_TURN_DEG)).cos()
-        || !(ratio > c(0.9) && ratio < c(1.1))
+    a.dot(&b) < c::<T>(MAX_TURN_COS) * na * nb || !(nb > c::<T>(0.9) * na && nb < c::<T>(1.1) * na)
 }
 
 /// Closed blocks waiting for the window centred on them, oldest first.
@@ -171,5 +172,20 @@ impl<T: Real> Pending<T> {
         self.head = (self.head + 1) % PENDING;
         self.len -= 1;
         block
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_turn_constant_is_the_cosine_of_the_turn_limit() {
+        let exact = 6f64.to_radians().cos();
+        assert!(
+            (MAX_TURN_COS - exact).abs() < 1e-15,
+            "{MAX_TURN_COS} vs {exact}"
+        );
     }
 }

@@ -3,6 +3,7 @@
 mod block;
 mod reservoir;
 
+use super::quality::DipSteps;
 use super::{accel_step, AccelStep, CalibrateError, Front, Recorded, Report, SessionOptions, Taps};
 use crate::fit::accel::{AccelCalibrator, Labelling};
 use crate::fit::alignment::{Run, RunSample, RunSamples};
@@ -175,49 +176,9 @@ impl<T: Real> Extent<T> {
     }
 }
 
-/// The white part of the dip's scatter, accumulated sample by sample under the running
-/// estimates (raw gravity direction, the field relative to [`Extent`]): consecutive samples
-/// are so close in orientation that a calibration error moves both dips alike, and their
-/// difference is the noise ([`super::quality::dip_white_noise`] on the whole recording).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct WhiteNoise<T> {
-    previous: Option<(T, T)>,
-    sum_w: T,
-    sum_d2: T,
-    pairs: usize,
-}
-
-impl<T: Real> WhiteNoise<T> {
-    fn add(&mut self, accel: &Vector3<T>, mag: &Vector3<T>, weight: T) {
-        let denominator = accel.norm() * mag.norm();
-        let sin_dip = accel.dot(mag) / denominator;
-        if !(denominator > T::zero() && sin_dip.is_finite() && weight > T::zero()) {
-            self.previous = None;
-            return;
-        }
-        let dip = sin_dip.max(-T::one()).min(T::one()).asin();
-        if let Some((dip0, w0)) = self.previous {
-            let w = weight.min(w0);
-            let d = dip - dip0;
-            self.sum_w += w;
-            self.sum_d2 += w * d * d;
-            self.pairs += 1;
-        }
-        self.previous = Some((dip, weight));
-    }
-
-    fn value(&self) -> Option<T> {
-        if self.pairs < 16 || !(self.sum_w > T::zero()) {
-            return None;
-        }
-        let white = (self.sum_d2 / self.sum_w / c(2.0)).sqrt();
-        white.is_finite().then_some(white)
-    }
-}
-
 /// A streaming calibration of both sensors in fixed memory: `N` blocks of samples (default
-/// [`DEFAULT_CAPACITY`], about 40 bytes each in f32) plus about 4.7 KiB (f32) of running
-/// statistics: `Calibrator<f32, 128>` is 9 952 bytes.
+/// [`DEFAULT_CAPACITY`], about 42 bytes each in f32) plus about 4.9 KiB (f32) of running
+/// statistics: `Calibrator<f32, 128>` is 10 368 bytes.
 ///
 /// [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
 /// Table 1 position and run) and does the streaming parts of every step at once:
@@ -276,7 +237,11 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     keyed_centre: Vector3<T>,
     field_cells: u128,
     gravity_faces: u8,
-    white: WhiteNoise<T>,
+    /// The white part of the dip's scatter, accumulated sample by sample under the running
+    /// estimates (raw gravity direction, the field relative to [`Extent`]): consecutive
+    /// samples are so close in orientation that a calibration error moves both dips alike,
+    /// and their difference is the noise.
+    white: DipSteps<T>,
     last_weight: T,
     last_labelled: Option<usize>,
     has_runs: bool,
@@ -287,8 +252,9 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     coverage_max: u32,
     /// A sphere through the kept blocks has given the hard iron.
     centre_known: bool,
-    /// The last two finite fields relative to the hard-iron estimate, oldest first.
-    recent: [Option<Vector3<T>>; 2],
+    /// The last two finite fields relative to the hard-iron estimate, with their lengths,
+    /// oldest first.
+    recent: [Option<(Vector3<T>, T)>; 2],
     /// The open block began with a jump from the sample before it.
     block_jumped: bool,
     spikes: usize,
@@ -316,12 +282,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             keyed_centre: Vector3::zeros(),
             field_cells: 0,
             gravity_faces: 0,
-            white: WhiteNoise {
-                previous: None,
-                sum_w: T::zero(),
-                sum_d2: T::zero(),
-                pairs: 0,
-            },
+            white: DipSteps::new(),
             last_weight: T::zero(),
             last_labelled: None,
             has_runs: false,
@@ -374,12 +335,10 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         if let Some(event) = self.detector.push(&s.accel, &s.mag) {
             self.take_event(event);
         }
-        if let Some(window) = self.detector.window() {
-            self.last_weight = super::pairs::quasi_static_weight(
-                window.accel_rel_std,
-                self.options.still.accel_threshold,
-            );
-            let scale = window.accel.norm();
+        if let Some((mean, rel_var)) = self.detector.accel_window() {
+            self.last_weight =
+                super::pairs::quasi_static_weight(rel_var, self.options.still.accel_threshold);
+            let scale = mean.norm();
             let extent = self.extent;
             if let (Some(extent), true) = (extent, scale > T::zero()) {
                 let a = s.accel / scale;
@@ -408,15 +367,19 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                 }
             }
             let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
-            let direction = relative
-                .try_normalize(T::zero())
-                .unwrap_or_else(Vector3::zeros);
+            let length = relative.norm();
+            let direction = if length > T::zero() {
+                relative / length
+            } else {
+                Vector3::zeros()
+            };
+            let relative = (relative, length);
             // A lone sample that jumped away from the one before it and back again with this
             // one is a spike: dropped, not averaged into a block.
-            let jumped = self.recent[1].is_some_and(|p| block::jumps(&p, &relative));
+            let jumped = self.recent[1].is_some_and(|p| block::jumps(p, relative));
             let spike = jumped
                 && self.block.len() == 1
-                && self.recent[0].is_some_and(|p| !block::jumps(&p, &relative))
+                && self.recent[0].is_some_and(|p| !block::jumps(p, relative))
                 && self.block_jumped;
             if spike {
                 self.block.clear();
@@ -567,7 +530,9 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         entry.still = still;
         let Some(extent) = self.extent else { return };
         self.since_centre += 1;
-        if self.since_centre >= RECENTRE_BLOCKS || self.reservoir.len() < RECENTRE_BLOCKS {
+        let kept = self.reservoir.len();
+        if self.since_centre >= RECENTRE_BLOCKS.max(kept / RECENTRE_SHARE) || kept < RECENTRE_BLOCKS
+        {
             self.since_centre = 0;
             let sphere = sphere_centre(&self.reservoir);
             self.centre_known |= sphere.is_some();
@@ -610,6 +575,11 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
 
 /// Blocks between two estimates of the hard iron (from the kept blocks, [`sphere_centre`]).
 const RECENTRE_BLOCKS: usize = 32;
+
+/// A large reservoir re-estimates the hard iron after this share of its blocks instead (each
+/// estimate reads every kept block: the cost per block stays bounded, about `RECENTRE_SHARE`
+/// entries read, at any capacity; from 256 blocks down, every [`RECENTRE_BLOCKS`]).
+const RECENTRE_SHARE: usize = 8;
 
 /// The centre of the least-squares sphere `|m − c|² = r²` through the kept blocks' fields (the
 /// linear form `2 m·c + k = |m|²`, about their mean for conditioning): far better than the
@@ -801,7 +771,7 @@ impl<T: Real, const N: usize> Front<T> for Calibrator<T, N> {
         _mag: MagCalibration<T>,
         _options: &SessionOptions<T>,
     ) -> Option<T> {
-        self.white.value()
+        self.white.white_noise()
     }
 
     fn has_runs(&self) -> bool {

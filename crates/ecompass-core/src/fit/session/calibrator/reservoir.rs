@@ -76,15 +76,26 @@ pub(super) fn dominant_axis<T: Real>(v: &Vector3<T>) -> Option<(usize, bool)> {
 /// when that holds two more than its own key; else of its own key's least still entry when it
 /// is at least as still. Every field direction visited keeps an entry as long as there is room
 /// for one per direction, and within a cell the stillest win.
+///
+/// The entries of each field cell are chained (`heads`, `next`), so that finding the one to
+/// replace reads one cell's entries, not all `N`: `2 N + 144` bytes buy an offer that costs
+/// about `N / cells visited` instead of `N`.
 #[derive(Debug, Clone)]
 pub(super) struct Reservoir<T, const N: usize> {
     entries: [Option<Entry<T>>; N],
     len: usize,
     counts: [u16; KEYS],
     cells: [u16; CELLS],
+    /// The first entry of each field cell's chain ([`END`]: none).
+    heads: [u16; CELLS],
+    /// The next entry of the same field cell's chain ([`END`]: the last).
+    next: [u16; N],
     /// Entries replaced or turned away since the start.
     pub(super) replaced: usize,
 }
+
+/// The end of a chain of entries.
+const END: u16 = u16::MAX;
 
 /// The field cell of a key.
 fn cell(key: u16) -> usize {
@@ -92,12 +103,21 @@ fn cell(key: u16) -> usize {
 }
 
 impl<T: Real, const N: usize> Reservoir<T, N> {
+    /// The chains index entries with `u16`, [`END`] excluded.
+    const FITS_U16: () = assert!(
+        N < END as usize,
+        "a reservoir holds fewer than 65 535 entries"
+    );
+
     pub(super) fn new() -> Self {
+        let () = Self::FITS_U16;
         Reservoir {
             entries: [None; N],
             len: 0,
             counts: [0; KEYS],
             cells: [0; CELLS],
+            heads: [END; CELLS],
+            next: [END; N],
             replaced: 0,
         }
     }
@@ -126,6 +146,31 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
         }
     }
 
+    /// Puts entry `index` (holding `key`) at the head of its field cell's chain.
+    fn link(&mut self, index: usize, key: u16) {
+        let (Some(head), Some(next)) = (self.heads.get_mut(cell(key)), self.next.get_mut(index))
+        else {
+            return;
+        };
+        *next = *head;
+        // `index < N < END`: it fits.
+        *head = index as u16;
+    }
+
+    /// Takes entry `index` out of the chain of field cell `c`, whose entry `before` precedes
+    /// it ([`END`]: it is the head).
+    fn unlink(&mut self, index: usize, before: u16, c: usize) {
+        let after = self.next.get(index).copied().unwrap_or(END);
+        let link = if before == END {
+            self.heads.get_mut(c)
+        } else {
+            self.next.get_mut(usize::from(before))
+        };
+        if let Some(link) = link {
+            *link = after;
+        }
+    }
+
     /// The most crowded key of field cell `c` and its count.
     fn crowded_key(&self, c: usize) -> (u16, u16) {
         (0..6u16)
@@ -137,10 +182,28 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
             )
     }
 
+    /// The least still entry holding `key` (of equals, the first in index order), with the
+    /// entry before it in its cell's chain and its weight.
+    fn least_still(&self, key: u16) -> Option<(usize, u16, T)> {
+        let mut best: Option<(usize, u16, T)> = None;
+        let (mut before, mut at) = (END, self.heads.get(cell(key)).copied().unwrap_or(END));
+        while let Some(Some(e)) = self.entries.get(usize::from(at)) {
+            let i = usize::from(at);
+            let better = |(b, _, w): (usize, u16, T)| e.still < w || (e.still == w && i < b);
+            if e.key == key && best.is_none_or(better) {
+                best = Some((i, before, e.still));
+            }
+            before = at;
+            at = self.next.get(i).copied().unwrap_or(END);
+        }
+        best
+    }
+
     /// Offers an entry; it is kept or turned away as the type's rule says.
     pub(super) fn offer(&mut self, entry: Entry<T>) {
         if let Some(slot) = self.entries.get_mut(self.len) {
             *slot = Some(entry);
+            self.link(self.len, entry.key);
             self.len += 1;
             self.bump(entry.key, true);
             return;
@@ -166,32 +229,28 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
                 entry.key
             }
         };
-        let victim = self
-            .entries
-            .iter()
-            .enumerate()
-            .filter_map(|(i, e)| e.filter(|e| e.key == target).map(|e| (i, e.still)))
-            .fold(None, |best: Option<(usize, T)>, (i, w)| match best {
-                Some((_, bw)) if bw <= w => best,
-                _ => Some((i, w)),
-            });
-        let Some((index, still)) = victim else { return };
+        let Some((index, before, still)) = self.least_still(target) else {
+            return;
+        };
         if target == entry.key && still > entry.still {
             return;
         }
+        self.unlink(index, before, cell(target));
         if let Some(slot) = self.entries.get_mut(index) {
             if let Some(old) = slot.replace(entry) {
                 self.bump(old.key, false);
             }
             self.bump(entry.key, true);
         }
+        self.link(index, entry.key);
     }
 
     /// Recomputes every entry's cell with `key` (after the hard-iron estimate moved).
     pub(super) fn rekey(&mut self, key: impl Fn(&Entry<T>) -> Option<u16>) {
         self.counts = [0; KEYS];
         self.cells = [0; CELLS];
-        for i in 0..N {
+        self.heads = [END; CELLS];
+        for i in 0..self.len {
             let Some(Some(e)) = self.entries.get_mut(i) else {
                 continue;
             };
@@ -200,6 +259,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
             }
             let k = e.key;
             self.bump(k, true);
+            self.link(i, k);
         }
     }
 }
@@ -230,5 +290,131 @@ impl<T: Real, const N: usize> QuasiStatic<T> for Blocks<'_, T, N> {
                 f(usize::from(e.count), &e.accel, &m2);
             }
         });
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::indexing_slicing)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic generator (64-bit LCG, high bits).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn next(&mut self) -> u64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            self.0 >> 33
+        }
+    }
+
+    fn entry(key: u16, still: f64) -> Entry<f64> {
+        Entry {
+            accel: Vector3::zeros(),
+            mag: Vector3::new(f64::from(key), still, 0.0),
+            accel_m2: 0.0,
+            count: 1,
+            still,
+            position: None,
+            run: None,
+            key,
+        }
+    }
+
+    /// The replacement rule of [`Reservoir::offer`] restated over a plain list, every entry
+    /// scanned: the index replaced, or `None` when the entry is turned away.
+    fn reference_victim(entries: &[Entry<f64>], new: &Entry<f64>) -> Option<usize> {
+        let key_count = |k: u16| entries.iter().filter(|e| e.key == k).count();
+        let cell_count = |c: usize| {
+            entries
+                .iter()
+                .filter(|e| usize::from(e.key) / 6 == c)
+                .count()
+        };
+        let crowded_key = |c: usize| {
+            (0..6)
+                .map(|f| (c * 6 + f) as u16)
+                .fold((0u16, 0usize), |b, k| {
+                    if key_count(k) > b.1 {
+                        (k, key_count(k))
+                    } else {
+                        b
+                    }
+                })
+        };
+        let own_cell = usize::from(new.key) / 6;
+        let (crowded, most) = (0..CELLS).fold((0, 0), |b, c| {
+            if cell_count(c) > b.1 {
+                (c, cell_count(c))
+            } else {
+                b
+            }
+        });
+        let target = if most > cell_count(own_cell) + 1 {
+            crowded_key(crowded).0
+        } else {
+            let (key, n) = crowded_key(own_cell);
+            if n > key_count(new.key) + 1 {
+                key
+            } else {
+                new.key
+            }
+        };
+        let (index, victim) = entries
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| e.key == target)
+            .fold(None, |b: Option<(usize, &Entry<f64>)>, (i, e)| match b {
+                Some((_, v)) if v.still <= e.still => b,
+                _ => Some((i, e)),
+            })?;
+        (target != new.key || victim.still <= new.still).then_some(index)
+    }
+
+    #[test]
+    fn the_chained_search_replaces_what_a_scan_of_every_entry_would() {
+        const N: usize = 48;
+        let mut rng = Lcg(7);
+        let mut reservoir: Reservoir<f64, N> = Reservoir::new();
+        let mut plain: Vec<Entry<f64>> = Vec::new();
+        let mut replaced = 0;
+        for step in 0..20_000 {
+            // Few cells, so that they crowd; weights on a coarse grid, so that they tie.
+            let key = (rng.next() % 5 * 6 * 7 + rng.next() % 6) as u16;
+            let still = (rng.next() % 5) as f64 / 4.0;
+            let new = entry(key, still);
+            if plain.len() < N {
+                plain.push(new);
+            } else if let Some(i) = reference_victim(&plain, &new) {
+                plain[i] = new;
+                replaced += 1;
+            }
+            reservoir.offer(new);
+            if step % 1000 == 999 {
+                // Rekeying with the same keys keeps everything and rebuilds the chains.
+                reservoir.rekey(|e| Some(e.key));
+            }
+            let kept: Vec<Entry<f64>> = reservoir.entries.iter().flatten().copied().collect();
+            assert_eq!(kept, plain, "step {step}");
+        }
+        assert!(
+            replaced > 1000,
+            "the test must exercise replacements: {replaced}"
+        );
+        // Every entry is on its field cell's chain exactly once.
+        let mut seen = [0usize; N];
+        for (c, head) in reservoir.heads.iter().enumerate() {
+            let mut at = *head;
+            while at != END {
+                let i = usize::from(at);
+                assert_eq!(cell(plain[i].key), c);
+                seen[i] += 1;
+                at = reservoir.next[i];
+            }
+        }
+        assert_eq!(seen, [1; N]);
     }
 }
