@@ -3,6 +3,7 @@
 mod block;
 mod reservoir;
 
+use super::quality::DipSteps;
 use super::{accel_step, AccelStep, CalibrateError, Front, Recorded, Report, SessionOptions, Taps};
 use crate::fit::accel::{AccelCalibrator, Labelling};
 use crate::fit::alignment::{Run, RunSample, RunSamples};
@@ -176,54 +177,16 @@ impl<T: Real> Extent<T> {
     }
 }
 
-/// The white part of the dip's scatter, accumulated sample by sample under the running
-/// estimates (raw gravity direction, the field relative to [`Extent`]): consecutive samples
-/// are so close in orientation that a calibration error moves both dips alike, and their
-/// difference is the noise ([`super::quality::dip_white_noise`] on the whole recording).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct WhiteNoise<T> {
-    previous: Option<(T, T)>,
-    sum_w: T,
-    sum_d2: T,
-    pairs: usize,
-}
-
-impl<T: Real> WhiteNoise<T> {
-    fn add(&mut self, accel: &Vector3<T>, mag: &Vector3<T>, weight: T) {
-        let denominator = accel.norm() * mag.norm();
-        let sin_dip = accel.dot(mag) / denominator;
-        if !(denominator > T::zero() && sin_dip.is_finite() && weight > T::zero()) {
-            self.previous = None;
-            return;
-        }
-        let dip = sin_dip.max(-T::one()).min(T::one()).asin();
-        if let Some((dip0, w0)) = self.previous {
-            let w = weight.min(w0);
-            let d = dip - dip0;
-            self.sum_w += w;
-            self.sum_d2 += w * d * d;
-            self.pairs += 1;
-        }
-        self.previous = Some((dip, weight));
-    }
-
-    fn value(&self) -> Option<T> {
-        if self.pairs < 16 || !(self.sum_w > T::zero()) {
-            return None;
-        }
-        let white = (self.sum_d2 / self.sum_w / c(2.0)).sqrt();
-        white.is_finite().then_some(white)
-    }
-}
-
 /// The white (sample-to-sample) noise of the raw field, from second differences of consecutive
 /// quasi-static samples: a steady turn cancels in `m₊ − 2m + m₋`, white noise of σ per axis
 /// leaves `6σ²` on each of the three axes. The blocks average it away, so the ellipsoid over
 /// them would see a smaller scatter than the samples have; this is the per-sample figure.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct FieldNoise<T> {
-    /// The last two fields relative to the hard-iron estimate, oldest first.
+    /// The last two raw fields, oldest first.
     previous: [Option<Vector3<T>>; 2],
+    /// The newest of them jumped from the one before it.
+    jumped: bool,
     sum_w: T,
     sum_d2: T,
     triples: usize,
@@ -233,22 +196,23 @@ impl<T: Real> FieldNoise<T> {
     fn new() -> Self {
         FieldNoise {
             previous: [None, None],
+            jumped: false,
             sum_w: T::zero(),
             sum_d2: T::zero(),
             triples: 0,
         }
     }
 
-    /// Adds the field relative to the hard-iron estimate (`None`: no reading), weighted by the
-    /// stillness of its window. A jump (a spike, a block-breaking turn) breaks the chain.
-    fn add(&mut self, relative: Option<Vector3<T>>, weight: T) {
-        let Some(m) = relative else {
+    /// Adds a raw field reading (`None`: no reading), whether it jumped from the one before
+    /// (the intake's test: a spike or a block-breaking turn breaks the chain), weighted by the
+    /// stillness of its window.
+    fn add(&mut self, mag: Option<&Vector3<T>>, jumped: bool, weight: T) {
+        let Some(m) = mag else {
             self.previous = [None, None];
             return;
         };
-        if let [Some(a), Some(b)] = self.previous {
-            let smooth = !block::jumps(&a, &b) && !block::jumps(&b, &m);
-            if smooth && weight > T::zero() {
+        if let ([Some(a), Some(b)], false, false) = (self.previous, self.jumped, jumped) {
+            if weight > T::zero() {
                 let d = m - b - b + a;
                 self.sum_w += weight;
                 self.sum_d2 += weight * d.norm_squared();
@@ -256,7 +220,8 @@ impl<T: Real> FieldNoise<T> {
             }
         }
         let [_, last] = self.previous;
-        self.previous = [last, Some(m)];
+        self.previous = [last, Some(*m)];
+        self.jumped = jumped;
     }
 
     /// The noise per axis (input units), with at least 16 triples.
@@ -270,8 +235,8 @@ impl<T: Real> FieldNoise<T> {
 }
 
 /// A streaming calibration of both sensors in fixed memory: `N` blocks of samples (default
-/// [`DEFAULT_CAPACITY`], about 40 bytes each in f32) plus about 4.7 KiB (f32) of running
-/// statistics: `Calibrator<f32, 128>` is 10 000 bytes.
+/// [`DEFAULT_CAPACITY`], about 42 bytes each in f32) plus about 4.9 KiB (f32) of running
+/// statistics: `Calibrator<f32, 128>` is 10 368 bytes.
 ///
 /// [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
 /// Table 1 position and run) and does the streaming parts of every step at once:
@@ -330,7 +295,11 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     keyed_centre: Vector3<T>,
     field_cells: u128,
     gravity_faces: u8,
-    white: WhiteNoise<T>,
+    /// The white part of the dip's scatter, accumulated sample by sample under the running
+    /// estimates (raw gravity direction, the field relative to [`Extent`]): consecutive
+    /// samples are so close in orientation that a calibration error moves both dips alike,
+    /// and their difference is the noise.
+    white: DipSteps<T>,
     field_noise: FieldNoise<T>,
     last_weight: T,
     last_labelled: Option<usize>,
@@ -342,8 +311,9 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     coverage_max: u32,
     /// A sphere through the kept blocks has given the hard iron.
     centre_known: bool,
-    /// The last two finite fields relative to the hard-iron estimate, oldest first.
-    recent: [Option<Vector3<T>>; 2],
+    /// The last two finite fields relative to the hard-iron estimate, with their lengths,
+    /// oldest first.
+    recent: [Option<(Vector3<T>, T)>; 2],
     /// The open block began with a jump from the sample before it.
     block_jumped: bool,
     spikes: usize,
@@ -371,12 +341,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             keyed_centre: Vector3::zeros(),
             field_cells: 0,
             gravity_faces: 0,
-            white: WhiteNoise {
-                previous: None,
-                sum_w: T::zero(),
-                sum_d2: T::zero(),
-                pairs: 0,
-            },
+            white: DipSteps::new(),
             field_noise: FieldNoise::new(),
             last_weight: T::zero(),
             last_labelled: None,
@@ -430,12 +395,10 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         if let Some(event) = self.detector.push(&s.accel, &s.mag) {
             self.take_event(event);
         }
-        if let Some(window) = self.detector.window() {
-            self.last_weight = super::pairs::quasi_static_weight(
-                window.accel_rel_std,
-                self.options.still.accel_threshold,
-            );
-            let scale = window.accel.norm();
+        if let Some((mean, rel_var)) = self.detector.accel_window() {
+            self.last_weight =
+                super::pairs::quasi_static_weight(rel_var, self.options.still.accel_threshold);
+            let scale = mean.norm();
             let extent = self.extent;
             if let (Some(extent), true) = (extent, scale > T::zero()) {
                 let a = s.accel / scale;
@@ -464,16 +427,20 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                 }
             }
             let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
-            self.field_noise.add(Some(relative), self.last_weight);
-            let direction = relative
-                .try_normalize(T::zero())
-                .unwrap_or_else(Vector3::zeros);
+            let length = relative.norm();
+            let direction = if length > T::zero() {
+                relative / length
+            } else {
+                Vector3::zeros()
+            };
+            let relative = (relative, length);
             // A lone sample that jumped away from the one before it and back again with this
             // one is a spike: dropped, not averaged into a block.
-            let jumped = self.recent[1].is_some_and(|p| block::jumps(&p, &relative));
+            let jumped = self.recent[1].is_some_and(|p| block::jumps(p, relative));
+            self.field_noise.add(Some(&s.mag), jumped, self.last_weight);
             let spike = jumped
                 && self.block.len() == 1
-                && self.recent[0].is_some_and(|p| !block::jumps(&p, &relative))
+                && self.recent[0].is_some_and(|p| !block::jumps(p, relative))
                 && self.block_jumped;
             if spike {
                 self.block.clear();
@@ -498,7 +465,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         } else {
             self.close_block();
             self.recent = [None, None];
-            self.field_noise.add(None, T::zero());
+            self.field_noise.add(None, false, T::zero());
         }
         self.progress()
     }
@@ -625,7 +592,9 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         entry.still = still;
         let Some(extent) = self.extent else { return };
         self.since_centre += 1;
-        if self.since_centre >= RECENTRE_BLOCKS || self.reservoir.len() < RECENTRE_BLOCKS {
+        let kept = self.reservoir.len();
+        if self.since_centre >= RECENTRE_BLOCKS.max(kept / RECENTRE_SHARE) || kept < RECENTRE_BLOCKS
+        {
             self.since_centre = 0;
             let sphere = sphere_centre(&self.reservoir);
             self.centre_known |= sphere.is_some();
@@ -668,6 +637,11 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
 
 /// Blocks between two estimates of the hard iron (from the kept blocks, [`sphere_centre`]).
 const RECENTRE_BLOCKS: usize = 32;
+
+/// A large reservoir re-estimates the hard iron after this share of its blocks instead (each
+/// estimate reads every kept block: the cost per block stays bounded, about `RECENTRE_SHARE`
+/// entries read, at any capacity; from 256 blocks down, every [`RECENTRE_BLOCKS`]).
+const RECENTRE_SHARE: usize = 8;
 
 /// The centre of the least-squares sphere `|m − c|² = r²` through the kept blocks' fields (the
 /// linear form `2 m·c + k = |m|²`, about their mean for conditioning): far better than the
@@ -859,7 +833,7 @@ impl<T: Real, const N: usize> Front<T> for Calibrator<T, N> {
         _mag: MagCalibration<T>,
         _options: &SessionOptions<T>,
     ) -> Option<T> {
-        self.white.value()
+        self.white.white_noise()
     }
 
     fn field_white_noise(&self) -> Option<(T, T)> {
