@@ -236,7 +236,7 @@ impl<T: Real> FieldNoise<T> {
 
 /// A streaming calibration of both sensors in fixed memory: `N` blocks of samples (default
 /// [`DEFAULT_CAPACITY`], about 42 bytes each in f32) plus about 4.9 KiB (f32) of running
-/// statistics: `Calibrator<f32, 128>` is 10 368 bytes.
+/// statistics: `Calibrator<f32, 128>` is 10 416 bytes.
 ///
 /// [`Calibrator::push`] takes each raw reading (and, with [`Calibrator::push_recorded`], its
 /// Table 1 position and run) and does the streaming parts of every step at once:
