@@ -714,6 +714,13 @@ struct BlockPairs<'a, T, const N: usize> {
 impl<T: Real, const N: usize> Source for BlockPairs<'_, T, N> {
     type Item = misalignment::Pair<T>;
 
+    // Not inlined: in a release build, with this visit inlined into the misalignment fit's
+    // linear pass, that pass summed these pairs into an impossible (negative) dip variance
+    // and started from a rotation of 50° (measured: reliability sensor_planar_data, release
+    // only; the same pairs copied into a slice, or this visit kept out of line, give the debug
+    // build's fit). The cause in the generated code is not identified; this keeps the fit
+    // correct in both builds.
+    #[inline(never)]
     fn for_each<F: FnMut(&Self::Item)>(&self, mut f: F) {
         let tolerance = c(DEFAULT_GRAVITY_TOLERANCE);
         self.reservoir.for_each(|e| {
