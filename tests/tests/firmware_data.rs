@@ -34,7 +34,7 @@ const MAG_AXES: &str = "+x-y-z";
 const ACCEL_AXES: &str = "-x+y+z";
 
 /// Largest accepted |f32 − f64| of every compared number (radians for angles) on the firmware:
-/// the f32 round-trip bound of the core's tests (`TOL_F32` in crates/ecompass-core/tests/
+/// the f32 round-trip bound of the core's tests (`TOL_F32` in crates/ecompass-core/tests/integration/
 /// attitude.rs). Generated into `heading_cases.rs`; the generator asserts the observed maximum
 /// stays below a quarter of it. (Against the host's f32 the firmware must be bit-exact.)
 const F64_BOUND_RAD: f64 = 1e-5;

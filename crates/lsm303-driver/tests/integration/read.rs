@@ -1,7 +1,6 @@
 //! Status, raw and scaled reads, temperature, samples and sensitivities, transaction-exact.
-mod common;
 
-use common::*;
+use crate::common::*;
 use embedded_hal_mock::eh1::delay::NoopDelay;
 use embedded_hal_mock::eh1::i2c::Transaction as T;
 use lsm303_driver::{

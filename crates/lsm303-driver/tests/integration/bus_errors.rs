@@ -1,8 +1,7 @@
 //! Bus errors from the mock reach the caller as `Error::Bus` with their kind, from every
 //! method that touches the bus; a failed write leaves the shadow unchanged.
-mod common;
 
-use common::*;
+use crate::common::*;
 use embedded_hal::i2c::{ErrorKind, NoAcknowledgeSource};
 use embedded_hal_mock::eh1::delay::NoopDelay;
 use embedded_hal_mock::eh1::i2c::{Mock, Transaction as T};

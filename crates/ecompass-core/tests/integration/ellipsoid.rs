@@ -1018,7 +1018,7 @@ fn cpu_time() -> std::time::Duration {
         .unwrap_or_default()
 }
 
-/// `cargo test -p ecompass-core --release --test ellipsoid print_timing -- --ignored --nocapture`
+/// `cargo test -p ecompass-core --release --test integration ellipsoid::print_timing -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn print_timing_300k() {

@@ -1,6 +1,6 @@
 //! The compass: calibration applied to raw readings, and every validity reason triggered.
 
-mod synth;
+use crate::synth;
 
 use ecompass_core::{
     AccelCalibration, AxisMap, Calibration, Compass, Invalid, Limits, MagCalibration, Vector3,

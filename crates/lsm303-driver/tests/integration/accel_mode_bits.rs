@@ -2,11 +2,10 @@
 //! change: never both set on the chip, power-down with LPen clear (0x07), and the exact
 //! bytes of the transitions that used to go wrong. Register values from the test-side table
 //! (`common`), written from the datasheets.
-mod common;
 
 use std::convert::Infallible;
 
-use common::*;
+use crate::common::*;
 use embedded_hal::i2c::{ErrorType, I2c, Operation};
 use embedded_hal_mock::eh1::delay::NoopDelay;
 use embedded_hal_mock::eh1::i2c::Transaction as T;

@@ -1,6 +1,6 @@
 //! Round-trip tests of roll, pitch and heading in f32 and f64.
 
-mod synth;
+use crate::synth;
 
 use ecompass_core::{
     heading_from_horizontal, heading_trig, heading_vector, roll_pitch, tilt_compensate,

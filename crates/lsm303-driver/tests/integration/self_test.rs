@@ -1,8 +1,7 @@
 //! LSM303AGR self-test procedures, transaction-exact (ST's procedure: settle, discard one,
 //! average 5 (accelerometer) or 50 (magnetometer) samples with self-test off and on).
-mod common;
 
-use common::*;
+use crate::common::*;
 use embedded_hal_mock::eh1::delay::{CheckedDelay, NoopDelay, Transaction as D};
 use embedded_hal_mock::eh1::i2c::Transaction as T;
 use lsm303_driver::{Chip, Error};

@@ -677,7 +677,7 @@ fn mirrored_axis_map() {
     );
 }
 
-/// Timing (release): `cargo test --release -p ecompass-core --test accel timing -- --ignored --nocapture`.
+/// Timing (release): `cargo test --release -p ecompass-core --test integration accel::timing -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn timing() {

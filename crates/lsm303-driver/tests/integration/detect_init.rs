@@ -1,7 +1,6 @@
 //! Detection, identification and `init`, transaction-exact.
-mod common;
 
-use common::*;
+use crate::common::*;
 use embedded_hal::i2c::{ErrorKind, NoAcknowledgeSource};
 use embedded_hal_mock::eh1::delay::{CheckedDelay, NoopDelay, Transaction as D};
 use embedded_hal_mock::eh1::i2c::{Mock, Transaction as T};

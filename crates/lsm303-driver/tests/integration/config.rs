@@ -1,7 +1,6 @@
 //! Configuration setters: the bytes written and the waits, transaction-exact.
-mod common;
 
-use common::*;
+use crate::common::*;
 use embedded_hal_mock::eh1::delay::{CheckedDelay, NoopDelay, Transaction as D};
 use embedded_hal_mock::eh1::i2c::Transaction as T;
 use lsm303_driver::{

@@ -1,13 +1,12 @@
 //! The async driver: same transactions as the blocking one, against the mock and the model;
 //! both drivers in one build.
 #![cfg(feature = "async")]
-mod common;
 
 use std::future::Future;
 use std::pin::pin;
 use std::task::{Context, Poll, Waker};
 
-use common::*;
+use crate::common::*;
 use embedded_hal::i2c::ErrorKind;
 use embedded_hal_mock::eh1::delay::{CheckedDelay, Transaction as D};
 use embedded_hal_mock::eh1::i2c::{Mock, Transaction as T};

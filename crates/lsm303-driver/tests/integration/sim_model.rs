@@ -2,12 +2,11 @@
 //! full scale, DLHC X, Z, Y order, negative values, saturation, data-ready, overrun, single
 //! mode, hard-iron offsets, self-test and fault injection.
 #![cfg(feature = "sim")]
-mod common;
 
 use std::cell::RefCell;
 use std::rc::Rc;
 
-use common::*;
+use crate::common::*;
 use embedded_hal::i2c::{ErrorKind, I2c, NoAcknowledgeSource};
 use lsm303_driver::sim::{Constant, NoDelay, SimulatedLsm303, VectorSource};
 use lsm303_driver::{

@@ -3,7 +3,7 @@
 //! independently of the crate.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-mod synth;
+use crate::synth;
 
 use ecompass_core::fit::misalignment::{
     fit_misalignment, gravity_weight, Corrected, GravityWeighted, Loss, Misalignment,
