@@ -16,8 +16,7 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-mod common;
-use common::{cli, outcome, s, Outcome, Tmp, BIN};
+use crate::common::{cli, outcome, s, Outcome, Tmp, BIN};
 
 /// What an existing calibration holds before a refused run; it must hold it after.
 const EXISTING: &[u8] = b"{\"format\": \"an older calibration, kept byte for byte\"}\n";

@@ -389,7 +389,7 @@ fn errors_are_clear_and_leave_no_file() {
 /// 0.15 µT per count), as `ecompass-cli fit --accel-scale 0.001 --mag-scale 0.15` reads them:
 ///
 /// ```text
-/// ECOMPASS_REPORT_CSV=DIR cargo test -p ecompass-cli --test report -- --ignored docs_picture
+/// ECOMPASS_REPORT_CSV=DIR cargo test -p ecompass-cli --test integration -- --ignored report::docs_picture
 /// ```
 /// writes `DIR/positions.csv` and `DIR/rotation.csv` (without the variable: a temporary
 /// folder) and draws the simulator's true calibration. With `ECOMPASS_REPORT_CALIBRATION=FILE`

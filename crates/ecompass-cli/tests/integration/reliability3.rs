@@ -7,8 +7,7 @@
 
 use std::path::Path;
 
-mod common;
-use common::{cli, s, Outcome, Tmp};
+use crate::common::{cli, s, Outcome, Tmp};
 
 /// What an existing output holds before a refused run; it must hold it after.
 const EXISTING: &[u8] = b"{\"format\": \"an older file, kept byte for byte\"}\n";
@@ -53,7 +52,7 @@ fn data(relative: &str) -> String {
 // 10. A refusal names the real cause: a short arc, with its measured extent
 // ---------------------------------------------------------------------------------------------
 
-/// BROAD trial 09's quasi-static samples (as `crates/ecompass-core/tests/truth.rs` selects
+/// BROAD trial 09's quasi-static samples (as `crates/ecompass-core/tests/integration/truth.rs` selects
 /// them: |gyro| below 20°/s, |A| within 5 % of 1 g), in the file's own axes and units, as a
 /// sample CSV `t,ax_mps2,…,mx_uT,…`. Returns the CSV and the x range of the field, µT.
 fn broad_quasi_static(trial: &str) -> (String, f64) {

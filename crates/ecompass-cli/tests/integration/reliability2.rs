@@ -17,8 +17,7 @@ use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-mod common;
-use common::{cli, outcome, s, Outcome, Tmp, BIN};
+use crate::common::{cli, outcome, s, Outcome, Tmp, BIN};
 
 /// What an existing output holds before a refused run; it must hold it after.
 const EXISTING: &[u8] = b"{\"format\": \"an older file, kept byte for byte\"}\n";
@@ -860,9 +859,12 @@ const CHILD: &str = "ECOMPASS_REL2_CHILD";
 
 /// Runs this test binary's test `name` as a child with `job` (and `arg`) in the environment.
 fn child(name: &str, job: &str, arg: &Path) -> Command {
+    // The test's name as the harness knows it: its module path without the binary's name.
+    let module = module_path!().split_once("::").map_or("", |(_, m)| m);
+    let exact = format!("{module}::{name}");
     let mut command = Command::new(std::env::current_exe().unwrap());
     command
-        .args(["--exact", name, "--nocapture", "--test-threads", "1"])
+        .args(["--exact", &exact, "--nocapture", "--test-threads", "1"])
         .env(CHILD, job)
         .env("ECOMPASS_REL2_ARG", arg);
     command

@@ -1,5 +1,5 @@
 //! Fixtures shared by the binary's reliability tests: a temporary folder and a run of the CLI.
-// Each test binary compiles this module on its own and uses only part of it.
+// Not every part is used by the tests that are built.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
