@@ -716,9 +716,11 @@ impl<T: Real, const N: usize> Source for BlockPairs<'_, T, N> {
 
     // Not inlined: in a release build, with this visit inlined into the misalignment fit's
     // linear pass, that pass summed these pairs into an impossible (negative) dip variance
-    // and started from a rotation of 50° (measured: reliability sensor_planar_data, release
-    // only; the same pairs copied into a slice, or this visit kept out of line, give the debug
-    // build's fit). The cause in the generated code is not identified; this keeps the fit
+    // and started from a rotation of 50° (measured: the CLI's reliability::sensor_planar_data,
+    // release only; the same pairs copied into a slice, or this visit kept out of line, give
+    // the debug build's fit). Without this attribute it fails with `codegen-units = 1` and LTO
+    // fat, thin or off, and passes with the `quick` profile (16 units); valgrind's memcheck
+    // finds no read of uninitialised memory. The cause is not identified; this keeps the fit
     // correct in both builds.
     #[inline(never)]
     fn for_each<F: FnMut(&Self::Item)>(&self, mut f: F) {
