@@ -246,7 +246,7 @@ impl<T: Real> Coverage<T> {
 
 /// The cell holding `direction` (any length); `None` for a zero or non-finite vector.
 pub fn cell_of<T: Real>(direction: &Vector3<T>) -> Option<usize> {
-    let norm = direction.norm();
+    let norm = direction.norm_squared().fast_sqrt();
     (norm.is_finite() && norm > T::zero()).then(|| cell_of_unit(&(direction / norm)))
 }
 

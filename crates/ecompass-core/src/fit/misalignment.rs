@@ -116,7 +116,7 @@ impl<T, P: Source<Item = Pair<T>> + ?Sized> Pairs<T> for P {}
 /// input). It cannot see a linear acceleration perpendicular to gravity (that changes |a| only
 /// to second order); a stillness detector on the local variance does better where available.
 pub fn gravity_weight<T: Real>(accel: &Vector3<T>, tolerance: T) -> T {
-    let e = (accel.norm() - T::one()).abs() / tolerance;
+    let e = (accel.norm_squared().fast_sqrt() - T::one()).abs() / tolerance;
     if e.is_finite() && e < T::one() {
         let u = T::one() - e * e;
         u * u

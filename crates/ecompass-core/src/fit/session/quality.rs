@@ -72,14 +72,16 @@ impl<T: Real> DipSteps<T> {
     /// Adds the next reading: gravity direction `a`, field `m` (any scale), weight `w`. A
     /// zero, non-finite or unweighted reading breaks the chain of consecutive pairs.
     pub(super) fn add(&mut self, a: &Vector3<T>, m: &Vector3<T>, w: T) {
-        let denominator = a.norm() * m.norm();
+        // Square roots by `Real::fast_sqrt` (correctly rounded like nalgebra's: the same bits;
+        // the FPU's instruction on a Cortex-M4F, where this runs once a sample).
+        let denominator = (a.norm_squared() * m.norm_squared()).fast_sqrt();
         let sin_dip = a.dot(m) / denominator;
         if !(denominator > T::zero() && sin_dip.is_finite() && w > T::zero()) {
             self.previous = None;
             return;
         }
         let sin_dip = sin_dip.max(-T::one()).min(T::one());
-        let cos_dip = (T::one() - sin_dip * sin_dip).sqrt();
+        let cos_dip = (T::one() - sin_dip * sin_dip).fast_sqrt();
         if let Some((sin0, cos0, w0)) = self.previous {
             let weight = w.min(w0);
             let d = sin_dip * cos0 - cos_dip * sin0;

@@ -398,7 +398,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         if let Some((mean, rel_var)) = self.detector.accel_window() {
             self.last_weight =
                 super::pairs::quasi_static_weight(rel_var, self.options.still.accel_threshold);
-            let scale = mean.norm();
+            let scale = mean.norm_squared().fast_sqrt();
             let extent = self.extent;
             if let (Some(extent), true) = (extent, scale > T::zero()) {
                 let a = s.accel / scale;
@@ -427,7 +427,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
                 }
             }
             let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
-            let length = relative.norm();
+            let length = relative.norm_squared().fast_sqrt();
             let direction = if length > T::zero() {
                 relative / length
             } else {
@@ -676,7 +676,7 @@ fn sphere_centre<T: Real, const N: usize>(reservoir: &Reservoir<T, N>) -> Option
     let radius = r2.sqrt();
     let mut sum2 = T::zero();
     reservoir.for_each(|e| {
-        let d = (e.mag - centre).norm() - radius;
+        let d = (e.mag - centre).norm_squared().fast_sqrt() - radius;
         sum2 += d * d;
     });
     let rms = (sum2 / c::<T>(n as f64)).sqrt();
