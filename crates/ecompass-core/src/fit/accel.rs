@@ -1109,9 +1109,13 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
     ///
     /// The labelled means enter as `P·R̄ᵢ + P0 ≈ gᵢ` (three residuals each, linear), the blocks
     /// and still poses as `|P·R + P0| = 1 g` (one residual each); the 12 parameters of `P` and
-    /// `P0` are found by Gauss-Newton. A mean weighs `1 / (σᵢ² + σₚ²)`: `σᵢ²` its own noise
-    /// (per component, of the mean), `σₚ²` the placement scatter, estimated from what eq. 6
-    /// leaves: `Σ|rᵢ|² / (3k − 12)` over the `k` means, less their noise. Exact positions thus
+    /// `P0` are found by Gauss-Newton. A mean's residual along its direction (its |A|) weighs
+    /// `1 / σᵢ²`, the two across it `1 / (σᵢ² + σₚ²)`: `σᵢ²` its own noise (per component, of
+    /// the mean), `σₚ²` the placement scatter, estimated from what eq. 6 leaves:
+    /// `Σ|rᵢ|² / (3k − 12)` over the `k` means, less their noise. A misplaced position is
+    /// turned, which moves its mean across its direction and not along it, so its |A| still
+    /// counts in full (measured over 10 seeds: continuous rotation with misplaced positions
+    /// 1.16° → 0.96° median, exact positions 0.38° → 0.36°). Exact positions thus
     /// fix all twelve parameters as eq. 6 does, with the blocks' help; positions placed degrees
     /// off weigh little against the blocks in the shape and still fix the rotation, which the
     /// blocks cannot see. A block weighs `1 / (pose_floor² + rel_var)` (the variance of one of
@@ -1167,15 +1171,23 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
                 let x = (slot.stats.mean - centre) / scale;
                 let n = c::<T>(slot.stats.n.max(1) as f64);
                 let var = (p6.map(|v| v * v) * slot.stats.var()).sum() / (c::<T>(3.0) * n);
-                let w = T::one() / (var + scatter + floor * c(1e-6));
+                let tiny = floor * c(1e-6);
+                let across = T::one() / (var + scatter + tiny);
                 let r = pn * x + p0n - slot.direction;
-                for (i, ri) in r.iter().enumerate() {
-                    let mut e = Vector3::zeros();
-                    if let Some(v) = e.get_mut(i) {
-                        *v = T::one();
-                    }
-                    add(&joint_jacobian(&e, &x), *ri, w);
-                }
+                // A misplaced position is turned: its error lies across its direction `d`,
+                // never along it, so |A| along `d` keeps the mean's own noise as its weight
+                // and only the two residuals across it (basis t1, t2) carry the scatter.
+                let d = slot.direction;
+                let helper = if d.x.abs() < c(0.9) {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                };
+                let t1 = d.cross(&helper).normalize();
+                let t2 = d.cross(&t1);
+                add(&joint_jacobian(&d, &x), d.dot(&r), T::one() / (var + tiny));
+                add(&joint_jacobian(&t1, &x), t1.dot(&r), across);
+                add(&joint_jacobian(&t2, &x), t2.dot(&r), across);
             }
             let mut sphere = |mean: &Vector3<T>, w: T| {
                 let x = (mean - centre) / scale;

@@ -313,10 +313,11 @@ fn diagnose_accel() {
 /// A rotation that never pauses (white jitter on every sample, positions included, plus smooth
 /// hand accelerations): no still segment exists, so the accelerometer's fit joins the
 /// quasi-static blocks of the rotation to the six misplaced positions, which then weigh by the
-/// scatter they show. Measured over seeds 1-10 (`cargo bench -p ecompass-core --bench
-/// accuracy`): 0.92-2.27° RMS, median 1.16°, none refused, where eq. 6 alone (the first
-/// behaviour) gave 1.46-3.95°, median 2.27°. Seeds 1-6 here: limit = worst measured (2.27°) +
-/// 25 %.
+/// scatter they show across their directions (their |A| counts in full). Measured over seeds
+/// 1-10 (`cargo bench -p ecompass-core --bench accuracy -- 10 continuous-placement`):
+/// 0.53-2.12° RMS, median 0.96°, none refused (0.92-2.27°, median 1.16°, with the scatter on
+/// all three components; eq. 6 alone, the first behaviour, gave 1.46-3.95°, median 2.27°).
+/// Seeds 1-6 here: limit = worst measured (2.12°) + 25 %; their median, 1.29°, + 12 %.
 #[test]
 fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
     let mut accepted = 0;
@@ -344,7 +345,7 @@ fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
             let (e, _) = heading_error(&data, &Compass::new(report.calibration));
             println!("continuous placement seed {seed}: {e:.3}° RMS");
             errors.push(e);
-            assert!(e <= 2.85, "seed {seed}: {e:.3}° RMS\n{report}");
+            assert!(e <= 2.65, "seed {seed}: {e:.3}° RMS\n{report}");
         } else {
             println!("continuous placement seed {seed}: refused\n{report}");
         }
@@ -354,7 +355,7 @@ fn continuous_rotation_with_misplaced_positions_uses_the_quasi_static_blocks() {
     assert_eq!(accepted, 6, "accepted {accepted} of 6");
     errors.sort_by(f64::total_cmp);
     let median = errors[errors.len() / 2];
-    assert!(median <= 1.45, "median {median:.3}° (measured 1.16°)");
+    assert!(median <= 1.45, "median {median:.3}° (measured 1.29°)");
     // The previous behaviour (eq. 6 alone) gave a median of 2.27° over seeds 1-10.
 }
 
