@@ -1,6 +1,10 @@
 //! Drives ecompass-core's calibration fits from sample files or a live capture, and turns the
 //! result into a calibration file and a quality report.
 
+mod stream;
+
+pub use stream::{fit_file, AccelSource, StreamFit, HEAD_ROWS};
+
 use crate::calfile::{AxesRecord, CalibrationFile};
 use crate::cli_err;
 use crate::error::CliResult;
@@ -76,6 +80,9 @@ fn recorded(row: &Row, axes: (AxisMap, AxisMap)) -> (Sample<f64>, Option<Positio
         row.position.and_then(Position::from_number),
     )
 }
+
+/// A refused session of fewer rows than this may be a shot file: the refusal names `--shots`.
+const FEW_ROWS: usize = 1000;
 
 /// Rows with fewer than this many samples and a `run` column are taken as static shots.
 pub const SHOTS_AUTO_MAX_ROWS: usize = 200;
@@ -162,8 +169,12 @@ pub fn to_samples(rows: &[Row], axes: (AxisMap, AxisMap)) -> Vec<(Sample<f64>, O
 
 /// The sample rate of a recording from its `t` column (median step), else 50 Hz.
 pub fn rate_of(recording: &Recording) -> f64 {
-    let mut steps: Vec<f64> = recording
-        .rows
+    rate_of_steps(&recording.rows)
+}
+
+/// [`rate_of`] of some rows.
+fn rate_of_steps(rows: &[Row]) -> f64 {
+    let mut steps: Vec<f64> = rows
         .windows(2)
         .filter_map(|w| Some(w[1].t? - w[0].t?))
         .filter(|d| d.is_finite() && *d > 0.0)
@@ -184,7 +195,7 @@ pub fn fit(
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
     let result = fit_with_axes(accel, mag, settings)?;
-    conclude(result, accel, mag, settings)
+    conclude(result, &mag.scales, settings, Some((accel, mag)))
 }
 
 /// `calibrate`'s fit: `calibrator` was fed every row of `mag` during the capture, in order,
@@ -200,8 +211,8 @@ pub fn fit_captured(
     if settings.accel_given.is_some() || settings.auto_axes || takes_shots(mag, settings)? {
         return fit(Some(mag), mag, settings);
     }
-    let result = finish_session(calibrator, mag, settings, true)?;
-    conclude(result, Some(mag), mag, settings)
+    let result = finish_session(calibrator, &mag.scales, mag.rows.len(), settings, true)?;
+    conclude(result, &mag.scales, settings, Some((Some(mag), mag)))
 }
 
 /// The options of a session fit of `mag` under `settings` (as [`fit`] makes them).
@@ -223,17 +234,22 @@ pub fn session_options_at(
     }
 }
 
-/// The checks after the core's verdict, and the axis suggestion (or, with `--auto-axes`, the
-/// refit with the suggested map, which pushes the retained rows again under the new map).
+/// The recordings a fit came from (the accelerometer's, the magnetometer's), for a refit
+/// under another axis map.
+type Refit<'a> = (Option<&'a Recording>, &'a Recording);
+
+/// The checks after the core's verdict, and the axis suggestion (or, with `--auto-axes` and
+/// the recordings in `refit`, the refit with the suggested map, which pushes the rows again
+/// under the new map). `scales`: the magnetometer recording's.
 fn conclude(
     mut result: FitOutcome,
-    accel: Option<&Recording>,
-    mag: &Recording,
+    scales: &Scales,
     settings: &FitSettings,
+    refit: Option<Refit<'_>>,
 ) -> CliResult<FitOutcome> {
-    in_microtesla(&mut result.file, mag);
+    in_microtesla(&mut result.file, scales);
     refuse_implausible_accel_offset(&mut result, settings);
-    refuse_implausible_field(&mut result, mag, settings);
+    refuse_implausible_field(&mut result, scales, settings);
     if result.accepted {
         return Ok(result);
     }
@@ -254,7 +270,7 @@ fn conclude(
         found.spread.to_degrees(),
         settings.axes.1
     );
-    if settings.auto_axes {
+    if let (true, Some((accel, mag))) = (settings.auto_axes, refit) {
         let mut again = settings.clone();
         again.axes.1 = map;
         again.auto_axes = false;
@@ -335,9 +351,8 @@ fn compare_with_model(
 /// A file whose magnetometer unit is known is calibrated to µT: the calibration's output and
 /// its reference field are scaled from the file's unit, so the file's `"field_unit": "uT"`
 /// holds for both (a field read from gauss columns is stored as 47.55, not 0.4755).
-fn in_microtesla(file: &mut CalibrationFile, mag: &Recording) {
-    let Some(k) = mag
-        .scales
+fn in_microtesla(file: &mut CalibrationFile, scales: &Scales) {
+    let Some(k) = scales
         .mag_to_ut
         .filter(|k| *k != 1.0 && k.is_finite() && *k > 0.0)
     else {
@@ -361,7 +376,7 @@ const FIELD_UNITS: [(&str, &str, f64); 4] = [
 
 /// A fitted field outside what Earth gives, in the unit the file states, is refused (unless
 /// `--accept-field-mismatch`), naming the unit the numbers look like.
-fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: &FitSettings) {
+fn refuse_implausible_field(result: &mut FitOutcome, scales: &Scales, settings: &FitSettings) {
     let (Some(field), Some("uT")) = (result.file.field, result.file.field_unit.as_deref()) else {
         return;
     };
@@ -370,7 +385,7 @@ fn refuse_implausible_field(result: &mut FitOutcome, mag: &Recording, settings: 
     }
     // The numbers as they are in the file: which unit would make them Earth's field?
     // `field` is in µT already (see `in_microtesla`); the numbers in the file are this much.
-    let value = field / mag.scales.mag_to_ut.unwrap_or(1.0);
+    let value = field / scales.mag_to_ut.unwrap_or(1.0);
     let likely = FIELD_UNITS
         .iter()
         .find(|(_, _, k)| (22.0..=67.0).contains(&(value * k)))
@@ -439,30 +454,55 @@ fn refuse_after_fit(
 /// as calibrated, in g: a median |A| far from 1 g (raw counts, m/s² without a suffix) is an
 /// error naming the likely unit, unless `--accept-field-mismatch`.
 fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
-    let to_g = mag.scales.accel_to_g.unwrap_or(1.0);
-    let mut norms: Vec<f64> = mag
-        .rows
-        .iter()
-        .map(|r| Vector3::from(r.accel).norm() * to_g)
-        .filter(|n| n.is_finite())
-        .collect();
-    if norms.is_empty() || settings.accept_mismatch {
-        return Ok(());
+    let mut norms = UnitNorms::default();
+    for row in &mag.rows {
+        norms.add(row, &mag.scales);
     }
-    norms.sort_by(f64::total_cmp);
-    let median = norms[norms.len() / 2];
-    if (0.8..=1.25).contains(&median) {
-        return Ok(());
+    norms.check(settings)
+}
+
+/// The rows' |A| (in g, as taken) and |M| (in µT when the unit is known), for
+/// [`check_accel_unit`]'s medians.
+#[derive(Debug, Default)]
+struct UnitNorms {
+    accel: Vec<f64>,
+    mag: Vec<f64>,
+}
+
+impl UnitNorms {
+    fn add(&mut self, row: &Row, scales: &Scales) {
+        let a = Vector3::from(row.accel).norm() * scales.accel_to_g.unwrap_or(1.0);
+        if a.is_finite() {
+            self.accel.push(a);
+        }
+        if let Some(m) = row.mag {
+            let m = Vector3::from(m).norm() * scales.mag_to_ut.unwrap_or(1.0);
+            if m.is_finite() {
+                self.mag.push(m);
+            }
+        }
     }
-    // The magnetometer columns' median |M| in g, were they the accelerometer's.
-    let mut mag_norms: Vec<f64> = mag
-        .rows
-        .iter()
-        .filter_map(|r| r.mag)
-        .map(|m| Vector3::from(m).norm() * mag.scales.mag_to_ut.unwrap_or(1.0))
-        .filter(|n| n.is_finite())
-        .collect();
-    mag_norms.sort_by(f64::total_cmp);
+
+    /// [`check_accel_unit`] on the norms added.
+    fn check(self, settings: &FitSettings) -> CliResult<()> {
+        let (mut norms, mut mag_norms) = (self.accel, self.mag);
+        if norms.is_empty() || settings.accept_mismatch {
+            return Ok(());
+        }
+        norms.sort_by(f64::total_cmp);
+        let median = norms[norms.len() / 2];
+        if (0.8..=1.25).contains(&median) {
+            return Ok(());
+        }
+        // The magnetometer columns' median |M| in g, were they the accelerometer's.
+        mag_norms.sort_by(f64::total_cmp);
+        accel_unit_error(median, &mag_norms)
+    }
+}
+
+/// The error of accelerometer columns whose median |A| (`median`, taken as g) is not about
+/// 1 g, naming the unit the numbers look like; `mag_norms` sorted.
+fn accel_unit_error(median: f64, mag_norms: &[f64]) -> CliResult<()> {
     let mag_median = mag_norms.get(mag_norms.len() / 2).copied();
     let swapped =
         (15.0..=100.0).contains(&median) && mag_median.is_some_and(|m| (0.8..=1.25).contains(&m));
@@ -512,12 +552,7 @@ fn fit_with_axes(
     mag: &Recording,
     settings: &FitSettings,
 ) -> CliResult<FitOutcome> {
-    if mag.rows.iter().any(|r| r.mag.is_none()) {
-        return Err(cli_err!(
-            Input,
-            "the magnetometer file has no mx,my,mz columns"
-        ));
-    }
+    check_rows_have_mag(&mag.rows)?;
     let runs = runs_of(&mag.rows)?;
     if shots_shape(mag, &runs, settings) {
         return fit_shots(mag, &runs, settings);
@@ -554,26 +589,44 @@ fn fit_with_axes(
         let (sample, position) = recorded(row, settings.axes);
         calibrator.push_recorded(&(sample, position, run));
     }
-    finish_session(&mut calibrator, mag, settings, accel_fitted)
+    finish_session(
+        &mut calibrator,
+        &mag.scales,
+        mag.rows.len(),
+        settings,
+        accel_fitted,
+    )
+}
+
+/// A magnetometer file's rows must have magnetometer readings.
+fn check_rows_have_mag(rows: &[Row]) -> CliResult<()> {
+    if rows.iter().any(|r| r.mag.is_none()) {
+        return Err(cli_err!(
+            Input,
+            "the magnetometer file has no mx,my,mz columns"
+        ));
+    }
+    Ok(())
 }
 
 /// The calibration from a fed calibrator, as a [`FitOutcome`] (its kept blocks for the axis
 /// search).
 fn finish_session(
     calibrator: &mut SessionCalibrator,
-    mag: &Recording,
+    scales: &Scales,
+    rows: usize,
     settings: &FitSettings,
     accel_fitted: bool,
 ) -> CliResult<FitOutcome> {
     let report = calibrator.finish().map_err(|e| {
         let error = cli_err!(Refused, "no calibration could be computed: {e}");
-        if mag.rows.len() < 1000 {
+        if rows < FEW_ROWS {
             error.hint("if every row is one static shot (survey style), add --shots")
         } else {
             error
         }
     })?;
-    let mut result = outcome(report, mag, settings);
+    let mut result = outcome(report, scales, settings);
     result.accel_fitted = accel_fitted;
     let mut kept = Vec::with_capacity(CALIBRATOR_CAPACITY);
     calibrator.kept().for_each(|s| kept.push(*s));
@@ -709,10 +762,10 @@ fn fit_shots(
     })
 }
 
-fn outcome(report: Report<f64>, mag: &Recording, settings: &FitSettings) -> FitOutcome {
+fn outcome(report: Report<f64>, scales: &Scales, settings: &FitSettings) -> FitOutcome {
     let q = report.quality;
     let mut file = CalibrationFile::new(report.calibration.accel, report.calibration.mag);
-    let in_ut = mag.scales.mag_to_ut;
+    let in_ut = scales.mag_to_ut;
     file.field = Some(q.field);
     file.field_unit = Some(if in_ut.is_some() {
         "uT".into()

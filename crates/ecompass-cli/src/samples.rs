@@ -198,6 +198,74 @@ fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Optio
 
 /// Reads a sample file.
 pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> {
+    let (file, size) = open_sized(path)?;
+    read_samples_sized(
+        BufReader::new(file),
+        &path.display().to_string(),
+        options,
+        MAX_ROWS,
+        Some(size),
+    )
+}
+
+/// Reads the sample file at `path` as [`read_samples`] does (the same rows, checks and
+/// errors), handing the rows on in file order as they are read, in chunks of
+/// [`STREAM_CHUNK_ROWS`] (the last one shorter) with the file's scales, instead of keeping
+/// them: memory stays bounded whatever the file's length. An error of `each` stops the
+/// reading and is returned.
+pub fn stream_samples(
+    path: &Path,
+    options: &ReadOptions,
+    each: &mut dyn FnMut(Scales, Vec<Row>) -> CliResult<()>,
+) -> CliResult<Streamed> {
+    let (file, _) = open_sized(path)?;
+    let name = path.display().to_string();
+    stream_samples_from(
+        BufReader::new(file),
+        &name,
+        options,
+        MAX_ROWS,
+        STREAM_CHUNK_ROWS,
+        each,
+    )
+}
+
+/// [`stream_samples`] of any reader, with another row limit and chunk size (at least 1).
+fn stream_samples_from<R: Read>(
+    reader: R,
+    name: &str,
+    options: &ReadOptions,
+    max_rows: usize,
+    chunk_rows: usize,
+    each: &mut dyn FnMut(Scales, Vec<Row>) -> CliResult<()>,
+) -> CliResult<Streamed> {
+    let mut sink = RowSink::chunked(chunk_rows, each);
+    let (scales, skipped) = read_rows(reader, name, options, max_rows, None, &mut sink)?;
+    let rows = sink.finish(scales)?;
+    check_not_empty(rows, name)?;
+    Ok(Streamed {
+        rows,
+        scales,
+        skipped,
+    })
+}
+
+/// Rows per chunk of [`stream_samples`].
+pub const STREAM_CHUNK_ROWS: usize = 4096;
+
+/// What [`stream_samples`] read besides the rows it handed on.
+#[derive(Debug, Clone)]
+pub struct Streamed {
+    /// Rows handed on.
+    pub rows: usize,
+    /// Units of the columns, as [`Recording::scales`].
+    pub scales: Scales,
+    /// Rows skipped as unreadable, as [`Recording::skipped`].
+    pub skipped: Vec<SkippedRow>,
+}
+
+/// The file at `path`, open, and its size: a file above [`MAX_FILE_BYTES`] is refused.
+fn open_sized(path: &Path) -> CliResult<(File, u64)> {
     let file = File::open(path)
         .map_err(|e| cli_err!(Input, "cannot open sample file {}: {e}", path.display()))?;
     let size = file.metadata().map(|m| m.len()).unwrap_or(0);
@@ -211,13 +279,74 @@ pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> 
         )
         .hint("a calibration needs minutes of data, not gigabytes: split or decimate the file"));
     }
-    read_samples_sized(
-        BufReader::new(file),
-        &path.display().to_string(),
-        options,
-        MAX_ROWS,
-        Some(size),
-    )
+    Ok((file, size))
+}
+
+/// Where the rows go as they are read: one vector ([`RowSink::kept`]), or chunks handed on.
+struct RowSink<'a> {
+    rows: Vec<Row>,
+    /// Rows per chunk handed on.
+    chunk: usize,
+    /// Rows handed on before those in `rows`.
+    handed_on: usize,
+    each: Option<&'a mut dyn FnMut(Scales, Vec<Row>) -> CliResult<()>>,
+}
+
+impl<'a> RowSink<'a> {
+    fn kept() -> Self {
+        RowSink {
+            rows: Vec::new(),
+            chunk: usize::MAX,
+            handed_on: 0,
+            each: None,
+        }
+    }
+
+    fn chunked(chunk: usize, each: &'a mut dyn FnMut(Scales, Vec<Row>) -> CliResult<()>) -> Self {
+        let chunk = chunk.max(1);
+        RowSink {
+            rows: Vec::with_capacity(chunk.min(STREAM_CHUNK_ROWS)),
+            chunk,
+            handed_on: 0,
+            each: Some(each),
+        }
+    }
+
+    /// Rows read so far.
+    fn len(&self) -> usize {
+        self.handed_on + self.rows.len()
+    }
+
+    /// Room for about `rows` more rows, when they are kept.
+    fn reserve(&mut self, rows: usize) {
+        if self.each.is_none() && self.rows.capacity() == 0 {
+            self.rows.reserve(rows);
+        }
+    }
+
+    fn push(&mut self, row: Row, scales: Scales) -> CliResult<()> {
+        self.rows.push(row);
+        if self.rows.len() >= self.chunk {
+            if let Some(each) = self.each.as_mut() {
+                let chunk = std::mem::replace(&mut self.rows, Vec::with_capacity(self.chunk));
+                self.handed_on += chunk.len();
+                each(scales, chunk)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands on the last chunk; the number of rows read.
+    fn finish(&mut self, scales: Scales) -> CliResult<usize> {
+        if let Some(each) = self.each.as_mut() {
+            if !self.rows.is_empty() {
+                let chunk = std::mem::take(&mut self.rows);
+                self.handed_on += chunk.len();
+                each(scales, chunk)?;
+            }
+        }
+        Ok(self.len())
+    }
 }
 
 /// Bytes asked of the reader at a time: the `csv` crate's buffer, so a reader sees the reads it
@@ -645,15 +774,28 @@ fn read_samples_sized<R: Read>(
     max_rows: usize,
     size: Option<u64>,
 ) -> CliResult<Recording> {
+    let mut sink = RowSink::kept();
+    let (scales, skipped) = read_rows(reader, name, options, max_rows, size, &mut sink)?;
+    finish(sink.rows, scales, skipped, name)
+}
+
+/// Reads the rows of `reader` into `sink`; the file's scales and the rows skipped.
+fn read_rows<R: Read>(
+    reader: R,
+    name: &str,
+    options: &ReadOptions,
+    max_rows: usize,
+    size: Option<u64>,
+    rows: &mut RowSink<'_>,
+) -> CliResult<(Scales, Vec<SkippedRow>)> {
     let mut input = Input::new(reader);
     let mut fields = Vec::new();
     input.fill();
     let Some((headers, header_end)) = plain_header(&mut input, &mut fields) else {
         input.hand_over(false);
-        return read_with_csv(input, name, options, max_rows);
+        return read_with_csv(input, name, options, max_rows, rows);
     };
     let layout = Layout::new(headers, name, options)?;
-    let mut rows = Vec::new();
     let mut skipped = Vec::new();
     // `line`: the file's line at `input.pos`; `record_line`: the `csv` crate's line number of
     // the next record, the line where the record before it ended (blank lines between do not
@@ -666,8 +808,8 @@ fn read_samples_sized<R: Read>(
         match next_line(data, eof, &mut fields) {
             NextLine::Plain { len, end, next } => {
                 if len > 0 {
-                    check_row_limit(&rows, &skipped, max_rows, name, record_line)?;
-                    if let (Some(size), 0) = (size, rows.capacity()) {
+                    check_row_limit(rows, &skipped, max_rows, name, record_line)?;
+                    if let (Some(size), 0) = (size, rows.len()) {
                         // A quarter more than the rest of the file in lines like this one.
                         let rest = usize::try_from(size).unwrap_or(usize::MAX) / (len + 1);
                         rows.reserve(rest.saturating_add(rest / 4 + 16).min(max_rows));
@@ -677,7 +819,14 @@ fn read_samples_sized<R: Read>(
                         fields: &fields,
                     };
                     let parsed = layout.row(name, record_line, &cells);
-                    keep(parsed, record_line, options, &mut rows, &mut skipped)?;
+                    keep(
+                        parsed,
+                        record_line,
+                        options,
+                        layout.scales,
+                        rows,
+                        &mut skipped,
+                    )?;
                     record_line = if end == LineEnd::Lf { line + 1 } else { line };
                 }
                 if end != LineEnd::Eof {
@@ -701,14 +850,14 @@ fn read_samples_sized<R: Read>(
                     name,
                     options,
                     max_rows,
-                    &mut rows,
+                    rows,
                     &mut skipped,
                 )?;
                 break;
             }
         }
     }
-    finish(rows, layout.scales, skipped, name)
+    Ok((layout.scales, skipped))
 }
 
 /// The header, when its line is plain (after a UTF-8 byte order mark, which is dropped), and
@@ -760,7 +909,8 @@ fn read_with_csv<R: Read>(
     name: &str,
     options: &ReadOptions,
     max_rows: usize,
-) -> CliResult<Recording> {
+    rows: &mut RowSink<'_>,
+) -> CliResult<(Scales, Vec<SkippedRow>)> {
     let mut csv = csv_reader(true, input);
     let headers: Vec<String> = csv
         .headers()
@@ -776,7 +926,6 @@ fn read_with_csv<R: Read>(
         })
         .collect();
     let layout = Layout::new(headers, name, options)?;
-    let mut rows = Vec::new();
     let mut skipped = Vec::new();
     read_csv_rows(
         &mut csv,
@@ -785,10 +934,10 @@ fn read_with_csv<R: Read>(
         name,
         options,
         max_rows,
-        &mut rows,
+        rows,
         &mut skipped,
     )?;
-    finish(rows, layout.scales, skipped, name)
+    Ok((layout.scales, skipped))
 }
 
 /// Reads the remaining rows with the `csv` crate.
@@ -800,7 +949,7 @@ fn read_csv_rows<R: Read>(
     name: &str,
     options: &ReadOptions,
     max_rows: usize,
-    rows: &mut Vec<Row>,
+    rows: &mut RowSink<'_>,
     skipped: &mut Vec<SkippedRow>,
 ) -> CliResult<()> {
     let mut record = csv::StringRecord::new();
@@ -815,13 +964,13 @@ fn read_csv_rows<R: Read>(
         first = false;
         check_row_limit(rows, skipped, max_rows, name, line)?;
         let parsed = layout.row(name, line, &record);
-        keep(parsed, line, options, rows, skipped)?;
+        keep(parsed, line, options, layout.scales, rows, skipped)?;
     }
     Ok(())
 }
 
 fn check_row_limit(
-    rows: &[Row],
+    rows: &RowSink<'_>,
     skipped: &[SkippedRow],
     max_rows: usize,
     name: &str,
@@ -842,11 +991,12 @@ fn keep(
     parsed: Result<Row, (BadRow, CliError)>,
     line: u64,
     options: &ReadOptions,
-    rows: &mut Vec<Row>,
+    scales: Scales,
+    rows: &mut RowSink<'_>,
     skipped: &mut Vec<SkippedRow>,
 ) -> CliResult<()> {
     match parsed {
-        Ok(row) => rows.push(row),
+        Ok(row) => rows.push(row, scales)?,
         Err((reason, _)) if options.skip_bad_rows => skipped.push(SkippedRow { line, reason }),
         Err((_, e)) => {
             return Err(e.hint("fix or remove the row, or pass --skip-bad-rows to skip such rows"))
@@ -861,14 +1011,20 @@ fn finish(
     skipped: Vec<SkippedRow>,
     name: &str,
 ) -> CliResult<Recording> {
-    if rows.is_empty() {
-        return Err(cli_err!(Input, "{name} has a header but no data rows"));
-    }
+    check_not_empty(rows.len(), name)?;
     Ok(Recording {
         rows,
         scales,
         skipped,
     })
+}
+
+/// A file with a header and no data rows is refused.
+fn check_not_empty(rows: usize, name: &str) -> CliResult<()> {
+    if rows == 0 {
+        return Err(cli_err!(Input, "{name} has a header but no data rows"));
+    }
+    Ok(())
 }
 
 /// What the header says: where each column is, its unit, the scales.
@@ -1329,6 +1485,40 @@ mod tests {
             "input {:?}, {options:?}, max_rows {max_rows}, reads {sizes:?}, fail_at {fail_at:?}",
             String::from_utf8_lossy(data)
         );
+        // Streamed in chunks of 1-3 rows: the same rows in order, the same errors.
+        for chunk_rows in 1..=3 {
+            let mut rows = Vec::new();
+            let mut chunks_ok = true;
+            let streamed = stream_samples_from(
+                chunky(),
+                "d.csv",
+                options,
+                max_rows,
+                chunk_rows,
+                &mut |scales, chunk| {
+                    chunks_ok &= !chunk.is_empty() && chunk.len() <= chunk_rows;
+                    rows.push((scales, chunk));
+                    Ok(())
+                },
+            );
+            let streamed = streamed.map(|s| {
+                assert!(rows.iter().all(|(scales, _)| *scales == s.scales));
+                let all: Vec<Row> = rows.drain(..).flat_map(|(_, c)| c).collect();
+                assert_eq!(all.len(), s.rows);
+                Recording {
+                    rows: all,
+                    scales: s.scales,
+                    skipped: s.skipped,
+                }
+            });
+            assert!(chunks_ok, "chunks of at most {chunk_rows} rows, none empty");
+            assert_eq!(
+                outcome(streamed),
+                new,
+                "streamed by {chunk_rows}: input {:?}",
+                String::from_utf8_lossy(data)
+            );
+        }
     }
 
     /// xorshift64*: deterministic cases.

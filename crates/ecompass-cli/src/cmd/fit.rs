@@ -4,13 +4,13 @@ use crate::args::FitArgs;
 use crate::calfile;
 use crate::cli_err;
 use crate::error::CliResult;
+use crate::fitting::{fit_file, AccelSource};
 use crate::samples::read_samples;
 
-/// Runs `fit`: reads the files, fits, prints the quality report (text or `--json`) and writes
+/// Runs `fit`: reads the files (the magnetometer file streamed into the fit), fits, prints the quality report (text or `--json`) and writes
 /// the calibration when the verdict accepts it.
 pub fn run(args: &FitArgs) -> CliResult<()> {
     let axes = args.input_args.axes()?;
-    let mag = read_samples(&args.mag, &args.input_args.read_options(true))?;
     // One file given as both `--accel` and `--mag` is read once (the fit pushes it once).
     let same_file = args.accel.as_ref().is_some_and(|path| {
         let canonical = |p| std::fs::canonicalize(p).ok();
@@ -41,12 +41,18 @@ pub fn run(args: &FitArgs) -> CliResult<()> {
         shots: args.shots,
         auto_axes: args.auto_axes,
     };
-    let accel = if same_file {
-        Some(&mag)
-    } else {
-        accel.as_ref()
+    let source = match (&accel, same_file) {
+        (Some(accel), _) => AccelSource::File(accel),
+        (None, true) => AccelSource::SameFile,
+        (None, false) => AccelSource::None,
     };
-    let outcome = crate::fitting::fit(accel, &mag, &settings)?;
+    // The magnetometer file is parsed while the calibrator takes its rows.
+    let outcome = fit_file(
+        &args.mag,
+        &args.input_args.read_options(true),
+        source,
+        &settings,
+    )?;
     if args.json {
         let json = serde_json::to_string_pretty(&outcome.file.quality)
             .map_err(|e| cli_err!(Output, "{e}"))?;

@@ -14,4 +14,5 @@ mod reliability2;
 mod reliability3;
 mod report;
 mod runs;
+mod streaming;
 mod units;
