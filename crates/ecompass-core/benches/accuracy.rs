@@ -10,7 +10,11 @@
 //! their "six-face floor" is the error left by the exact intrinsics when the body axes are
 //! known only through the six placed faces (true calibration, then the rotation-only
 //! Procrustes alignment of the position means to the faces), the best any method can do with
-//! positions placed off.
+//! positions placed off. `continuous-white` and `continuous-white-placement` keep the white
+//! jitter and drop the smooth hand accelerations (what a jitter-only simulator produces), so
+//! the two limits can be told apart. `ACCURACY_VERBOSE=1` prints per seed where the error
+//! comes from: our accelerometer with the true magnetometer (and its intrinsics alone, turned
+//! onto the true axes), the reverse, and our ellipsoid with the true rotation.
 //!
 //! Three rows for other recording shapes follow, each on the clean scenario's device:
 //! - `shots`: 24 static survey shots at uniformly random orientations (no runs, no six
@@ -211,6 +215,16 @@ fn scenario(name: &str, seed: u64) -> Scenario {
         "continuous" => Scenario::continuous(seed, 0.03),
         "continuous-jitter" => Scenario::continuous(seed, 0.01 + 0.04 * ((seed % 5) as f64) / 4.0),
         "continuous-placement" => Scenario::continuous_placement(seed, 0.03),
+        "continuous-white" => {
+            let mut s = Scenario::continuous(seed, 0.03);
+            s.dance.lin_acc_g = 0.0;
+            s
+        }
+        "continuous-white-placement" => {
+            let mut s = Scenario::continuous_placement(seed, 0.03);
+            s.dance.lin_acc_g = 0.0;
+            s
+        }
         other => panic!("unknown scenario {other}"),
     }
 }
@@ -255,6 +269,19 @@ fn diagnostics(data: &ScenarioData, report: &Report<f64>, plain: &[Sample<f64>],
     println!(
         "  seed {seed}: our accel + true mag {ours_accel:.3}°, true accel + our mag {ours_mag:.3}°"
     );
+    // Our accelerometer's intrinsics alone: turned by the rotation that best matches the true
+    // matrix, so only its shape (scale, skew) and offset are off.
+    let ours = report.calibration.accel;
+    if let Some(inv) = ours.matrix().try_inverse() {
+        if let Ok(r) = nearest_rotation(&(truth.accel.matrix() * inv)) {
+            let turned = AccelCalibration::from_parts(&(r * ours.matrix()), &(r * ours.offset()));
+            println!(
+                "    our accel's intrinsics with the true rotation + true mag: {:.3}° (our accel's rotation is {:.3}° off)",
+                score(poses, Calibration::new(turned, truth.mag)).0,
+                rotation_angle(&r).to_degrees()
+            );
+        }
+    }
     let unit = report.mag.fit.ellipsoid.mag_calibration();
     let scale = report.mag.fit.ellipsoid.field_scale();
     for (what, accel) in [("our", report.calibration.accel), ("true", truth.accel)] {
@@ -639,13 +666,15 @@ fn flipped_row(seeds: u64) -> Row {
 }
 
 /// Row names on the command line: the session scenarios, then the other recording shapes.
-const SCENARIOS: [&str; 9] = [
+const SCENARIOS: [&str; 11] = [
     "clean",
     "placement",
     "harsh",
     "continuous",
     "continuous-jitter",
     "continuous-placement",
+    "continuous-white",
+    "continuous-white-placement",
     "shots",
     "mag-only",
     "flipped-axis",
