@@ -153,41 +153,51 @@ fn the_calibrator_matches_the_batch_pipeline_on_the_benchmark_sessions() {
 }
 
 /// A session of 100 000 samples (the positions, then 33 minutes of rotation) is reduced to the
-/// same fixed set of blocks as its first 5 000, and calibrates as well.
+/// same fixed set of blocks as its first 5 000, and calibrates as well: the reservoir keeps one
+/// or two of a position's blocks, and the rest come back merged into one dip pair. Measured at
+/// 256 blocks, continuous rotation (0.02 g), seeds 1-4: first 5 000 samples 0.43, 0.28, 0.34,
+/// 0.33°; all 100 000 0.43, 0.32, 0.26, 0.28° (before the merged pairs, 0.69, 0.35, 0.20,
+/// 0.59° and 1.14, 0.66, 0.57, 0.71°: the long session lost the positions' dip). Limits: the
+/// long session at most 0.1° worse than its first 5 000, and below 0.55°.
 #[test]
 fn a_long_session_calibrates_as_well_as_its_first_five_thousand_samples() {
-    let scenario = Scenario::continuous(4, 0.02);
-    let data = scenario.generate();
-    let mut simulator = scenario.simulator();
-    let mut long = session::<f64>(&data);
-    while long.len() < 100_000 {
-        long.extend(
-            simulator
-                .rotation_dance(&scenario.dance)
-                .iter()
-                .map(to_sample::<f64>),
+    for seed in 1..=4 {
+        let scenario = Scenario::continuous(seed, 0.02);
+        let data = scenario.generate();
+        let mut simulator = scenario.simulator();
+        let mut long = session::<f64>(&data);
+        while long.len() < 100_000 {
+            long.extend(
+                simulator
+                    .rotation_dance(&scenario.dance)
+                    .iter()
+                    .map(to_sample::<f64>),
+            );
+        }
+        long.truncate(100_000);
+        let first = streamed::<f64, 256>(&long[..5000]);
+        let all = streamed::<f64, 256>(&long);
+        let (e_first, e_all) = (
+            scored(&data, &first).expect("first 5000 accepted"),
+            scored(&data, &all).expect("100 000 accepted"),
+        );
+        let floor = heading_error(&data, truth(&data));
+        println!(
+            "seed {seed}: truth {floor:.3}°, first 5000 {e_first:.3}°, all 100 000 {e_all:.3}°"
+        );
+        assert_eq!(all.inputs, 100_000);
+        assert!(
+            e_all <= e_first + 0.1,
+            "seed {seed}: {e_all:.3}° vs {e_first:.3}°"
+        );
+        assert!(e_all < 0.55, "seed {seed}: {e_all:.3}°");
+        // The reference field found from the two agrees (relative difference).
+        let (f1, f2) = (first.quality.field, all.quality.field);
+        assert!(
+            (f1 - f2).abs() / f2 < 0.005,
+            "seed {seed}: field {f1} vs {f2}"
         );
     }
-    long.truncate(100_000);
-    let first = streamed::<f64, 256>(&long[..5000]);
-    let all = streamed::<f64, 256>(&long);
-    let (e_first, e_all) = (
-        scored(&data, &first).expect("first 5000 accepted"),
-        scored(&data, &all).expect("100 000 accepted"),
-    );
-    let floor = heading_error(&data, truth(&data));
-    println!(
-        "truth {floor:.3}°, first 5000 {e_first:.3}°, all 100 000 {e_all:.3}° ({} samples)",
-        all.inputs
-    );
-    assert_eq!(all.inputs, 100_000);
-    // Measured 0.60° (first 5000) and 0.53° (all); the long session may only be better or
-    // as good within noise: limit 0.15° worse.
-    assert!(e_all <= e_first + 0.15, "{e_all:.3}° vs {e_first:.3}°");
-    assert!(e_all < 0.7, "{e_all:.3}°");
-    // The reference field found from the two agrees (relative difference).
-    let (f1, f2) = (first.quality.field, all.quality.field);
-    assert!((f1 - f2).abs() / f2 < 0.005, "field {f1} vs {f2}");
 }
 
 #[test]

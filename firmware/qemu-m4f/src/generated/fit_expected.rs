@@ -4,7 +4,7 @@
 // sample pushed in order with its position, then `finish`) and the batch `calibrate`.
 // On the host, f32 vs f64 (largest relative parameter difference, largest heading
 // difference over the test-pose readings; RMS heading error against the simulator's true
-// poses, f32 and f64): Calibrator 1.39e-6, 4.27e-7 rad; 0.283 deg, 0.283 deg;
+// poses, f32 and f64): Calibrator 1.39e-6, 1.48e-6 rad; 0.228 deg, 0.228 deg;
 // calibrate 1.39e-6, 6.26e-7 rad; 0.167 deg, 0.167 deg. Counts in f64: [128, 4, 0, 297].
 use crate::fit::FitResult;
 
@@ -26,15 +26,15 @@ pub const STREAM_COUNTS: [usize; 4] = [128, 4, 0, 297];
 pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
     accel_matrix: [[0.0009839634, 1.4298927e-5, 1.4139181e-5], [-1.6346769e-6, 0.00097425014, -2.120716e-6], [-1.557931e-5, 2.1371268e-6, 0.0009780906]],
     accel_offset: [-0.038117923, 0.024920553, -0.035788357],
-    mag_matrix: [[0.99220794, 0.01066156, -0.011265782], [-0.006274302, 0.97027546, -0.032082666], [-0.0006825642, 0.0426795, 1.0372505]],
-    mag_offset: [74.07428, -106.589836, -44.039284],
-    field: 316.2418,
-    dip: 1.1521573,
-    field_rms: 0.0049040127,
+    mag_matrix: [[0.9923948, 0.009962869, -0.012806515], [-0.005473596, 0.97032857, -0.033354416], [0.00039211015, 0.04340158, 1.036918]],
+    mag_offset: [74.03948, -106.608925, -43.917892],
+    field: 316.2481,
+    dip: 1.1513281,
+    field_rms: 0.00487199,
     dip_spread: 0.0,
-    coverage: 0.5833333,
-    heading_uncertainty: 0.0069282954,
-    mag_used: 232,
+    coverage: 0.5694444,
+    heading_uncertainty: 0.006291127,
+    mag_used: 231,
     mag_rejected: 0,
     accepted: true,
 };
@@ -43,15 +43,15 @@ pub const STREAM_F32: FitResult<f32> = FitResult::<f32> {
 pub const STREAM_F64: FitResult<f64> = FitResult::<f64> {
     accel_matrix: [[0.0009839634740247624, 1.4298933207526677e-5, 1.4139184929971689e-5], [-1.6346783620998146e-6, 0.0009742500833624107, -2.120715076150367e-6], [-1.5579310447755242e-5, 2.137127321793244e-6, 0.0009780907644764665]],
     accel_offset: [-0.03811790756729455, 0.024920499957275407, -0.03578836167783741],
-    mag_matrix: [[0.9922078483630936, 0.010661604323490226, -0.01126579765894182], [-0.0062743919650363605, 0.9702752445759397, -0.03208261095627603], [-0.0006825284675386028, 0.04267944153926438, 1.037250404322709]],
-    mag_offset: [74.07428609742134, -106.58982474886511, -44.03927586014857],
-    field: 316.2417668526443,
-    dip: 1.152156971655213,
-    field_rms: 0.004904017601267681,
+    mag_matrix: [[0.9923946588091138, 0.00996314836002208, -0.01280631146333105], [-0.005473901486781083, 0.9703285451192718, -0.03335486213225932], [0.000391902218174353, 0.04340199896430822, 1.0369179976763008]],
+    mag_offset: [74.03948270416399, -106.60893138430636, -43.91789378189734],
+    field: 316.24809517700555,
+    dip: 1.1513280258770373,
+    field_rms: 0.004871991065643066,
     dip_spread: 0.0,
-    coverage: 0.5833333333333334,
-    heading_uncertainty: 0.006928298822257691,
-    mag_used: 232,
+    coverage: 0.5694444444444444,
+    heading_uncertainty: 0.006291395959144888,
+    mag_used: 231,
     mag_rejected: 0,
     accepted: true,
 };
