@@ -82,7 +82,7 @@ fn recorded(row: &Row, axes: (AxisMap, AxisMap)) -> (Sample<f64>, Option<Positio
 }
 
 /// A refused session of fewer rows than this may be a shot file: the refusal names `--shots`.
-const FEW_ROWS: usize = 1000;
+pub const FEW_ROWS: usize = 1000;
 
 /// Rows with fewer than this many samples and a `run` column are taken as static shots.
 pub const SHOTS_AUTO_MAX_ROWS: usize = 200;
