@@ -467,10 +467,13 @@ fn check_accel_unit(mag: &Recording, settings: &FitSettings) -> CliResult<()> {
 struct UnitNorms {
     accel: Vec<f64>,
     mag: Vec<f64>,
+    /// A row labels a Table 1 position: the refusal names `--accel` with the same file.
+    labelled: bool,
 }
 
 impl UnitNorms {
     fn add(&mut self, row: &Row, scales: &Scales) {
+        self.labelled |= row.position.is_some();
         let a = Vector3::from(row.accel).norm() * scales.accel_to_g.unwrap_or(1.0);
         if a.is_finite() {
             self.accel.push(a);
@@ -496,13 +499,14 @@ impl UnitNorms {
         }
         // The magnetometer columns' median |M| in g, were they the accelerometer's.
         mag_norms.sort_by(f64::total_cmp);
-        accel_unit_error(median, &mag_norms)
+        accel_unit_error(median, &mag_norms, self.labelled)
     }
 }
 
 /// The error of accelerometer columns whose median |A| (`median`, taken as g) is not about
-/// 1 g, naming the unit the numbers look like; `mag_norms` sorted.
-fn accel_unit_error(median: f64, mag_norms: &[f64]) -> CliResult<()> {
+/// 1 g, naming the unit the numbers look like; `mag_norms` sorted. `labelled`: the file labels
+/// Table 1 positions, so `--accel` with the same file would fit the accelerometer instead.
+fn accel_unit_error(median: f64, mag_norms: &[f64], labelled: bool) -> CliResult<()> {
     let mag_median = mag_norms.get(mag_norms.len() / 2).copied();
     let swapped =
         (15.0..=100.0).contains(&median) && mag_median.is_some_and(|m| (0.8..=1.25).contains(&m));
@@ -522,7 +526,13 @@ fn accel_unit_error(median: f64, mag_norms: &[f64]) -> CliResult<()> {
          device reads 1 g: they are not in g"
     )
     .hint(format!(
-        "the numbers look like {likely}; or --accept-field-mismatch to keep them"
+        "the numbers look like {likely}; or --accept-field-mismatch to keep them{}",
+        if labelled && !swapped {
+            "; or, as the file labels the six positions, fit the accelerometer from them: \
+             --accel with the same file as --mag"
+        } else {
+            ""
+        }
     )))
 }
 

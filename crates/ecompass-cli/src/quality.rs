@@ -27,7 +27,8 @@ pub type Nullable<T> = Option<Option<T>>;
 pub struct AccelQuality {
     /// How it was fitted (the core's `AccelMethod`, as text).
     pub method: String,
-    /// RMS of |A| − 1 g over the still samples, mg.
+    /// RMS of |A| − 1 g over the still samples (over the quasi-static blocks when the
+    /// recording has no still pose), mg.
     pub magnitude_rms_mg: f64,
     /// The six positions (or still blocks) used.
     pub positions: Vec<PositionQuality>,
@@ -156,7 +157,11 @@ impl Quality {
         let dip_known = report.calibration.reference.is_some();
         let accel = report.accel.as_ref().map(|fit| AccelQuality {
             method: fit.method.to_string(),
-            magnitude_rms_mg: fit.magnitude_rms * 1e3,
+            // With no static pose (a tumble that never pauses), the quasi-static blocks'.
+            magnitude_rms_mg: match &fit.sphere {
+                Ok(sphere) if fit.position_count + fit.poses_used == 0 => sphere.rms * 1e3,
+                _ => fit.magnitude_rms * 1e3,
+            },
             positions: fit
                 .positions()
                 .map(|p| PositionQuality {

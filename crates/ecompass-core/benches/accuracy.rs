@@ -16,7 +16,11 @@
 //! comes from: our accelerometer with the true magnetometer (and its intrinsics alone, turned
 //! onto the true axes), the reverse, and our ellipsoid with the true rotation.
 //!
-//! Three rows for other recording shapes follow, each on the clean scenario's device:
+//! Four rows for other recording shapes follow, each on the clean scenario's device:
+//! - `tumble`: the continuous row's rotation alone (no six positions, never still), through
+//!   `calibrate`: the accelerometer from its quasi-static blocks, in the sensors' own frame,
+//!   scored as the shots are (below); the "other" column gives the report's own heading
+//!   uncertainty.
 //! - `shots`: 24 static survey shots at uniformly random orientations (no runs, no six
 //!   positions) through `calibrate_shots`. Without a body-axis reference that calibration is in
 //!   the sensors' own frame, so it is scored, as the alignment tests score it, after removing
@@ -503,6 +507,50 @@ fn shots_row(seeds: u64) -> Row {
     row
 }
 
+/// The continuous scenario's rotation alone (no six positions, no pause, white jitter and
+/// smooth hand accelerations on every sample), through `calibrate`; scored, as the shots are,
+/// after removing the body rotation the tumble cannot show.
+fn tumble_row(seeds: u64) -> Row {
+    let mut row = Row::new(
+        "tumble: the continuous rotation alone, no positions (heading error after removing the body rotation)",
+    );
+    let mut estimates = Vec::new();
+    for seed in 1..=seeds {
+        let data = Scenario::continuous(seed, 0.03).generate();
+        let truth = truth_of(&data.truth);
+        row.truth.push(score(&data.test_poses, truth));
+        let tumble: Vec<(Sample<f64>, Option<Position>)> =
+            data.dance.iter().map(to_sample).collect();
+        let result = calibrate(
+            AccelInput::Fit(tumble.as_slice()),
+            tumble.as_slice(),
+            &SessionOptions::default(),
+        );
+        let ours = match &result {
+            Ok(r) if r.verdict.accepted() => {
+                estimates.push(r.quality.heading_uncertainty.to_degrees());
+                frame_removed(&truth, &r.calibration)
+            }
+            _ => None,
+        };
+        let ours = ours.map(|(calibration, _)| score(&data.test_poses, calibration));
+        row.push_ours(ours);
+        if verbose() {
+            match &result {
+                Ok(r) => println!("{r}"),
+                Err(e) => println!("  tumble seed {seed}: {e}"),
+            }
+        }
+    }
+    if !estimates.is_empty() {
+        row.other = format!(
+            "the report's own heading uncertainty: {}°",
+            range(&mut estimates, 2)
+        );
+    }
+    row
+}
+
 /// RMS of `|M|/mean − 1` over `samples` after `mag`, per cent.
 fn field_spread(samples: &[Sample<f64>], mag: &MagCalibration<f64>) -> f64 {
     let norms: Vec<f64> = samples.iter().map(|s| mag.apply(&s.mag).norm()).collect();
@@ -666,7 +714,7 @@ fn flipped_row(seeds: u64) -> Row {
 }
 
 /// Row names on the command line: the session scenarios, then the other recording shapes.
-const SCENARIOS: [&str; 11] = [
+const SCENARIOS: [&str; 12] = [
     "clean",
     "placement",
     "harsh",
@@ -675,6 +723,7 @@ const SCENARIOS: [&str; 11] = [
     "continuous-placement",
     "continuous-white",
     "continuous-white-placement",
+    "tumble",
     "shots",
     "mag-only",
     "flipped-axis",
@@ -699,6 +748,7 @@ fn main() {
     let started = Instant::now();
     for name in names {
         let row = match name {
+            "tumble" => tumble_row(seeds),
             "shots" => shots_row(seeds),
             "mag-only" => mag_only_row(seeds),
             "flipped-axis" => flipped_row(seeds),

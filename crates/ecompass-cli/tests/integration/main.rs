@@ -14,5 +14,6 @@ mod reliability2;
 mod reliability3;
 mod report;
 mod runs;
+mod shapes;
 mod streaming;
 mod units;

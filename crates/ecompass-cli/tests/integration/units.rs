@@ -151,6 +151,11 @@ fn accelerometer_columns_not_in_g_are_refused_without_an_accel_file() {
             assert!(!out.exists());
             assert!(all.contains("not in g"), "{all}");
             assert!(all.contains(named), "{named}: {all}");
+            // The file labels the six positions: the refusal names the fit that uses them.
+            assert!(
+                all.contains("fit the accelerometer from them: --accel with the same file"),
+                "{all}"
+            );
         }
     }
     std::fs::remove_dir_all(&dir).ok();

@@ -323,7 +323,8 @@ pub struct AccelFit<T> {
     pub poses_used: usize,
     /// Poses refused for lack of capacity.
     pub poses_dropped: usize,
-    /// RMS of `|A| − 1` (g) over the labelled means and the used poses, with this calibration.
+    /// RMS of `|A| − 1` (g) over the labelled means and the used poses, with this calibration
+    /// (0 when there are none: see [`sphere`](Self::sphere) for the quasi-static blocks).
     pub magnitude_rms: T,
     /// Largest `||A| − 1|` (g) over the same.
     pub magnitude_max: T,
@@ -364,13 +365,16 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for AccelFit<T> {
             )?,
             Err(e) => writeln!(f, "  sphere fit not used: {e}")?,
         }
-        writeln!(
-            f,
-            "  |A| − 1 g over {} static poses: RMS {:.2} mg, max {:.2} mg",
-            self.position_count + self.poses_used,
-            self.magnitude_rms * c::<T>(1000.0),
-            self.magnitude_max * c::<T>(1000.0)
-        )?;
+        // A tumble that never pauses has no static pose: the sphere line above says it all.
+        let statics = self.position_count + self.poses_used;
+        if statics > 0 {
+            writeln!(
+                f,
+                "  |A| − 1 g over {statics} static poses: RMS {:.2} mg, max {:.2} mg",
+                self.magnitude_rms * c::<T>(1000.0),
+                self.magnitude_max * c::<T>(1000.0)
+            )?;
+        }
         for r in self.positions() {
             match r.label {
                 Some(p) => write!(f, "  {p}")?,

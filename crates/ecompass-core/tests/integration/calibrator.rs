@@ -427,3 +427,76 @@ fn identical_readings_are_refused_as_the_batch_refuses_them() {
         "{streamed:?}"
     );
 }
+
+/// `calibration` turned as a whole (both sensors) by the rotation that best matches its
+/// accelerometer to the true one: what six positions or runs would fix, which a tumble cannot.
+fn body_rotation_removed(data: &ScenarioData, calibration: Calibration<f64>) -> Calibration<f64> {
+    let true_accel = truth(data).accel;
+    let inverse = calibration
+        .accel
+        .matrix()
+        .try_inverse()
+        .expect("invertible");
+    let r = ecompass_core::fit::procrustes::nearest_rotation(&(true_accel.matrix() * inverse))
+        .expect("a rotation");
+    let (a, m) = (calibration.accel, calibration.mag);
+    Calibration::new(
+        AccelCalibration::from_parts(&(r * a.matrix()), &(r * a.offset())),
+        MagCalibration::from_parts(&(r * m.matrix()), &m.offset()),
+    )
+}
+
+/// A continuous hand-held tumble and nothing else (no six positions, no pause, 0.03 g of white
+/// jitter on every sample besides the smooth hand accelerations): no still segment exists, so
+/// the accelerometer's sphere fit takes the quasi-static blocks, and the session is calibrated
+/// in the sensors' own axes (a limitation, not a refusal), batch and streamed alike. Before,
+/// both refused it: "no labelled position, and only 0 distinct static orientations".
+/// Measured over seeds 1-4, with the body rotation removed: batch 0.91, 0.92, 0.82, 1.96°;
+/// streamed (the CLI's 4096 blocks) 0.87, 0.95, 0.57, 2.31°. That is 2-5× the same tumble with
+/// the six positions before it (0.27-0.43°) and what its information allows: each 0.1 s block
+/// carries some 30 mg of hand acceleration in |A| (0.03 g smooth, correlated over 0.3 s, plus
+/// the white jitter), which leaves the sphere's offset and scale a few mg off (5 mg of tilt is
+/// 0.7° of heading at a 66° dip), and the dip fit then turns the magnetometer to match. The
+/// report's heading uncertainty says so.
+#[test]
+fn a_continuous_tumble_without_positions_is_calibrated_in_the_sensor_axes() {
+    let (mut errors, mut estimates) = (Vec::new(), Vec::new());
+    for seed in 1..=4 {
+        let data = Scenario::continuous(seed, 0.03).generate();
+        let tumble: Vec<Recorded<f64>> = data.dance.iter().map(to_sample).collect();
+        let reports = [
+            ("batch", batch(&tumble)),
+            ("streamed", streamed::<f64, HOST>(&tumble)),
+        ];
+        for (what, report) in reports {
+            assert!(report.verdict.accepted(), "seed {seed} {what}:\n{report}");
+            let fit = report.accel.as_ref().expect("fitted");
+            assert_eq!(
+                fit.method,
+                ecompass_core::fit::accel::AccelMethod::SphereOnly
+            );
+            assert!(
+                report
+                    .verdict
+                    .limitations()
+                    .any(|p| matches!(p, ecompass_core::fit::session::Problem::BodyAxesUnknown)),
+                "seed {seed} {what}:\n{report}"
+            );
+            let e = heading_error(&data, body_rotation_removed(&data, report.calibration));
+            let estimate = report.quality.heading_uncertainty.to_degrees();
+            println!(
+                "tumble seed {seed} {what}: {e:.3}° with the body rotation removed, estimated \
+                 {estimate:.3}°"
+            );
+            errors.push(e);
+            estimates.push(estimate);
+            // Measured 0.82-1.96° batch, 0.57-2.31° streamed; limit worst + 30 %.
+            assert!(e < 3.0, "seed {seed} {what}: {e:.3}°");
+        }
+    }
+    // The report's own 1σ heading uncertainty counts the sphere's offset (its |A| error over
+    // the distinct directions): measured 0.86-0.98° against an RMS error of 1.30° over the
+    // eight fits, ratio 1.4 (0.19-0.47° before, ratio 4). Limit: the ratio within 0.5-2.5.
+    let ratio = rms(&errors) / (estimates.iter().sum::<f64>() / estimates.len() as f64);
+    assert!((0.5..=2.5).contains(&ratio), "error / estimate {ratio:.2}");
+}

@@ -4,7 +4,9 @@
 
 use super::batch::{all, unlabelled};
 use super::{AccelInput, CalibrateError, Labelled, Recorded, SessionOptions};
-use crate::fit::accel::{AccelCalibrator, AccelFit, AccelMethod, Blocks, Labelling, QuasiStatic};
+use crate::fit::accel::{
+    AccelCalibrator, AccelError, AccelFit, AccelMethod, Blocks, Labelling, QuasiStatic,
+};
 use crate::fit::still::{self, StillConfig, StillReport};
 use crate::fit::Samples;
 use crate::{c, AccelCalibration, Real};
@@ -86,14 +88,21 @@ pub(super) fn block_len<T>(still: &StillConfig<T>) -> usize {
 
 /// The accelerometer fit once the positions and still poses are in `calibrator`: still poses
 /// first; a rotation that never pauses leaves the sphere fit without enough of them, and its
-/// quasi-static `blocks` stand in; then eq. 6 or the sphere ([`prefer_exact_positions`]), judged
-/// on the rotation's still `poses`.
+/// quasi-static `blocks` stand in (with no labelled position either, a tumble, they are the
+/// only data: the sphere fit alone, or the first error when they cannot make one); then eq. 6
+/// or the sphere ([`prefer_exact_positions`]), judged on the rotation's still `poses`.
 pub(super) fn fit_collected<T: Real, const N: usize, B: QuasiStatic<T> + ?Sized>(
     calibrator: &AccelCalibrator<T, N>,
     blocks: &B,
     poses: Poses<'_, T>,
 ) -> Result<AccelFit<T>, CalibrateError<T>> {
-    let mut fit = calibrator.fit().map_err(CalibrateError::Accel)?;
+    let mut fit = match calibrator.fit() {
+        Ok(fit) => fit,
+        Err(e @ AccelError::Sphere(_)) => calibrator
+            .fit_with(Some(blocks))
+            .map_err(|_| CalibrateError::Accel(e))?,
+        Err(e) => return Err(CalibrateError::Accel(e)),
+    };
     if fit.sphere.is_err() {
         if let Ok(with_blocks) = calibrator.fit_with(Some(blocks)) {
             if with_blocks.sphere.is_ok() {

@@ -532,7 +532,7 @@ fn finish<T: Real>(
         heading_uncertainty: quality::heading_uncertainty(
             &done.mag.fit,
             &done.misalignment,
-            judged_accel,
+            done.accel.as_ref(),
             dip,
         ),
         mag_used,

@@ -123,19 +123,26 @@ pub(super) fn heading_uncertainty<T: Real>(
     let matrix = conditioning.matrix_std;
     let rotation = misalignment.map_or(T::zero(), |m| m.rotation_std);
     let direction2 = centre * centre + matrix * matrix + rotation * rotation;
-    let tilt = accel
-        .filter(|fit| fit.method != AccelMethod::SphereOnly)
-        .map_or(T::zero(), |fit| {
-            let n = fit.positions().count();
-            if n == 0 {
-                return T::zero();
-            }
-            let sum2 = fit
-                .positions()
-                .fold(T::zero(), |acc, p| acc + p.residual.norm_squared());
-            // Residual RMS over the positions, shrunk by √n for the averaged fit.
-            (sum2 / c::<T>(n as f64)).sqrt() / c::<T>(n as f64).sqrt()
-        });
+    let tilt = accel.map_or(T::zero(), |fit| {
+        if fit.method == AccelMethod::SphereOnly {
+            // No positions: the sphere's offset, known to about σ·√(3/n) per axis over n
+            // directions with |A| noise σ. The blocks of a hand-held rotation share its
+            // hand accelerations, so n counts the distinct directions, not the blocks.
+            return fit.sphere.as_ref().map_or(T::zero(), |sphere| {
+                let n = c::<T>(sphere.distinct.max(1) as f64);
+                sphere.rms * (c::<T>(3.0) / n).sqrt()
+            });
+        }
+        let n = fit.positions().count();
+        if n == 0 {
+            return T::zero();
+        }
+        let sum2 = fit
+            .positions()
+            .fold(T::zero(), |acc, p| acc + p.residual.norm_squared());
+        // Residual RMS over the positions, shrunk by √n for the averaged fit.
+        (sum2 / c::<T>(n as f64)).sqrt() / c::<T>(n as f64).sqrt()
+    });
     let estimate = (direction2 / (cos_dip * cos_dip) + tilt * tilt * tan_dip * tan_dip).sqrt();
     if estimate.is_finite() {
         estimate
