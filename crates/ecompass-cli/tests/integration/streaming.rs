@@ -81,9 +81,17 @@ fn a_streamed_fit_is_the_fit_of_the_whole_file() {
     let tumble = data("ck-explorer/acc_mag_log.csv");
     let calibrated = compare(&tumble, None, &settings()).unwrap();
     assert!(calibrated.accepted, "{}", calibrated.text);
-    // (No still pose in a hand tumble: the accelerometer cannot be fitted from it alone.)
-    let itself = compare(&tumble, Some(None), &settings()).unwrap_err();
-    assert!(itself.contains("static orientations"), "{itself}");
+    // No still pose in a hand tumble: the accelerometer's sphere is fitted from its
+    // quasi-static blocks, in the sensor's own axes. Its accelerometer already reads g, so the
+    // fit lands near the identity (measured: matrix within 0.2 %, offset 1.2, −3.1, −3.4 mg).
+    let itself = compare(&tumble, Some(None), &settings()).unwrap();
+    assert!(itself.accepted, "{}", itself.text);
+    let accel = itself.file.accel;
+    let off_identity = (accel.matrix() - ecompass_core::Matrix3::identity())
+        .abs()
+        .max();
+    assert!(off_identity < 0.01, "{accel:?}");
+    assert!(accel.offset().abs().max() < 0.01, "{accel:?}");
     // A simulated session (`record --simulate`: six still positions, then a rotation): the
     // accelerometer fitted from the file itself, and from a separate file (its first rows).
     let session = temp_dir().join("session.csv");
