@@ -390,6 +390,13 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for AccelFit<T> {
                 r.count, r.noise_mg, r.residual_mg
             )?;
         }
+        if self.mirrored {
+            writeln!(
+                f,
+                "  the raw axes are a mirror image of the body axes (det P < 0): corrected, but \
+                 one axis of the accelerometer's map is likely the wrong way round"
+            )?;
+        }
         Ok(())
     }
 }

@@ -661,6 +661,8 @@ fn mirrored_axis_map() {
     }
     for fit in [cal.fit_six_position().unwrap(), cal.fit().unwrap()] {
         assert!(fit.mirrored, "{:?}", fit.method);
+        // The report says so: the fit corrects it, the user's map deserves a look.
+        assert!(fit.to_string().contains("mirror image"), "{fit}");
         let p = fit.calibration.matrix();
         let (pt, _) = truth(&mirrored_truth);
         // E = P·P_true⁻¹ is a proper near-identity again.
