@@ -166,6 +166,27 @@ pub fn refuse_same_file(output: &Path, inputs: &[&Path]) -> CliResult<()> {
     Ok(())
 }
 
+/// Refuses two outputs that are one file (the same path, or one file by two names): the second
+/// write would replace the first.
+pub fn refuse_same_path(first: &Path, second: &Path) -> CliResult<()> {
+    let absolute = |p: &Path| std::path::absolute(p).ok();
+    let same_name = first == second || absolute(first).is_some_and(|a| absolute(second) == Some(a));
+    let same_file = match (std::fs::metadata(first), std::fs::metadata(second)) {
+        (Ok(a), Ok(b)) => same_file(&a, &b),
+        _ => false,
+    };
+    if same_name || same_file {
+        return Err(cli_err!(
+            Usage,
+            "the samples file {} is the calibration output {}: one would overwrite the other",
+            first.display(),
+            second.display()
+        )
+        .hint("give --samples and -o different names"));
+    }
+    Ok(())
+}
+
 #[cfg(unix)]
 fn same_file(a: &std::fs::Metadata, b: &std::fs::Metadata) -> bool {
     use std::os::unix::fs::MetadataExt;

@@ -10,6 +10,16 @@ use crate::samples::read_samples;
 /// Runs `fit`: reads the files (the magnetometer file streamed into the fit), fits, prints the quality report (text or `--json`) and writes
 /// the calibration when the verdict accepts it.
 pub fn run(args: &FitArgs) -> CliResult<()> {
+    let inputs: Vec<&std::path::Path> = [
+        Some(&args.mag),
+        args.accel.as_ref(),
+        args.accel_from.as_ref(),
+    ]
+    .into_iter()
+    .flatten()
+    .map(|p| p.as_path())
+    .collect();
+    crate::atomic::refuse_same_file(&args.output, &inputs)?;
     let axes = args.input_args.axes()?;
     // One file given as both `--accel` and `--mag` is read once (the fit pushes it once).
     let same_file = args.accel.as_ref().is_some_and(|path| {

@@ -769,6 +769,69 @@ fn export_refuses_an_output_that_is_its_input() {
         &svg_named,
         &[message],
     );
+    // So does `fit`: its --mag, --accel or --accel-from file as -o, by any name.
+    let samples = svg_named;
+    let samples_link = dir.path("samples-link.json");
+    std::os::unix::fs::symlink(&samples, &samples_link).unwrap();
+    for args in [
+        vec!["fit", "--mag", s(&samples), "-o", s(&samples)],
+        vec![
+            "fit",
+            "--accel",
+            s(&samples),
+            "--mag",
+            s(&samples),
+            "-o",
+            s(&samples_link),
+        ],
+        vec![
+            "fit",
+            "--mag",
+            s(&samples),
+            "--accel-from",
+            s(&cal),
+            "-o",
+            s(&cal),
+        ],
+    ] {
+        let target = if args.contains(&s(&cal)) {
+            &cal
+        } else {
+            &samples
+        };
+        refused(
+            &dir,
+            &args,
+            target,
+            &[message, "choose another output name (-o)"],
+        );
+    }
+}
+
+/// `calibrate` refuses a samples file that is its calibration output: one would overwrite the
+/// other (the capture is not started).
+#[test]
+fn calibrate_refuses_a_samples_file_that_is_its_output() {
+    let dir = Tmp::new("same-output");
+    let out = dir.path("cal.json");
+    let o = refused(
+        &dir,
+        &[
+            "calibrate",
+            "--simulate",
+            "--plain",
+            "-o",
+            s(&out),
+            "--samples",
+            s(&out),
+        ],
+        &out,
+        &[
+            "is the calibration output",
+            "give --samples and -o different names",
+        ],
+    );
+    assert!(!o.stdout.contains("Step 1"), "{}", o.stdout);
 }
 
 #[test]
