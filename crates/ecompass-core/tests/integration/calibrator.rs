@@ -494,6 +494,26 @@ fn a_continuous_tumble_without_positions_is_calibrated_in_the_sensor_axes() {
             assert!(e < 3.0, "seed {seed} {what}: {e:.3}°");
         }
     }
+    // Four seconds of it turn through too little: refused with the blocks' own reason (their
+    // spread), not "0 distinct static orientations" (measured: spread 0.004 against 0.05).
+    let data = Scenario::continuous(1, 0.03).generate();
+    let short: Vec<Recorded<f64>> = data.dance.iter().take(200).map(to_sample).collect();
+    let refused = calibrate(
+        AccelInput::Fit(short.as_slice()),
+        short.as_slice(),
+        &SessionOptions::default(),
+    );
+    assert!(
+        matches!(
+            refused,
+            Err(CalibrateError::Accel(
+                ecompass_core::fit::accel::AccelError::Sphere(
+                    ecompass_core::fit::accel::SphereUnavailable::PoorSpread { .. }
+                )
+            ))
+        ),
+        "{refused:?}"
+    );
     // The report's own 1σ heading uncertainty counts the sphere's offset (its |A| error over
     // the distinct directions): measured 0.86-0.98° against an RMS error of 1.30° over the
     // eight fits, ratio 1.4 (0.19-0.47° before, ratio 4). Limit: the ratio within 0.5-2.5.

@@ -89,7 +89,7 @@ pub(super) fn block_len<T>(still: &StillConfig<T>) -> usize {
 /// The accelerometer fit once the positions and still poses are in `calibrator`: still poses
 /// first; a rotation that never pauses leaves the sphere fit without enough of them, and its
 /// quasi-static `blocks` stand in (with no labelled position either, a tumble, they are the
-/// only data: the sphere fit alone, or the first error when they cannot make one); then eq. 6
+/// only data: the sphere fit alone, or their error when they cannot make one); then eq. 6
 /// or the sphere ([`prefer_exact_positions`]), judged on the rotation's still `poses`.
 pub(super) fn fit_collected<T: Real, const N: usize, B: QuasiStatic<T> + ?Sized>(
     calibrator: &AccelCalibrator<T, N>,
@@ -98,9 +98,11 @@ pub(super) fn fit_collected<T: Real, const N: usize, B: QuasiStatic<T> + ?Sized>
 ) -> Result<AccelFit<T>, CalibrateError<T>> {
     let mut fit = match calibrator.fit() {
         Ok(fit) => fit,
-        Err(e @ AccelError::Sphere(_)) => calibrator
+        // The blocks' own reason when they cannot make a sphere either (they are what the
+        // recording has: "only 0 distinct static orientations" would say nothing).
+        Err(AccelError::Sphere(_)) => calibrator
             .fit_with(Some(blocks))
-            .map_err(|_| CalibrateError::Accel(e))?,
+            .map_err(CalibrateError::Accel)?,
         Err(e) => return Err(CalibrateError::Accel(e)),
     };
     if fit.sphere.is_err() {
