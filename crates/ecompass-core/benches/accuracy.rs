@@ -14,7 +14,9 @@
 //! jitter and drop the smooth hand accelerations (what a jitter-only simulator produces), so
 //! the two limits can be told apart. `ACCURACY_VERBOSE=1` prints per seed where the error
 //! comes from: our accelerometer with the true magnetometer (and its intrinsics alone, turned
-//! onto the true axes), the reverse, and our ellipsoid with the true rotation.
+//! onto the true axes), the reverse, our ellipsoid with the true rotation, and the dip fit of
+//! the true calibration's own pairs: the rotation it finds where the identity is right is the
+//! noise the hand's accelerations put into any dip-based misalignment.
 //!
 //! Four rows for other recording shapes follow, each on the clean scenario's device:
 //! - `tumble`: the continuous row's rotation alone (no six positions, never still), through
@@ -285,6 +287,29 @@ fn diagnostics(data: &ScenarioData, report: &Report<f64>, plain: &[Sample<f64>],
                 rotation_angle(&r).to_degrees()
             );
         }
+    }
+    // The dip fit's own noise floor: its pairs from the true calibrations (body axes, so the
+    // rotation it should find is the identity) over every sample of the rotation; what it finds
+    // is what the hand's accelerations alone do to it.
+    {
+        use ecompass_core::fit::misalignment::MisalignmentOptions as DipOptions;
+        use ecompass_core::fit::misalignment::{fit_misalignment, Corrected, Loss};
+        let dance: Vec<Sample<f64>> = data.dance.iter().map(|s| to_sample(s).0).collect();
+        let pairs = Corrected::new(dance.as_slice(), truth.accel, truth.mag);
+        let mut found = String::new();
+        for (name, loss) in [
+            ("least squares", Loss::LeastSquares),
+            ("robust", DipOptions::<f64>::default().loss),
+        ] {
+            let options = DipOptions {
+                loss,
+                ..Default::default()
+            };
+            if let Ok(m) = fit_misalignment(&pairs, &options) {
+                found += &format!(", {name} {:.3}°", m.angle.to_degrees());
+            }
+        }
+        println!("    dip fit of the true calibration's pairs (identity expected){found}");
     }
     let unit = report.mag.fit.ellipsoid.mag_calibration();
     let scale = report.mag.fit.ellipsoid.field_scale();
