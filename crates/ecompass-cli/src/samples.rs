@@ -1074,6 +1074,9 @@ impl Layout {
         // accelerometer columns at all, in a file read for its magnetometer.
         let mag_only = missing.len() == 3 && options.require_mag && mag_columns == 3;
         if !missing.is_empty() && !mag_only {
+            if let Some(e) = not_a_header(&headers, name) {
+                return Err(e);
+            }
             return Err(cli_err!(Input,
                 "{name} has no column {} (columns found: {})",
                 missing.join(", "),
@@ -1083,6 +1086,9 @@ impl Layout {
         }
         let mag_present = columns.iter().skip(3).filter(|c| c.is_some()).count();
         if mag_present != 0 && mag_present != 3 || (options.require_mag && mag_present == 0) {
+            if let Some(e) = not_a_header(&headers, name) {
+                return Err(e);
+            }
             let missing: Vec<&str> = AXES
                 .iter()
                 .zip(&columns)
@@ -1276,6 +1282,41 @@ impl Layout {
 }
 
 /// A number for a message: exponent form when plain digits would be long.
+/// Why a first line that names none of the needed columns is not a header: a comment line, or
+/// columns separated by something else than commas. `None` when it looks like one.
+fn not_a_header(headers: &[String], name: &str) -> Option<CliError> {
+    let first = headers.first()?;
+    if first.starts_with('#') {
+        return Some(
+            cli_err!(
+                Input,
+                "{name} starts with a comment line ({}), not the header",
+                short_text(&headers.join(","))
+            )
+            .hint("remove the comment lines: the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"),
+        );
+    }
+    let [only] = headers else { return None };
+    let (_, what) = [(';', "semicolons"), ('\t', "tabs"), (' ', "spaces")]
+        .into_iter()
+        .find(|(c, _)| only.contains(*c))?;
+    Some(
+        cli_err!(
+            Input,
+            "{name} is not comma-separated: its header {} is one column split by {what}",
+            short_text(only)
+        )
+        .hint("separate the columns by commas, e.g. t,ax,ay,az,mx,my,mz"),
+    )
+}
+
+/// `text` quoted for a message, cut to 60 characters.
+fn short_text(text: &str) -> String {
+    let cut: String = text.chars().take(60).collect();
+    let more = if cut.len() < text.len() { "…" } else { "" };
+    format!("{:?}", cut + more)
+}
+
 fn short(x: f64) -> String {
     if x != 0.0 && !(1e-4..1e15).contains(&x.abs()) {
         format!("{x:e}")
@@ -1396,6 +1437,21 @@ mod tests {
         assert!(e.contains("2 fields"), "{e}");
         let e = read("ax,ay,az,mx,my\n1,2,3,4,5\n").unwrap_err().to_string();
         assert!(e.contains("no column mz"), "{e}");
+        let e = read("t;ax;ay;az;mx;my;mz\n0;1;2;3;4;5;6\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("not comma-separated") && e.contains("semicolons"),
+            "{e}"
+        );
+        let e = read("t\tax\tay\taz\n0\t1\t2\t3\n").unwrap_err().to_string();
+        assert!(e.contains("split by tabs"), "{e}");
+        let e = read("# logged by a sketch\nax,ay,az\n1,2,3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("starts with a comment line"), "{e}");
+        // A `#` that begins a header which has the columns is just a column name.
+        assert!(read("#t,ax,ay,az\n0,1,2,3\n").is_ok());
         let e = read("ax,ay,az,position\n1,2,3,7\n")
             .unwrap_err()
             .to_string();
