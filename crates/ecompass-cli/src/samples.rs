@@ -134,6 +134,13 @@ pub struct ReadOptions {
 
 const AXES: [&str; 6] = ["ax", "ay", "az", "mx", "my", "mz"];
 
+/// The hint of a file without accelerometer columns.
+const ACCEL_COLUMNS_HINT: &str = "accelerometer columns are ax,ay,az (or acc_x, accX, accel_x), \
+     optionally with a unit suffix such as ax_g or ax_mps2";
+/// The hint of a file without magnetometer columns.
+const MAG_COLUMNS_HINT: &str =
+    "magnetometer columns are mx,my,mz (or mag_x, magX), optionally with a unit suffix such as mx_uT";
+
 /// The unit factor of a column name's suffix, for accelerometer (g) or magnetometer (µT).
 fn unit_factor(suffix: &str, accel: bool) -> Option<Option<f64>> {
     let s = suffix.to_ascii_lowercase();
@@ -160,24 +167,41 @@ fn unit_factor(suffix: &str, accel: bool) -> Option<Option<f64>> {
     Some(factor)
 }
 
-/// Finds the column of one logical axis: an exact name or the name plus a unit suffix.
-fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Option<f64>)>> {
+/// The names a logical axis goes by (`ax`: also `acc_x`, `accX`, `accel_x`, `a_x`; `mx`: also
+/// `mag_x`, `magX`, `m_x`), compared without case.
+fn axis_names(axis: &str) -> impl Iterator<Item = String> + '_ {
+    let (sensor, component) = axis.split_at(1);
+    let prefixes: &[&str] = if sensor == "a" {
+        &["a", "acc", "accel", "a_", "acc_", "accel_"]
+    } else {
+        &["m", "mag", "m_", "mag_"]
+    };
+    prefixes.iter().map(move |p| format!("{p}{component}"))
+}
+
+/// The unit a header gives `axis` (`Some(None)`: the file's own unit), when it names it: one
+/// of [`axis_names`] alone or followed by `_` and a unit suffix.
+fn header_unit(name: &str, axis: &str) -> Option<Option<f64>> {
     let accel = axis.starts_with('a');
+    axis_names(axis).find_map(|alias| {
+        if name.eq_ignore_ascii_case(&alias) {
+            return Some(None);
+        }
+        let suffix = name
+            .get(..alias.len())
+            .filter(|p| p.eq_ignore_ascii_case(&alias))
+            .and_then(|_| name.get(alias.len()..))
+            .and_then(|rest| rest.strip_prefix('_'))?;
+        unit_factor(suffix, accel)
+    })
+}
+
+/// Finds the column of one logical axis: one of its names, alone or plus a unit suffix.
+fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Option<f64>)>> {
     let mut found: Option<(usize, Option<f64>)> = None;
     for (index, header) in headers.iter().enumerate() {
         let name = header.trim();
-        let unit = if name.eq_ignore_ascii_case(axis) {
-            Some(None)
-        } else if let Some(suffix) = name
-            .get(..axis.len())
-            .filter(|p| p.eq_ignore_ascii_case(axis))
-            .and_then(|_| name.get(axis.len()..))
-            .and_then(|rest| rest.strip_prefix('_'))
-        {
-            unit_factor(suffix, accel)
-        } else {
-            None
-        };
+        let unit = header_unit(name, axis);
         if let Some(unit) = unit {
             if let Some((first, _)) = found {
                 return Err(cli_err!(
@@ -1077,12 +1101,13 @@ impl Layout {
             if let Some(e) = not_a_header(&headers, name) {
                 return Err(e);
             }
-            return Err(cli_err!(Input,
+            return Err(cli_err!(
+                Input,
                 "{name} has no column {} (columns found: {})",
                 missing.join(", "),
                 headers.join(",")
             )
-            .hint("accelerometer columns are ax,ay,az, optionally with a unit suffix such as ax_g or ax_mps2"));
+            .hint(ACCEL_COLUMNS_HINT));
         }
         let mag_present = columns.iter().skip(3).filter(|c| c.is_some()).count();
         if mag_present != 0 && mag_present != 3 || (options.require_mag && mag_present == 0) {
@@ -1102,9 +1127,7 @@ impl Layout {
                 missing.join(", "),
                 headers.join(",")
             )
-            .hint(
-                "magnetometer columns are mx,my,mz, optionally with a unit suffix such as mx_uT",
-            ));
+            .hint(MAG_COLUMNS_HINT));
         }
         let unit_of = |range: std::ops::Range<usize>| -> CliResult<Option<f64>> {
             let units: Vec<Option<f64>> = columns
@@ -1450,6 +1473,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("starts with a comment line"), "{e}");
+        // The names other loggers use, with or without a unit.
+        let r = read("t,accX,accY,accZ,mag_x_uT,mag_y_uT,mag_z_uT\n0,0,0,1,20,0,40\n").unwrap();
+        assert_eq!(r.rows[0].accel, [0.0, 0.0, 1.0]);
+        assert_eq!(r.rows[0].mag, Some([20.0, 0.0, 40.0]));
+        assert_eq!(r.scales.mag_to_ut, Some(1.0));
+        let e = read("ax,ay,az,acc_x\n1,2,3,4\n").unwrap_err().to_string();
+        assert!(e.contains("both give ax"), "{e}");
         // A `#` that begins a header which has the columns is just a column name.
         assert!(read("#t,ax,ay,az\n0,1,2,3\n").is_ok());
         let e = read("ax,ay,az,position\n1,2,3,7\n")

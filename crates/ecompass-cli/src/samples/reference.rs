@@ -1,9 +1,10 @@
 //! The sample reader as it was before the byte-level fast path (the `csv` crate for every
-//! row): the oracle of the differential tests, kept verbatim.
+//! row): the oracle of the differential tests, kept verbatim but for the column names and
+//! their messages, which it shares with the reader (`find_column`, `not_a_header`, the hints).
 
 use super::{
-    find_column, marker_value, short, BadRow, LineTooLong, ReadOptions, Recording, Row, Scales,
-    SkippedRow, AXES, MAX_LINE_BYTES,
+    find_column, marker_value, not_a_header, short, BadRow, LineTooLong, ReadOptions, Recording,
+    Row, Scales, SkippedRow, ACCEL_COLUMNS_HINT, AXES, MAG_COLUMNS_HINT, MAX_LINE_BYTES,
 };
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
@@ -96,15 +97,22 @@ pub(super) fn read_samples_limited<R: Read>(
     // accelerometer columns at all, in a file read for its magnetometer.
     let mag_only = missing.len() == 3 && options.require_mag && mag_columns == 3;
     if !missing.is_empty() && !mag_only {
-        return Err(cli_err!(Input,
+        if let Some(e) = not_a_header(&headers, name) {
+            return Err(e);
+        }
+        return Err(cli_err!(
+            Input,
             "{name} has no column {} (columns found: {})",
             missing.join(", "),
             headers.join(",")
         )
-        .hint("accelerometer columns are ax,ay,az, optionally with a unit suffix such as ax_g or ax_mps2"));
+        .hint(ACCEL_COLUMNS_HINT));
     }
     let mag_present = columns.iter().skip(3).filter(|c| c.is_some()).count();
     if mag_present != 0 && mag_present != 3 || (options.require_mag && mag_present == 0) {
+        if let Some(e) = not_a_header(&headers, name) {
+            return Err(e);
+        }
         let missing: Vec<&str> = AXES
             .iter()
             .zip(&columns)
@@ -118,7 +126,7 @@ pub(super) fn read_samples_limited<R: Read>(
             missing.join(", "),
             headers.join(",")
         )
-        .hint("magnetometer columns are mx,my,mz, optionally with a unit suffix such as mx_uT"));
+        .hint(MAG_COLUMNS_HINT));
     }
     let unit_of = |range: std::ops::Range<usize>| -> CliResult<Option<f64>> {
         let units: Vec<Option<f64>> = columns
