@@ -223,7 +223,8 @@ pub struct FitArgs {
     #[arg(long)]
     pub(crate) json: bool,
     /// Every row of --mag is one static shot (survey style; automatic for files under 200 rows
-    /// with a `run` column).
+    /// with a `run` column, or whose orientation turns 10° or more from row to row with no `t`
+    /// column or times a second or more apart).
     #[arg(long)]
     pub(crate) shots: bool,
     /// When the dip is inconsistent and exactly one other magnetometer axis map makes it

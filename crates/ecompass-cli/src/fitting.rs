@@ -671,14 +671,32 @@ const SHOTS_AUTO_MIN_ROWS: usize = 9;
 /// between samples, a survey moves the instrument between shots.
 const SHOTS_AUTO_MIN_STEP_DEG: f64 = 10.0;
 
-/// A survey-style file recognised without `--shots`: no `t` column, few rows
-/// (`SHOTS_AUTO_MIN_ROWS` to `SHOTS_AUTO_MAX_ROWS`), and the orientation changing a lot from
-/// row to row (median step at least `SHOTS_AUTO_MIN_STEP_DEG`).
+/// Smallest median time between consecutive rows, seconds, for a file with times to count as
+/// static shots: a sensor log runs at 1 Hz or more, a survey takes its shots seconds apart.
+const SHOTS_AUTO_MIN_INTERVAL_S: f64 = 1.0;
+
+/// A survey-style file recognised without `--shots`: few rows (`SHOTS_AUTO_MIN_ROWS` to
+/// `SHOTS_AUTO_MAX_ROWS`), no `t` column or times at least `SHOTS_AUTO_MIN_INTERVAL_S` apart
+/// (median), and the orientation changing a lot from row to row (median step at least
+/// `SHOTS_AUTO_MIN_STEP_DEG`).
 fn looks_like_shots(rows: &[Row]) -> bool {
-    if !(SHOTS_AUTO_MIN_ROWS..SHOTS_AUTO_MAX_ROWS).contains(&rows.len())
-        || rows.iter().any(|r| r.t.is_some())
-    {
+    if !(SHOTS_AUTO_MIN_ROWS..SHOTS_AUTO_MAX_ROWS).contains(&rows.len()) {
         return false;
+    }
+    if rows.iter().any(|r| r.t.is_some()) {
+        let mut intervals: Vec<f64> = rows
+            .windows(2)
+            .filter_map(|w| Some(w[1].t? - w[0].t?))
+            .collect();
+        if intervals.len() + 1 < rows.len() {
+            return false;
+        }
+        intervals.sort_by(f64::total_cmp);
+        // A NaN median (times not numbers) is no survey either.
+        let median = intervals[intervals.len() / 2];
+        if median.is_nan() || median < SHOTS_AUTO_MIN_INTERVAL_S {
+            return false;
+        }
     }
     let mut steps: Vec<f64> = rows
         .windows(2)

@@ -1,9 +1,9 @@
 //! Recordings shaped unlike the simulator's sessions, through the binary: a continuous
 //! hand-held tumble with no six positions and no pause (the sensors' own axes, a limitation
-//! stated), with and without a flipped magnetometer axis.
+//! stated), with and without a flipped magnetometer axis; survey shots logged with times.
 
 use crate::common::{cli, s, Tmp};
-use ecompass_sim::Scenario;
+use ecompass_sim::{Rng, Scenario, ShotOptions, TruePose};
 use std::fmt::Write;
 
 /// The rotation of `Scenario::continuous(seed, 0.03)` alone as raw counts (`t,ax,…,mz`), with
@@ -93,4 +93,62 @@ fn a_tumble_with_a_flipped_magnetometer_axis_names_the_map_and_auto_axes_applies
         fixed.stdout
     );
     assert!(out.is_file());
+}
+
+/// 24 static shots (means of 2 s held by hand) at random orientations, no runs, as
+/// `t,ax,…,mz` rows `interval` seconds apart.
+fn timed_shots_csv(seed: u64, interval: f64) -> String {
+    let mut sim = Scenario::clean(seed).simulator();
+    let mut rng = Rng::new(seed);
+    let poses: Vec<TruePose> = (0..24)
+        .map(|_| {
+            TruePose::new(
+                rng.uniform_range(-180.0, 180.0),
+                rng.uniform_range(-1.0, 1.0).asin().to_degrees(),
+                rng.uniform_range(0.0, 360.0),
+            )
+        })
+        .collect();
+    let options = ShotOptions {
+        samples: 100,
+        rate_hz: 50.0,
+        tremor: Some(ecompass_sim::Tremor::hand()),
+    };
+    let mut csv = String::from("t,ax,ay,az,mx,my,mz\n");
+    for (k, shot) in sim.static_poses(&poses, &options).iter().enumerate() {
+        let n = shot.samples.len() as f64;
+        let mean = |f: fn(&ecompass_sim::Sample) -> [i16; 3]| {
+            shot.samples.iter().fold([0.0; 3], |acc, s| {
+                let v = f(s);
+                [0, 1, 2].map(|i| acc[i] + f64::from(v[i]) / n)
+            })
+        };
+        let (a, m) = (mean(|s| s.accel), mean(|s| s.mag));
+        let t = k as f64 * interval;
+        writeln!(
+            csv,
+            "{t},{},{},{},{},{},{}",
+            a[0], a[1], a[2], m[0], m[1], m[2]
+        )
+        .unwrap();
+    }
+    csv
+}
+
+/// Shots logged with a time column seconds apart are recognised as shots (they were read as
+/// a 0.2 Hz session and refused for the accelerometer's unit); the same rows 20 ms apart, a
+/// sensor stream, are not.
+#[test]
+fn survey_shots_with_times_are_recognised() {
+    let dir = Tmp::new("timed-shots");
+    let out = dir.path("cal.json");
+    let shots = dir.write("shots.csv", timed_shots_csv(3, 5.0));
+    let o = cli(&["fit", "--mag", s(&shots), "-o", s(&out)]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(o.stdout.contains("24 shots"), "{}", o.stdout);
+    assert!(out.is_file());
+    std::fs::remove_file(&out).unwrap();
+    let stream = dir.write("stream.csv", timed_shots_csv(3, 0.02));
+    let o = cli(&["fit", "--mag", s(&stream), "-o", s(&out)]);
+    assert!(!o.stdout.contains("24 shots"), "{o:#?}");
 }
