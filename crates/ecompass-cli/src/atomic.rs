@@ -166,9 +166,9 @@ pub fn refuse_same_file(output: &Path, inputs: &[&Path]) -> CliResult<()> {
     Ok(())
 }
 
-/// Refuses two outputs that are one file (the same path, or one file by two names): the second
-/// write would replace the first.
-pub fn refuse_same_path(first: &Path, second: &Path) -> CliResult<()> {
+/// Refuses a samples file that is the calibration output (the same path, or one file by two
+/// names): the second write would replace the first.
+pub fn refuse_samples_at_output(first: &Path, second: &Path) -> CliResult<()> {
     let absolute = |p: &Path| std::path::absolute(p).ok();
     let same_name = first == second || absolute(first).is_some_and(|a| absolute(second) == Some(a));
     let same_file = match (std::fs::metadata(first), std::fs::metadata(second)) {

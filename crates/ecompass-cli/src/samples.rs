@@ -1304,7 +1304,6 @@ impl Layout {
     }
 }
 
-/// A number for a message: exponent form when plain digits would be long.
 /// Why a first line that names none of the needed columns is not a header: a comment line, or
 /// columns separated by something else than commas. `None` when it looks like one.
 fn not_a_header(headers: &[String], name: &str) -> Option<CliError> {
@@ -1340,6 +1339,7 @@ fn short_text(text: &str) -> String {
     format!("{:?}", cut + more)
 }
 
+/// A number for a message: exponent form when plain digits would be long.
 fn short(x: f64) -> String {
     if x != 0.0 && !(1e-4..1e15).contains(&x.abs()) {
         format!("{x:e}")

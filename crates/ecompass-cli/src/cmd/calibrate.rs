@@ -38,10 +38,10 @@ pub fn run_with(
     out: &mut dyn Write,
     stop: Arc<AtomicBool>,
 ) -> CliResult<()> {
-    if let Some(samples) = &args.samples {
-        crate::atomic::refuse_same_path(samples, &args.output)?;
-    }
     use crate::samples::{Recording, Scales};
+    if let Some(samples) = &args.samples {
+        crate::atomic::refuse_samples_at_output(samples, &args.output)?;
+    }
     let axes = args.source.axes()?;
     // Checked before the procedure, so a bad --location or --date does not waste a capture.
     let model = args.location.model()?;
