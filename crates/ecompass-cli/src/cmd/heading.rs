@@ -40,6 +40,14 @@ pub fn run(args: &HeadingArgs) -> CliResult<()> {
                     bad_row_statuses(&recording.skipped)
                 ));
             }
+            if let Some(median) = accel_off_unit(&file, &recording, axes) {
+                crate::output::note(&format!(
+                    "note: under the calibration the accelerometer columns read |A| = {median:.4} g \
+                     (median), where a still device reads 1 g: rows so far off get the status \
+                     `acceleration`; if the file holds mg or counts, pass --accel-scale (e.g. 0.001 \
+                     for mg or 1 mg/LSB counts) or name the unit in the columns (ax_mg)"
+                ));
+            }
             write_headings(&mut out, &compass, &recording, axes)
         }
         None => {
@@ -126,6 +134,29 @@ pub fn lines_list(lines: &[u64]) -> String {
     };
     let word = if lines.len() == 1 { "line" } else { "lines" };
     format!("{word} {}{more}", shown.join(", "))
+}
+
+/// The median |A| (g) of `recording`'s rows under the calibration's accelerometer when it is
+/// far from 1 g (outside 0.5-2 g): the file is in another unit than the calibration expects, as
+/// when a magnetometer-only calibration (accelerometer taken as g) meets raw counts.
+fn accel_off_unit(
+    file: &CalibrationFile,
+    recording: &Recording,
+    axes: (AxisMap, AxisMap),
+) -> Option<f64> {
+    let mut norms: Vec<f64> = recording
+        .rows
+        .iter()
+        .map(|row| {
+            file.accel
+                .apply(&axes.0.apply(&Vector3::from(row.accel)))
+                .norm()
+        })
+        .filter(|n| n.is_finite())
+        .collect();
+    norms.sort_by(f64::total_cmp);
+    let median = *norms.get(norms.len() / 2)?;
+    (!(0.5..=2.0).contains(&median)).then_some(median)
 }
 
 /// Writes the heading CSV for a recording (already in body axes, or mapped by `axes`): one

@@ -152,3 +152,50 @@ fn survey_shots_with_times_are_recognised() {
     let o = cli(&["fit", "--mag", s(&stream), "-o", s(&out)]);
     assert!(!o.stdout.contains("24 shots"), "{o:#?}");
 }
+
+/// A magnetometer-only calibration takes the accelerometer as g; `heading` on a file in raw
+/// counts (1 mg/LSB) says so once instead of leaving every row's `acceleration` status to
+/// explain itself, and `--accel-scale` fixes it.
+#[test]
+fn heading_names_an_accelerometer_unit_the_calibration_does_not_expect() {
+    let dir = Tmp::new("heading-unit");
+    let data = Scenario::clean(2).generate();
+    let mut mag_only = String::from("mx,my,mz\n");
+    for r in &data.dance {
+        writeln!(mag_only, "{},{},{}", r.mag[0], r.mag[1], r.mag[2]).unwrap();
+    }
+    let mag = dir.write("mag.csv", mag_only);
+    let cal = dir.path("cal.json");
+    let o = cli(&["fit", "--mag", s(&mag), "-o", s(&cal)]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    let poses = dir.write("poses.csv", tumble_csv(2, false));
+    let o = cli(&["heading", "-c", s(&cal), "--input", s(&poses)]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert!(
+        o.stderr.contains("where a still device reads 1 g"),
+        "{}",
+        o.stderr
+    );
+    assert!(o.stderr.contains("--accel-scale"), "{}", o.stderr);
+    let rows = o.stdout.lines().skip(1).count();
+    let acceleration = o
+        .stdout
+        .lines()
+        .filter(|l| l.ends_with(",acceleration"))
+        .count();
+    assert_eq!(acceleration, rows, "every row is off by 1000×");
+    let o = cli(&[
+        "heading",
+        "-c",
+        s(&cal),
+        "--input",
+        s(&poses),
+        "--accel-scale",
+        "0.001",
+    ]);
+    assert_eq!(o.code, Some(0), "{o:#?}");
+    assert_eq!(o.stderr, "", "{}", o.stderr);
+    let ok = o.stdout.lines().filter(|l| l.ends_with(",ok")).count();
+    // The tumble's hand accelerations leave some rows outside the accepted |A| window.
+    assert!(ok * 2 > rows, "{ok} of {rows} ok");
+}
