@@ -1,19 +1,12 @@
 //! Magnetometer-only logs (`mx,my,mz`, what Magneto, MotionCal and most Arduino sketches
 //! record): hard and soft iron are calibrated, and the report says what is not.
 
-use ecompass_cli::fitting::{fit, to_samples, FitSettings};
+use crate::common::{data, plain_settings};
+use ecompass_cli::fitting::{fit, to_samples};
 use ecompass_cli::samples::{read_samples, ReadOptions};
 use ecompass_core::fit::seed::mag_plain_ellipsoid;
 use ecompass_core::fit::Sample;
-use ecompass_core::{AxisMap, MagCalibration};
-use std::path::PathBuf;
-
-/// A recording shipped in the repository's `tests/data` (see its README); missing is a failure.
-fn data(path: &str) -> PathBuf {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data")).join(path);
-    assert!(p.exists(), "test data {} is missing", p.display());
-    p
-}
+use ecompass_core::MagCalibration;
 
 /// Relative RMS spread of |M| over all samples.
 fn field_spread(samples: &[Sample<f64>], mag: &MagCalibration<f64>) -> f64 {
@@ -43,16 +36,7 @@ fn a_magnetometer_only_tumble_is_calibrated_with_its_limitation_stated() {
     };
     let recording = read_samples(&path, &options).unwrap();
     assert!(!has_accel(&recording));
-    let settings = FitSettings {
-        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
-        accel_given: None,
-        field_ut: None,
-        sensor: None,
-        model: None,
-        accept_mismatch: false,
-        shots: false,
-        auto_axes: false,
-    };
+    let settings = plain_settings();
     let outcome = fit(None, &recording, &settings).unwrap();
     println!("{}", outcome.text);
     assert!(outcome.accepted, "{}", outcome.text);

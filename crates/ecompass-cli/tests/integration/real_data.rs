@@ -1,36 +1,12 @@
 //! Whole calibrations of other people's real recordings (`tests/data`, see its README):
 //! physical consistency after calibration, not numbers copied from our own output.
 
-use ecompass_cli::fitting::{fit, to_samples, FitSettings};
+use crate::common::{data, plain_settings};
+use ecompass_cli::fitting::{fit, to_samples};
 use ecompass_cli::samples::{read_samples, ReadOptions, Recording};
 use ecompass_core::fit::seed::mag_plain_ellipsoid;
 use ecompass_core::fit::Sample;
 use ecompass_core::{AccelCalibration, AxisMap, MagCalibration};
-use std::path::PathBuf;
-
-/// A recording shipped in `tests/data`; a missing file fails the test.
-fn data(path: &str) -> PathBuf {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data")).join(path);
-    assert!(
-        p.is_file(),
-        "{} is missing (the recordings ship in tests/data)",
-        p.display()
-    );
-    p
-}
-
-fn settings() -> FitSettings {
-    FitSettings {
-        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
-        accel_given: None,
-        field_ut: None,
-        sensor: None,
-        model: None,
-        accept_mismatch: false,
-        shots: false,
-        auto_axes: false,
-    }
-}
 
 /// Relative |M| spread (std/mean) and dip spread (degrees) over still samples (|A| within 2 %
 /// of 1 g).
@@ -76,7 +52,7 @@ fn ck_explorer_tumble_is_consistent_after_calibration() {
         },
     )
     .unwrap();
-    let outcome = fit(None, &recording, &settings()).unwrap();
+    let outcome = fit(None, &recording, &plain_settings()).unwrap();
     eprintln!("{}", outcome.text);
     let accel = AccelCalibration::identity();
     let (field_spread, dip_spread, n) = spreads(&recording, &accel, &outcome.file.mag);
@@ -125,7 +101,7 @@ fn ubot_floor_robot_is_reported_planar() {
         )
         .unwrap();
         // The accelerometer columns are m/s²: the loader converts them to g.
-        match (turns, fit(None, &recording, &settings())) {
+        match (turns, fit(None, &recording, &plain_settings())) {
             (true, Ok(outcome)) => {
                 eprintln!("{name}: accepted {}:\n{}", outcome.accepted, outcome.text);
                 let report = outcome.report.as_ref().expect("a session fit has a report");

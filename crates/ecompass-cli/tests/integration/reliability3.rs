@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use crate::common::{cli, s, Outcome, Tmp};
+use crate::common::{cli, s, shot_means, Outcome, Tmp};
 
 /// What an existing output holds before a refused run; it must hold it after.
 const EXISTING: &[u8] = b"{\"format\": \"an older file, kept byte for byte\"}\n";
@@ -172,24 +172,14 @@ fn shots(seed: u64, hard_iron_mg: Option<[f64; 3]>) -> Vec<([f64; 3], [f64; 3], 
         rate_hz: 50.0,
         tremor: Some(ecompass_sim::Tremor::hand()),
     };
-    let mean = |samples: &[ecompass_sim::Sample], f: fn(&ecompass_sim::Sample) -> [i16; 3]| {
-        let n = samples.len() as f64;
-        samples.iter().fold([0.0; 3], |acc, s| {
-            let v = f(s);
-            [0, 1, 2].map(|i| acc[i] + f64::from(v[i]) / n)
-        })
-    };
     let mut out = Vec::new();
     for (poses, run) in [
         (sim.roll_run(8, 25.0, 40.0, &opts), "a"),
         (sim.roll_run(8, -35.0, 230.0, &opts), "b"),
     ] {
         out.extend(poses.iter().map(|p| {
-            (
-                mean(&p.samples, |s| s.accel),
-                mean(&p.samples, |s| s.mag),
-                run,
-            )
+            let (a, m) = shot_means(p);
+            (a, m, run)
         }));
     }
     let free = [
@@ -204,11 +194,8 @@ fn shots(seed: u64, hard_iron_mg: Option<[f64; 3]>) -> Vec<([f64; 3], [f64; 3], 
     ]
     .map(|(r, p, h)| TruePose::new(r, p, h));
     out.extend(sim.static_poses(&free, &opts).iter().map(|p| {
-        (
-            mean(&p.samples, |s| s.accel),
-            mean(&p.samples, |s| s.mag),
-            "",
-        )
+        let (a, m) = shot_means(p);
+        (a, m, "")
     }));
     out
 }

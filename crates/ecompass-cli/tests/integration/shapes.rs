@@ -2,7 +2,7 @@
 //! hand-held tumble with no six positions and no pause (the sensors' own axes, a limitation
 //! stated), with and without a flipped magnetometer axis; survey shots logged with times.
 
-use crate::common::{cli, s, Tmp};
+use crate::common::{cli, s, shot_means, Tmp};
 use ecompass_sim::{Rng, Scenario, ShotOptions, TruePose};
 use std::fmt::Write;
 
@@ -116,14 +116,7 @@ fn timed_shots_csv(seed: u64, interval: f64) -> String {
     };
     let mut csv = String::from("t,ax,ay,az,mx,my,mz\n");
     for (k, shot) in sim.static_poses(&poses, &options).iter().enumerate() {
-        let n = shot.samples.len() as f64;
-        let mean = |f: fn(&ecompass_sim::Sample) -> [i16; 3]| {
-            shot.samples.iter().fold([0.0; 3], |acc, s| {
-                let v = f(s);
-                [0, 1, 2].map(|i| acc[i] + f64::from(v[i]) / n)
-            })
-        };
-        let (a, m) = (mean(|s| s.accel), mean(|s| s.mag));
+        let (a, m) = shot_means(shot);
         let t = k as f64 * interval;
         writeln!(
             csv,

@@ -2,30 +2,10 @@
 //! (`ecompass_cli::fitting::fit_file`): on real recordings it gives the outcome of the fit of
 //! the file read whole (`fitting::fit` of `samples::read_samples`), and the same errors.
 
+use crate::common::{data, plain_settings};
 use ecompass_cli::fitting::{fit, fit_file, AccelSource, FitOutcome, FitSettings, HEAD_ROWS};
 use ecompass_cli::samples::{read_samples, ReadOptions, Recording};
-use ecompass_core::AxisMap;
 use std::path::{Path, PathBuf};
-
-/// A recording shipped in `tests/data`; a missing file fails the test.
-fn data(path: &str) -> PathBuf {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data")).join(path);
-    assert!(p.is_file(), "{} is missing", p.display());
-    p
-}
-
-fn settings() -> FitSettings {
-    FitSettings {
-        axes: (AxisMap::IDENTITY, AxisMap::IDENTITY),
-        accel_given: None,
-        field_ut: None,
-        sensor: None,
-        model: None,
-        accept_mismatch: false,
-        shots: false,
-        auto_axes: false,
-    }
-}
 
 fn mag_options() -> ReadOptions {
     ReadOptions {
@@ -79,12 +59,12 @@ fn a_streamed_fit_is_the_fit_of_the_whole_file() {
     // ck-explorer: 12 000 rows, the accelerometer taken as calibrated (g), then fitted from
     // the file itself, then from its separate accelerometer log.
     let tumble = data("ck-explorer/acc_mag_log.csv");
-    let calibrated = compare(&tumble, None, &settings()).unwrap();
+    let calibrated = compare(&tumble, None, &plain_settings()).unwrap();
     assert!(calibrated.accepted, "{}", calibrated.text);
     // No still pose in a hand tumble: the accelerometer's sphere is fitted from its
     // quasi-static blocks, in the sensor's own axes. Its accelerometer already reads g, so the
     // fit lands near the identity (measured: matrix within 0.2 %, offset 1.2, −3.1, −3.4 mg).
-    let itself = compare(&tumble, Some(None), &settings()).unwrap();
+    let itself = compare(&tumble, Some(None), &plain_settings()).unwrap();
     assert!(itself.accepted, "{}", itself.text);
     let accel = itself.file.accel;
     let off_identity = (accel.matrix() - ecompass_core::Matrix3::identity())
@@ -101,27 +81,28 @@ fn a_streamed_fit_is_the_fit_of_the_whole_file() {
         .output()
         .unwrap();
     assert!(status.status.success(), "{status:?}");
-    let itself = compare(&session, Some(None), &settings()).unwrap();
+    let itself = compare(&session, Some(None), &plain_settings()).unwrap();
     assert!(itself.accepted, "{}", itself.text);
     let text = std::fs::read_to_string(&session).unwrap();
     let head: Vec<&str> = text.lines().take(2500).collect();
     let positions = temp_file("positions.csv", &(head.join("\n") + "\n"));
-    let separate = compare(&session, Some(Some(&positions)), &settings()).unwrap();
+    let separate = compare(&session, Some(Some(&positions)), &plain_settings()).unwrap();
     assert!(separate.accepted, "{}", separate.text);
     // BROAD trial 03 (5 842 rows with times, m/s² and µT): the rate comes from the head.
     let broad = compare(
         &data("broad-tuberlin/03_undisturbed_slow_rotation_C.csv"),
         None,
-        &settings(),
+        &plain_settings(),
     )
     .unwrap();
     assert!(broad.accepted, "{}", broad.text);
     // A file shorter than the head is fitted whole.
     let short = data("ubot-lsm303dlhc/etc_LSM303__2021_1_9_5_22_8_32_451.csv");
     assert!(read_samples(&short, &mag_options()).unwrap().rows.len() < HEAD_ROWS);
-    compare(&short, None, &settings()).ok();
+    // Accepted or refused, the streamed outcome must be the whole file's (compare asserts it).
+    let _ = compare(&short, None, &plain_settings());
     // --auto-axes keeps the whole file (it may refit every row under another map).
-    let mut auto = settings();
+    let mut auto = plain_settings();
     auto.auto_axes = true;
     compare(&tumble, None, &auto).unwrap();
 }
@@ -156,7 +137,7 @@ fn a_streamed_fit_fails_as_the_whole_file_does() {
         &path,
         &mag_options(),
         AccelSource::None,
-        &settings(),
+        &plain_settings(),
     ));
     assert_eq!(streamed, whole);
     // Runs beyond the limit, from row 2 000 on: the fit's error, found mid-stream.
@@ -171,13 +152,13 @@ fn a_streamed_fit_fails_as_the_whole_file_does() {
     }
     let path = temp_file("runs.csv", &runs);
     let recording: Recording = read_samples(&path, &mag_options()).unwrap();
-    let whole = error_of(fit(None, &recording, &settings()));
+    let whole = error_of(fit(None, &recording, &plain_settings()));
     assert!(whole.contains("runs"), "{whole}");
     let streamed = error_of(fit_file(
         &path,
         &mag_options(),
         AccelSource::None,
-        &settings(),
+        &plain_settings(),
     ));
     assert_eq!(streamed, whole);
 }

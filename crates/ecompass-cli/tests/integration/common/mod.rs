@@ -68,3 +68,44 @@ pub fn cli<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Outcome {
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
+
+/// A recording shipped in the repository's `tests/data` (see its README); a missing file fails
+/// the test.
+pub fn data(path: &str) -> PathBuf {
+    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data")).join(path);
+    assert!(
+        p.is_file(),
+        "{} is missing (the recordings ship in tests/data)",
+        p.display()
+    );
+    p
+}
+
+/// The fit settings of a file in body axes with nothing else given.
+pub fn plain_settings() -> ecompass_cli::fitting::FitSettings {
+    ecompass_cli::fitting::FitSettings {
+        axes: (
+            ecompass_core::AxisMap::IDENTITY,
+            ecompass_core::AxisMap::IDENTITY,
+        ),
+        accel_given: None,
+        field_ut: None,
+        sensor: None,
+        model: None,
+        accept_mismatch: false,
+        shots: false,
+        auto_axes: false,
+    }
+}
+
+/// One static shot as a row: the means of its samples' raw accelerometer and magnetometer.
+pub fn shot_means(shot: &ecompass_sim::TestPose) -> ([f64; 3], [f64; 3]) {
+    let n = shot.samples.len() as f64;
+    let mean = |f: fn(&ecompass_sim::Sample) -> [i16; 3]| {
+        shot.samples.iter().fold([0.0; 3], |acc, s| {
+            let v = f(s);
+            [0, 1, 2].map(|i| acc[i] + f64::from(v[i]) / n)
+        })
+    };
+    (mean(|s| s.accel), mean(|s| s.mag))
+}
