@@ -220,6 +220,65 @@ fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Optio
     Ok(found)
 }
 
+/// The column separators a sample file may use, in the order they are looked for on its first
+/// line: commas, then semicolons (spreadsheets in locales with a decimal comma), then tabs.
+const SEPARATORS: [u8; 3] = [b',', b';', b'\t'];
+
+/// The column separator of a file that starts with `start`: the first of [`SEPARATORS`] its
+/// first line holds, else a comma (one column, or columns split by spaces: refused by name).
+fn separator_of(start: &[u8]) -> u8 {
+    let first = start.split(|&b| b == b'\n').next().unwrap_or(&[]);
+    SEPARATORS
+        .into_iter()
+        .find(|s| first.contains(s))
+        .unwrap_or(b',')
+}
+
+/// The time column's names (compared without case) and how many of each unit make a second.
+const TIME_COLUMNS: [(&str, f64); 14] = [
+    ("t", 1.0),
+    ("t_s", 1.0),
+    ("time", 1.0),
+    ("time_s", 1.0),
+    ("timestamp", 1.0),
+    ("timestamp_s", 1.0),
+    ("t_ms", 1e3),
+    ("time_ms", 1e3),
+    ("timestamp_ms", 1e3),
+    ("millis", 1e3),
+    ("t_us", 1e6),
+    ("time_us", 1e6),
+    ("timestamp_us", 1e6),
+    ("micros", 1e6),
+];
+
+/// The time column of a header: its index, its name as written and how many of its unit make a
+/// second (the first of [`TIME_COLUMNS`] the header has).
+fn time_column(headers: &[String]) -> Option<(usize, String, f64)> {
+    TIME_COLUMNS.iter().find_map(|&(name, per_second)| {
+        let col = headers
+            .iter()
+            .position(|h| h.trim().eq_ignore_ascii_case(name))?;
+        let written = headers.get(col).map_or(name, |h| h.trim());
+        Some((col, written.to_string(), per_second))
+    })
+}
+
+/// The refusal of a cell that is not a number; a decimal comma (`1,5` in a file whose columns
+/// are split by semicolons or tabs) is named.
+fn not_a_number(name: &str, line: u64, label: &str, text: &str) -> CliError {
+    let decimal_comma = text.contains(',') && text.replace(',', ".").parse::<f64>().is_ok();
+    let why = if decimal_comma {
+        " (a decimal comma: write the numbers with a decimal point)"
+    } else {
+        ""
+    };
+    cli_err!(
+        Input,
+        "{name} line {line}, column {label}: {text:?} is not a number{why}"
+    )
+}
+
 /// Reads a sample file.
 pub fn read_samples(path: &Path, options: &ReadOptions) -> CliResult<Recording> {
     let (file, size) = open_sized(path)?;
@@ -619,12 +678,13 @@ enum NextLine {
 
 /// Byte classes of [`next_line`].
 const PLAIN: u8 = 0;
-const COMMA: u8 = 1;
+const SEPARATOR: u8 = 1;
 const LF: u8 = 2;
 const CR: u8 = 3;
 const OTHER: u8 = 4;
 
-const CLASSES: [u8; 256] = {
+/// The byte classes of a file whose columns `separator` splits.
+const fn classes(separator: u8) -> [u8; 256] {
     let mut classes = [PLAIN; 256];
     let mut b = 0x80;
     while b < 256 {
@@ -632,21 +692,40 @@ const CLASSES: [u8; 256] = {
         b += 1;
     }
     classes[b'"' as usize] = OTHER;
-    classes[b',' as usize] = COMMA;
+    classes[separator as usize] = SEPARATOR;
     classes[b'\n' as usize] = LF;
     classes[b'\r' as usize] = CR;
     classes
-};
+}
+
+static COMMA_CLASSES: [u8; 256] = classes(b',');
+static SEMICOLON_CLASSES: [u8; 256] = classes(b';');
+static TAB_CLASSES: [u8; 256] = classes(b'\t');
+
+/// The byte classes of `separator` (one of [`SEPARATORS`]; a comma's for any other).
+fn classes_of(separator: u8) -> &'static [u8; 256] {
+    match separator {
+        b';' => &SEMICOLON_CLASSES,
+        b'\t' => &TAB_CLASSES,
+        _ => &COMMA_CLASSES,
+    }
+}
 
 /// Splits the first line of `data` into fields (their ranges pushed on `fields`, cleared
-/// first), if it is a plain line; `eof` when no byte follows `data`.
-fn next_line(data: &[u8], eof: bool, fields: &mut Vec<(usize, usize)>) -> NextLine {
+/// first), if it is a plain line; `eof` when no byte follows `data`; `classes` from
+/// [`classes_of`] the file's separator.
+fn next_line(
+    data: &[u8],
+    eof: bool,
+    classes: &[u8; 256],
+    fields: &mut Vec<(usize, usize)>,
+) -> NextLine {
     fields.clear();
     let mut start = 0;
     for (i, &byte) in data.iter().enumerate() {
-        match CLASSES[usize::from(byte)] {
+        match classes[usize::from(byte)] {
             PLAIN => {}
-            COMMA => {
+            SEPARATOR => {
                 fields.push((start, i));
                 start = i + 1;
             }
@@ -814,10 +893,13 @@ fn read_rows<R: Read>(
 ) -> CliResult<(Scales, Vec<SkippedRow>)> {
     let mut input = Input::new(reader);
     let mut fields = Vec::new();
+    // The first fill holds the first line whole (or all there is of it).
     input.fill();
-    let Some((headers, header_end)) = plain_header(&mut input, &mut fields) else {
+    let separator = separator_of(input.unread());
+    let classes = classes_of(separator);
+    let Some((headers, header_end)) = plain_header(&mut input, classes, &mut fields) else {
         input.hand_over(false);
-        return read_with_csv(input, name, options, max_rows, rows);
+        return read_with_csv(input, separator, name, options, max_rows, rows);
     };
     let layout = Layout::new(headers, name, options)?;
     let mut skipped = Vec::new();
@@ -829,7 +911,7 @@ fn read_rows<R: Read>(
     loop {
         let eof = matches!(input.state, InputState::Eof);
         let data = input.unread();
-        match next_line(data, eof, &mut fields) {
+        match next_line(data, eof, classes, &mut fields) {
             NextLine::Plain { len, end, next } => {
                 if len > 0 {
                     check_row_limit(rows, &skipped, max_rows, name, record_line)?;
@@ -866,7 +948,7 @@ fn read_rows<R: Read>(
                     offset: line - 1,
                 };
                 input.hand_over(true);
-                let mut csv = csv_reader(false, &mut input);
+                let mut csv = csv_reader(false, separator, &mut input);
                 read_csv_rows(
                     &mut csv,
                     map,
@@ -888,6 +970,7 @@ fn read_rows<R: Read>(
 /// how it ends; `None` leaves the file to the `csv` crate.
 fn plain_header<R: Read>(
     input: &mut Input<R>,
+    classes: &[u8; 256],
     fields: &mut Vec<(usize, usize)>,
 ) -> Option<(Vec<String>, LineEnd)> {
     const BOM: &[u8] = b"\xef\xbb\xbf";
@@ -900,7 +983,7 @@ fn plain_header<R: Read>(
             Some(_) => return None,
             None => (false, data),
         };
-        match next_line(data, eof, fields) {
+        match next_line(data, eof, classes, fields) {
             NextLine::Plain { len, end, next } if len > 0 => {
                 let text = std::str::from_utf8(data.get(..len)?).ok()?;
                 let headers = fields
@@ -918,9 +1001,11 @@ fn plain_header<R: Read>(
     }
 }
 
-fn csv_reader<R: Read>(has_headers: bool, reader: R) -> csv::Reader<R> {
+/// The `csv` crate's reader of a file whose columns `separator` splits.
+fn csv_reader<R: Read>(has_headers: bool, separator: u8, reader: R) -> csv::Reader<R> {
     csv::ReaderBuilder::new()
         .has_headers(has_headers)
+        .delimiter(separator)
         // Field counts are checked per row, so that --skip-bad-rows can skip a ragged one.
         .flexible(true)
         .trim(csv::Trim::All)
@@ -930,12 +1015,13 @@ fn csv_reader<R: Read>(has_headers: bool, reader: R) -> csv::Reader<R> {
 /// The whole file read by the `csv` crate.
 fn read_with_csv<R: Read>(
     input: Input<R>,
+    separator: u8,
     name: &str,
     options: &ReadOptions,
     max_rows: usize,
     rows: &mut RowSink<'_>,
 ) -> CliResult<(Scales, Vec<SkippedRow>)> {
-    let mut csv = csv_reader(true, input);
+    let mut csv = csv_reader(true, separator, input);
     let headers: Vec<String> = csv
         .headers()
         .map_err(|e| csv_error(name, &e, |line| line))?
@@ -1062,7 +1148,8 @@ struct Layout {
     mag_only: bool,
     /// How many magnetometer columns there are (0 or 3).
     mag_present: usize,
-    t_col: Option<usize>,
+    /// The time column, its name and how many of its unit make a second ([`time_column`]).
+    time: Option<(usize, String, f64)>,
     position_col: Option<usize>,
     run_col: Option<usize>,
     accel_factor: f64,
@@ -1153,7 +1240,7 @@ impl Layout {
                 .iter()
                 .position(|h| h.trim().eq_ignore_ascii_case(n))
         };
-        let t_col = find("t").or_else(|| find("t_s"));
+        let time = time_column(&headers);
         let position_col = find("position");
         let run_col = find("run");
         let scales = Scales {
@@ -1173,7 +1260,7 @@ impl Layout {
             columns,
             mag_only,
             mag_present,
-            t_col,
+            time,
             position_col,
             run_col,
             accel_factor: options.accel_scale.unwrap_or(1.0),
@@ -1189,13 +1276,9 @@ impl Layout {
         let number = |col: usize, label: &str| -> Result<f64, (BadRow, CliError)> {
             let bytes = cell(col);
             let value = decimal::parse(bytes).ok_or_else(|| {
-                let text = text(bytes);
                 (
                     BadRow::NotANumber,
-                    cli_err!(
-                        Input,
-                        "{name} line {line}, column {label}: {text:?} is not a number"
-                    ),
+                    not_a_number(name, line, label, &text(bytes)),
                 )
             })?;
             if !value.is_finite() {
@@ -1281,8 +1364,8 @@ impl Layout {
         };
         Ok(Row {
             line,
-            t: match self.t_col {
-                Some(col) => Some(number(col, "t")?),
+            t: match &self.time {
+                Some((col, label, per_second)) => Some(number(*col, label)? / per_second),
                 None => None,
             },
             accel: if self.mag_only {
@@ -1460,15 +1543,39 @@ mod tests {
         assert!(e.contains("2 fields"), "{e}");
         let e = read("ax,ay,az,mx,my\n1,2,3,4,5\n").unwrap_err().to_string();
         assert!(e.contains("no column mz"), "{e}");
-        let e = read("t;ax;ay;az;mx;my;mz\n0;1;2;3;4;5;6\n")
-            .unwrap_err()
-            .to_string();
+        // Columns split by semicolons or tabs are read as such; a decimal comma is named.
+        let r = read("t;ax;ay;az;mx;my;mz\n0;1;2;3;4;5;6\n").unwrap();
+        assert_eq!(r.rows[0].accel, [1.0, 2.0, 3.0]);
+        assert_eq!(r.rows[0].mag, Some([4.0, 5.0, 6.0]));
+        let r = read("t\tax\tay\taz\n0\t1\t2\t3\n").unwrap();
+        assert_eq!(r.rows[0].accel, [1.0, 2.0, 3.0]);
+        let e = read("ax;ay;az\n1,5;2;3\n").unwrap_err().to_string();
         assert!(
-            e.contains("not comma-separated") && e.contains("semicolons"),
+            e.contains("\"1,5\" is not a number (a decimal comma"),
             "{e}"
         );
-        let e = read("t\tax\tay\taz\n0\t1\t2\t3\n").unwrap_err().to_string();
-        assert!(e.contains("split by tabs"), "{e}");
+        let e = read("t ax ay az\n0 1 2 3\n").unwrap_err().to_string();
+        assert!(
+            e.contains("not comma-separated") && e.contains("split by spaces"),
+            "{e}"
+        );
+        // Blank lines before the header: its separator is not looked for there.
+        let e = read("\nt;ax;ay;az\n0;1;2;3\n").unwrap_err().to_string();
+        assert!(e.contains("split by semicolons"), "{e}");
+        // Time columns in seconds, milliseconds or microseconds.
+        for (header, t) in [
+            ("t", 2.5),
+            ("time", 2.5),
+            ("Timestamp_ms", 2.5e-3),
+            ("micros", 2.5e-6),
+        ] {
+            let r = read(&format!("{header},ax,ay,az\n2.5,1,2,3\n")).unwrap();
+            assert_eq!(r.rows[0].t, Some(t), "{header}");
+        }
+        let e = read("time_ms,ax,ay,az\nnow,1,2,3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("column time_ms"), "{e}");
         let e = read("# logged by a sketch\nax,ay,az\n1,2,3\n")
             .unwrap_err()
             .to_string();
@@ -1671,6 +1778,8 @@ mod tests {
             "mz_uT",
             "mx_counts",
             "t_s",
+            "time_ms",
+            "Timestamp",
             "temp",
             "AX",
             " ay ",
@@ -1711,6 +1820,8 @@ mod tests {
             "\x1c1",
             "\u{feff}1",
             "+5",
+            "1,5",
+            "-0;25",
             ".5",
             "1e5",
             "3",
@@ -1749,7 +1860,9 @@ mod tests {
                 _ => (0..width).map(|_| rng.pick(&names)).collect(),
             };
             let width = header.len();
-            text.push_str(&header.join(","));
+            // Commas mostly; semicolons and tabs as other loggers and spreadsheets write.
+            let separator = rng.pick(&[",", ",", ";", "\t"]);
+            text.push_str(&header.join(separator));
             let rows = rng.below(8);
             for r in 0..=rows {
                 text.push_str(rng.pick(&ends));
@@ -1767,12 +1880,12 @@ mod tests {
                         _ => format!("{}.{}", rng.below(2000) as i64 - 1000, rng.below(1000)),
                     })
                     .collect();
-                text.push_str(&row.join(","));
+                text.push_str(&row.join(separator));
             }
             let mut data = text.into_bytes();
             if rng.below(40) == 0 && !data.is_empty() {
                 let at = rng.below(data.len());
-                data[at] = [0xff, b'"', b'\r', b'\n', b',', 0][rng.below(6)];
+                data[at] = [0xff, b'"', b'\r', b'\n', b',', 0, b';', b'\t'][rng.below(8)];
             }
             let (options, max_rows) = random_options(&mut rng);
             let (sizes, fail, _) = random_reads(&mut rng);

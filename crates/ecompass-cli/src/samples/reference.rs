@@ -3,8 +3,9 @@
 //! their messages, which it shares with the reader (`find_column`, `not_a_header`, the hints).
 
 use super::{
-    find_column, marker_value, not_a_header, short, BadRow, LineTooLong, ReadOptions, Recording,
-    Row, Scales, SkippedRow, ACCEL_COLUMNS_HINT, AXES, MAG_COLUMNS_HINT, MAX_LINE_BYTES,
+    find_column, marker_value, not_a_header, not_a_number, separator_of, short, time_column,
+    BadRow, LineTooLong, ReadOptions, Recording, Row, Scales, SkippedRow, ACCEL_COLUMNS_HINT, AXES,
+    MAG_COLUMNS_HINT, MAX_LINE_BYTES,
 };
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
@@ -40,6 +41,73 @@ impl<R: Read> Read for LineLimit<R> {
     }
 }
 
+/// A reader that gives the reads of its first line again (up to the read with the first `\n`,
+/// or all there is before the end or a failed read), in the sizes they came in, then the rest:
+/// the file's column separator is read from them, and the `csv` crate sees the reads it would
+/// have seen (its handling of a byte order mark depends on the first one's size).
+struct FirstLine<R> {
+    /// The bytes read, and the size of each read.
+    bytes: Vec<u8>,
+    reads: std::collections::VecDeque<usize>,
+    pos: usize,
+    /// The read that failed while the first line was read, given out after it.
+    failed: Option<std::io::Error>,
+    inner: R,
+}
+
+impl<R: Read> FirstLine<R> {
+    /// The separator of `inner`'s first line, and `inner` as it was.
+    fn read(mut inner: R) -> (u8, Self) {
+        let (mut bytes, mut reads, mut failed) =
+            (Vec::new(), std::collections::VecDeque::new(), None);
+        let mut buf = vec![0u8; 8 * 1024];
+        while !bytes.contains(&b'\n') {
+            match inner.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    bytes.extend_from_slice(buf.get(..n).unwrap_or(&[]));
+                    reads.push_back(n);
+                }
+                Err(e) => {
+                    failed = Some(e);
+                    break;
+                }
+            }
+        }
+        let separator = separator_of(&bytes);
+        let reader = FirstLine {
+            bytes,
+            reads,
+            pos: 0,
+            failed,
+            inner,
+        };
+        (separator, reader)
+    }
+}
+
+impl<R: Read> Read for FirstLine<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if let Some(size) = self.reads.front_mut() {
+            let n = (*size).min(buf.len());
+            let from = self.bytes.get(self.pos..self.pos + n).unwrap_or(&[]);
+            if let Some(to) = buf.get_mut(..n) {
+                to.copy_from_slice(from);
+            }
+            self.pos += n;
+            *size -= n;
+            if *size == 0 {
+                self.reads.pop_front();
+            }
+            return Ok(n);
+        }
+        if let Some(e) = self.failed.take() {
+            return Err(e);
+        }
+        self.inner.read(buf)
+    }
+}
+
 /// [`read_samples_from`] with another row limit.
 pub(super) fn read_samples_limited<R: Read>(
     reader: R,
@@ -52,8 +120,10 @@ pub(super) fn read_samples_limited<R: Read>(
         run: 0,
         line: 1,
     };
+    let (separator, reader) = FirstLine::read(reader);
     let mut csv = csv::ReaderBuilder::new()
         .has_headers(true)
+        .delimiter(separator)
         // Field counts are checked per row, so that --skip-bad-rows can skip a ragged one.
         .flexible(true)
         .trim(csv::Trim::All)
@@ -152,7 +222,7 @@ pub(super) fn read_samples_limited<R: Read>(
             .iter()
             .position(|h| h.trim().eq_ignore_ascii_case(n))
     };
-    let t_col = find("t").or_else(|| find("t_s"));
+    let time = time_column(&headers);
     let position_col = find("position");
     let run_col = find("run");
 
@@ -191,15 +261,9 @@ pub(super) fn read_samples_limited<R: Read>(
         let cell = |col: usize| record.get(col).unwrap_or("");
         let number = |col: usize, label: &str| -> Result<f64, (BadRow, CliError)> {
             let text = cell(col);
-            let value: f64 = text.parse().map_err(|_| {
-                (
-                    BadRow::NotANumber,
-                    cli_err!(
-                        Input,
-                        "{name} line {line}, column {label}: {text:?} is not a number"
-                    ),
-                )
-            })?;
+            let value: f64 = text
+                .parse()
+                .map_err(|_| (BadRow::NotANumber, not_a_number(name, line, label, text)))?;
             if !value.is_finite() {
                 return Err((
                     BadRow::NotFinite,
@@ -281,8 +345,8 @@ pub(super) fn read_samples_limited<R: Read>(
             };
             Ok(Row {
                 line,
-                t: match t_col {
-                    Some(col) => Some(number(col, "t")?),
+                t: match &time {
+                    Some((col, label, per_second)) => Some(number(*col, label)? / per_second),
                     None => None,
                 },
                 accel: if mag_only {

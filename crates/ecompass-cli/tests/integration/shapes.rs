@@ -192,3 +192,85 @@ fn heading_names_an_accelerometer_unit_the_calibration_does_not_expect() {
     // The tumble's hand accelerations leave some rows outside the accepted |A| window.
     assert!(ok * 2 > rows, "{ok} of {rows} ok");
 }
+
+/// `csv` (comma-separated, `t` in seconds with three decimals) with its columns split by
+/// `separator` and its time in milliseconds under `time_ms`.
+fn other_logger(csv: &str, separator: &str) -> String {
+    let mut out = String::new();
+    for (i, line) in csv.lines().enumerate() {
+        let mut cells: Vec<String> = line.split(',').map(str::to_string).collect();
+        if let Some(t) = cells.first_mut() {
+            *t = if i == 0 {
+                "time_ms".to_string()
+            } else {
+                // Seconds with three decimals are whole milliseconds.
+                t.replace('.', "").trim_start_matches('0').to_string()
+            };
+            if t.is_empty() {
+                *t = "0".to_string();
+            }
+        }
+        writeln!(out, "{}", cells.join(separator)).unwrap();
+    }
+    out
+}
+
+#[test]
+fn semicolon_and_tab_files_with_milliseconds_calibrate_as_their_comma_form() {
+    let dir = Tmp::new("separators");
+    let comma = tumble_csv(3, false);
+    let fit = |name: &str, text: &str| {
+        let input = dir.write(name, text);
+        let out = dir.path(&format!("{name}.json"));
+        let o = cli(&[
+            "fit",
+            "--mag",
+            s(&input),
+            "--accel",
+            s(&input),
+            "-o",
+            s(&out),
+        ]);
+        assert_eq!(o.code, Some(0), "{name}: {o:#?}");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        (json["accel"].clone(), json["mag"].clone())
+    };
+    // At 25 Hz, not the 50 Hz taken without a time column: a time column not read would show.
+    let comma: String = comma
+        .lines()
+        .enumerate()
+        .map(|(i, line)| match (i, line.split_once(',')) {
+            (1.., Some((t, rest))) => format!("{:.3},{rest}\n", 2.0 * t.parse::<f64>().unwrap()),
+            _ => format!("{line}\n"),
+        })
+        .collect();
+    let reference = fit("comma.csv", &comma);
+    let untimed = comma.replacen("t,", "clock,", 1);
+    assert_ne!(fit("untimed.csv", &untimed), reference, "the rate matters");
+    for (name, separator) in [("semicolon.csv", ";"), ("tab.tsv", "\t")] {
+        let text = other_logger(&comma, separator);
+        assert!(
+            text.starts_with(&format!("time_ms{separator}ax")),
+            "{text:.40}"
+        );
+        // The same rows and the same sample rate: the same calibration, to the bit.
+        assert_eq!(fit(name, &text), reference, "{name}");
+    }
+}
+
+#[test]
+fn a_decimal_comma_in_a_semicolon_file_is_named() {
+    let dir = Tmp::new("decimal-comma");
+    let input = dir.write("comma.csv", "mx;my;mz\n20,5;0;40\n21;0;40\n");
+    let out = dir.path("cal.json");
+    let o = cli(&["fit", "--mag", s(&input), "-o", s(&out)]);
+    assert_eq!(o.code, Some(1), "{o:#?}");
+    assert!(
+        o.stderr
+            .contains("line 2, column mx: \"20,5\" is not a number (a decimal comma"),
+        "{}",
+        o.stderr
+    );
+    assert!(!out.exists());
+}
