@@ -50,6 +50,14 @@ fn a_magnetometer_only_tumble_is_calibrated_with_its_limitation_stated() {
         "{}",
         outcome.text
     );
+    // Its heading uncertainty (the ellipsoid's alone) says what it leaves out.
+    assert!(
+        outcome
+            .text
+            .contains("the misalignment to the accelerometer not included"),
+        "{}",
+        outcome.text
+    );
     // No dip without gravity: none stored (so no disturbance check on a made-up dip).
     assert_eq!(outcome.file.dip_deg, None);
     let quality = outcome.file.quality.as_ref().unwrap();

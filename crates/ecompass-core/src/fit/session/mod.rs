@@ -632,9 +632,15 @@ impl<T: Real + fmt::Display + fmt::LowerExp> fmt::Display for Report<T> {
             "coverage of field directions {:.0} %",
             q.coverage * c(100.0)
         )?;
+        // A misalignment not determined is not in the figure: say so next to it.
+        let without = if self.misalignment.is_err() {
+            " (the misalignment to the accelerometer not included: not determined)"
+        } else {
+            ""
+        };
         writeln!(
             f,
-            "estimated heading uncertainty from the calibration {:.2}°",
+            "estimated heading uncertainty from the calibration {:.2}°{without}",
             degrees(q.heading_uncertainty)
         )?;
         write!(f, "{}", self.verdict)
