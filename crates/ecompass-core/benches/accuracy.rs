@@ -221,6 +221,7 @@ fn scenario(name: &str, seed: u64) -> Scenario {
         "continuous" => Scenario::continuous(seed, 0.03),
         "continuous-jitter" => Scenario::continuous(seed, 0.01 + 0.04 * ((seed % 5) as f64) / 4.0),
         "continuous-placement" => Scenario::continuous_placement(seed, 0.03),
+        "continuous-slow-mag" => Scenario::continuous(seed, 0.03),
         "continuous-white" => {
             let mut s = Scenario::continuous(seed, 0.03);
             s.dance.lin_acc_g = 0.0;
@@ -232,6 +233,23 @@ fn scenario(name: &str, seed: u64) -> Scenario {
             s
         }
         other => panic!("unknown scenario {other}"),
+    }
+}
+
+/// How many samples each magnetometer reading lasts in the `continuous-slow-mag` row.
+const SLOW_MAG: usize = 5;
+
+/// The session of `data` as logged with a magnetometer read every `r`-th sample: each reading
+/// repeated until the next (the test poses, scored per pose mean, are left alone).
+fn hold_mag(data: &mut ScenarioData, r: usize) {
+    for samples in [&mut data.positions, &mut data.dance] {
+        let mut held = [0i16; 3];
+        for (i, s) in samples.iter_mut().enumerate() {
+            if i % r == 0 {
+                held = s.mag;
+            }
+            s.mag = held;
+        }
     }
 }
 
@@ -346,7 +364,10 @@ fn session_row(name: &str, seeds: u64) -> Row {
     let (mut floors, mut seed_scores) = (Vec::new(), Vec::new());
     let (mut streamed_scores, mut host_scores) = (Vec::new(), Vec::new());
     for seed in 1..=seeds {
-        let data = scenario(name, seed).generate();
+        let mut data = scenario(name, seed).generate();
+        if name == "continuous-slow-mag" {
+            hold_mag(&mut data, SLOW_MAG);
+        }
         let truth = score(&data.test_poses, truth_of(&data.truth));
         let floor = score(&data.test_poses, six_face_floor(&data));
         row.truth.push(truth);
@@ -739,7 +760,7 @@ fn flipped_row(seeds: u64) -> Row {
 }
 
 /// Row names on the command line: the session scenarios, then the other recording shapes.
-const SCENARIOS: [&str; 12] = [
+const SCENARIOS: [&str; 13] = [
     "clean",
     "placement",
     "harsh",
@@ -748,6 +769,7 @@ const SCENARIOS: [&str; 12] = [
     "continuous-placement",
     "continuous-white",
     "continuous-white-placement",
+    "continuous-slow-mag",
     "tumble",
     "shots",
     "mag-only",

@@ -13,6 +13,8 @@
 //!   geometric refinement (hard iron and symmetric soft iron).
 //! - [`misalignment`]: the rotation between magnetometer and accelerometer from the constant dip.
 //! - [`coverage`]: how much of the sphere of directions the samples cover.
+//! - [`field_hold`]: the field of samples that repeat a magnetometer read more slowly than the
+//!   accelerometer, interpolated between its readings.
 //! - [`procrustes`]: the rotation that best maps one set of directions onto another.
 //! - [`session`]: the calibration pipeline: a whole calibration (all of the above) from a
 //!   session, static shots or a magnetometer-only log, with its quality figures.
@@ -24,6 +26,7 @@ pub mod alignment;
 pub mod axis_search;
 pub mod coverage;
 pub mod ellipsoid;
+pub mod field_hold;
 pub mod misalignment;
 pub(crate) mod numeric;
 pub mod procrustes;

@@ -10,6 +10,7 @@ mod compass;
 mod coverage;
 mod ellipsoid;
 mod extreme_floats;
+mod field_hold;
 mod misalignment;
 mod model;
 mod procrustes;

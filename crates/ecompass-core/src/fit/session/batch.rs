@@ -4,8 +4,10 @@
 use super::{accel_step, pairs, quality, AccelInput, AccelStep, CalibrateError, Front, Labelled};
 use super::{Recorded, SessionOptions, Taps};
 use crate::fit::alignment::{RunSample, RunSamples};
-use crate::fit::{misalignment, Samples};
+use crate::fit::field_hold::{FieldHold, Item};
+use crate::fit::{misalignment, Samples, Source};
 use crate::{AccelCalibration, Calibration, MagCalibration, Real};
+use core::marker::PhantomData;
 
 /// Every sample of a recording, labels dropped.
 pub(super) fn all<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
@@ -15,6 +17,63 @@ pub(super) fn all<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T>
 /// Only the unlabelled samples of a recording (the rotation part of a session).
 pub(super) fn unlabelled<T: Real, L: Labelled<T> + ?Sized>(data: &L) -> impl Samples<T> + '_ {
     data.filter_map(|r| r.position().is_none().then(|| *r.sample()))
+}
+
+/// A recording's samples with the field of those that repeat a magnetometer reading
+/// interpolated ([`FieldHold`]), as the streaming calibrator takes them, through `g`: what the
+/// magnetometer's steps read.
+pub(super) struct Held<'a, L: ?Sized, T, G> {
+    data: &'a L,
+    g: G,
+    real: PhantomData<T>,
+}
+
+/// [`Held`] samples of `data` through `g`.
+pub(super) fn held<T, L: ?Sized, U, G: Fn(&Item<T>) -> Option<U>>(
+    data: &L,
+    g: G,
+) -> Held<'_, L, T, G> {
+    Held {
+        data,
+        g,
+        real: PhantomData,
+    }
+}
+
+impl<T, L, U, G> Source for Held<'_, L, T, G>
+where
+    T: Real,
+    L: Labelled<T> + ?Sized,
+    G: Fn(&Item<T>) -> Option<U>,
+{
+    type Item = U;
+
+    fn for_each<F: FnMut(&U)>(&self, mut f: F) {
+        let mut hold = FieldHold::new();
+        let mut out = |item: &Item<T>| {
+            if let Some(u) = (self.g)(item) {
+                f(&u);
+            }
+        };
+        self.data.for_each(|r| {
+            let item = (*r.sample(), r.position(), r.run());
+            if let Some(n) = hold.push(&item) {
+                release(&hold, n, &mut out);
+                out(&item);
+            }
+        });
+        let n = hold.finish();
+        release(&hold, n, &mut out);
+    }
+}
+
+/// Calls `out` on the `n` samples `hold` released.
+fn release<T: Real>(hold: &FieldHold<T>, n: usize, out: &mut impl FnMut(&Item<T>)) {
+    for k in 0..n {
+        if let Some(item) = hold.released(k) {
+            out(&item);
+        }
+    }
 }
 
 /// A whole recording and where its accelerometer calibration comes from.
@@ -43,7 +102,7 @@ where
     }
 
     fn samples(&self) -> impl Samples<T> + '_ {
-        all(self.data)
+        held(self.data, |item| Some(item.0))
     }
 
     fn unit_scale(
@@ -60,7 +119,8 @@ where
         mag: MagCalibration<T>,
         options: &SessionOptions<T>,
     ) -> impl misalignment::Pairs<T> + Taps + '_ {
-        pairs::StillPairs::new(all(self.data), accel, mag, options.still, true)
+        let samples = held(self.data, |item| Some(item.0));
+        pairs::StillPairs::new(samples, accel, mag, options.still, true)
     }
 
     fn white_noise(
@@ -69,7 +129,7 @@ where
         mag: MagCalibration<T>,
         options: &SessionOptions<T>,
     ) -> Option<T> {
-        let samples = all(self.data);
+        let samples = held(self.data, |item| Some(item.0));
         quality::dip_white_noise(&pairs::StillPairs::new(
             &samples,
             accel,
@@ -86,9 +146,8 @@ where
     }
 
     fn run_samples(&self, unaligned: Calibration<T>) -> impl RunSamples<T> + '_ {
-        self.data.filter_map(move |r| {
-            r.run().map(|run| {
-                let s = r.sample();
+        held(self.data, move |(s, _, run): &Item<T>| {
+            run.map(|run| {
                 RunSample::new(
                     unaligned.accel.apply(&s.accel),
                     unaligned.mag.apply(&s.mag),

@@ -9,6 +9,7 @@ use crate::fit::accel::{AccelCalibrator, Labelling};
 use crate::fit::alignment::{Run, RunSample, RunSamples};
 use crate::fit::coverage::{self, CELLS};
 use crate::fit::ellipsoid::Ellipsoid;
+use crate::fit::field_hold::FieldHold;
 use crate::fit::misalignment::{self, gravity_weight, DEFAULT_GRAVITY_TOLERANCE};
 use crate::fit::numeric::Welford;
 use crate::fit::still::{Event, Segment, StillDetector, StillReport};
@@ -324,6 +325,8 @@ pub struct Calibrator<T: Real, const N: usize = DEFAULT_CAPACITY> {
     /// The open block began with a jump from the sample before it.
     block_jumped: bool,
     spikes: usize,
+    /// Samples that repeat a magnetometer reading, held until the next.
+    hold: FieldHold<T>,
 }
 
 impl<T: Real, const N: usize> Calibrator<T, N> {
@@ -364,6 +367,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             centre_known: false,
             block_jumped: false,
             spikes: 0,
+            hold: FieldHold::new(),
         }
     }
 
@@ -383,8 +387,33 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         })
     }
 
-    /// Adds one recorded sample with its labels (a Table 1 position, a run).
+    /// Adds one recorded sample with its labels (a Table 1 position, a run). A sample that
+    /// repeats the magnetometer's reading of the one before (a magnetometer read more slowly
+    /// than the accelerometer) waits for the next reading, which gives it an interpolated
+    /// field ([`field_hold`](crate::fit::field_hold)); the progress counts the samples taken.
     pub fn push_recorded<R: Recorded<T> + ?Sized>(&mut self, recorded: &R) -> Progress<T> {
+        let item = (*recorded.sample(), recorded.position(), recorded.run());
+        if let Some(held) = self.hold.push(&item) {
+            self.take_held(held);
+            // `recorded` itself, not `item`: a source without runs (or positions) keeps its
+            // label checks folded away (measured: a Cortex-M4F `push` costs a twentieth more
+            // through the tuple).
+            self.take(recorded);
+        }
+        self.progress()
+    }
+
+    /// Takes the `n` samples the hold released.
+    fn take_held(&mut self, n: usize) {
+        for k in 0..n {
+            if let Some(held) = self.hold.released(k) {
+                self.take(&held);
+            }
+        }
+    }
+
+    /// Takes one sample into every step.
+    fn take<R: Recorded<T> + ?Sized>(&mut self, recorded: &R) {
         let s = *recorded.sample();
         let labels = (recorded.position(), recorded.run());
         let index = self.pushed;
@@ -479,7 +508,6 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             self.recent = [None, None];
             self.field_noise.add(None, false, T::zero());
         }
-        self.progress()
     }
 
     /// Where the calibrator stands.
@@ -506,7 +534,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         };
         Progress {
             stage: stage.max(self.stage),
-            samples: self.pushed,
+            samples: self.samples(),
             coverage,
             still_segments: self.still.segments,
             kept: self.reservoir.len(),
@@ -521,6 +549,8 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
     /// When a fit produces nothing at all ([`CalibrateError`]); a calibration that fails the
     /// acceptance thresholds comes back with a refusing verdict instead.
     pub fn finish(&mut self) -> Result<Report<T>, CalibrateError<T>> {
+        let held = self.hold.finish();
+        self.take_held(held);
         self.close_block();
         while let Some(block) = self.pending.pop() {
             self.keep(block.0, self.last_weight);
@@ -544,9 +574,9 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         &self.options
     }
 
-    /// Samples pushed so far.
+    /// Samples pushed so far (those held for the next magnetometer reading included).
     pub fn samples(&self) -> usize {
-        self.pushed
+        self.pushed + self.hold.pending()
     }
 
     /// Lone magnetometer samples dropped as spikes (away from both neighbours, which agree).
@@ -557,6 +587,12 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
     /// Blocks offered to the reservoir that it turned away or replaced.
     pub fn replaced(&self) -> usize {
         self.reservoir.replaced
+    }
+
+    /// Samples that repeated the magnetometer's reading of the one before and got a field
+    /// interpolated to the next reading ([`field_hold`](crate::fit::field_hold)).
+    pub fn interpolated(&self) -> usize {
+        self.hold.interpolated()
     }
 
     fn take_event(&mut self, event: Event<T>) {
