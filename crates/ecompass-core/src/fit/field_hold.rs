@@ -98,7 +98,7 @@ impl<T: Real> FieldHold<T> {
     /// Takes the next sample. `None`: it repeats the magnetometer reading and is held back.
     /// `Some(n)`: the `n` samples held before it are released ([`released`](Self::released)
     /// `0..n`, to be read before the next push), and `item` itself comes after them, as it is.
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, item: &Item<T>) -> Option<usize> {
         if self.released {
             self.len = 0;

@@ -13,6 +13,28 @@ use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector3};
 type M9<T> = SMatrix<T, 9, 9>;
 type V9<T> = SVector<T, 9>;
 
+/// `x.max(floor)` by one comparison, NaN giving `floor` as `max` does. `RealField::max` is
+/// libm's `fmaxf`, a call on a Cortex-M4F (its FPU has no maximum instruction): this is for
+/// the per-sample paths of the streaming calibrator.
+#[inline(always)]
+pub(crate) fn at_least<T: Real>(x: T, floor: T) -> T {
+    if x > floor {
+        x
+    } else {
+        floor
+    }
+}
+
+/// `x.min(ceiling)` by one comparison, NaN giving `ceiling` as `min` does ([`at_least`]).
+#[inline(always)]
+pub(crate) fn at_most<T: Real>(x: T, ceiling: T) -> T {
+    if x < ceiling {
+        x
+    } else {
+        ceiling
+    }
+}
+
 /// Normal equations `Σ w·a·aᵀ`, `Σ w·t·a` accumulated in blocks of 512 points, so rounding
 /// grows like `(512 + n/512)·ε` instead of `n·ε` (matters for f32 over 10⁵ points). The block
 /// sums are plain arrays updated with zipped iterators, which the compiler unrolls and

@@ -20,7 +20,7 @@
 //! rounding cannot accumulate (error ≤ ~`window`·ε·(deviation)² between rebuilds, relative to the
 //! sums). The window statistics are centred on a recent sample before squaring, so f32 is fine.
 
-use crate::fit::numeric::Welford;
+use crate::fit::numeric::{at_least, Welford};
 use crate::fit::{Position, Samples};
 use crate::{c, Real};
 use core::fmt;
@@ -184,7 +184,7 @@ impl<T: Real> Sums<T> {
     fn stats(&self, n: usize) -> (Vector3<T>, T) {
         let nf = c::<T>(n as f64);
         let m = self.sum / nf;
-        let var = (self.sq / nf - m.norm_squared()).max(T::zero());
+        let var = at_least(self.sq / nf - m.norm_squared(), T::zero());
         (self.reference + m, var)
     }
 }

@@ -4,6 +4,7 @@
 use crate::fit::accel::{AccelFit, AccelMethod};
 use crate::fit::ellipsoid::EllipsoidFit;
 use crate::fit::misalignment::{Misalignment, MisalignmentError, Pairs};
+use crate::fit::numeric::{at_least, at_most};
 use crate::{c, Real};
 use nalgebra::Vector3;
 
@@ -80,10 +81,10 @@ impl<T: Real> DipSteps<T> {
             self.previous = None;
             return;
         }
-        let sin_dip = sin_dip.max(-T::one()).min(T::one());
+        let sin_dip = at_most(at_least(sin_dip, -T::one()), T::one());
         let cos_dip = (T::one() - sin_dip * sin_dip).fast_sqrt();
         if let Some((sin0, cos0, w0)) = self.previous {
-            let weight = w.min(w0);
+            let weight = at_most(w, w0);
             let d = sin_dip * cos0 - cos_dip * sin0;
             self.sum_w += weight;
             self.sum_d2 += weight * d * d;

@@ -11,7 +11,7 @@ use crate::fit::coverage::{self, CELLS};
 use crate::fit::ellipsoid::Ellipsoid;
 use crate::fit::field_hold::FieldHold;
 use crate::fit::misalignment::{self, gravity_weight, DEFAULT_GRAVITY_TOLERANCE};
-use crate::fit::numeric::Welford;
+use crate::fit::numeric::{at_least, at_most, Welford};
 use crate::fit::still::{Event, Segment, StillDetector, StillReport};
 use crate::fit::{Position, Sample, Samples, Source};
 use crate::{c, radians, AccelCalibration, Calibration, MagCalibration, Real};
@@ -160,9 +160,10 @@ struct Extent<T> {
 }
 
 impl<T: Real> Extent<T> {
+    /// Widens the range to a finite `m`.
     fn add(&mut self, m: &Vector3<T>) {
-        self.min = self.min.inf(m);
-        self.max = self.max.sup(m);
+        self.min = self.min.zip_map(m, at_most);
+        self.max = self.max.zip_map(m, at_least);
     }
     fn centre(&self) -> Vector3<T> {
         (self.min + self.max) * c::<T>(0.5)
@@ -513,7 +514,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
     /// Where the calibrator stands.
     pub fn progress(&self) -> Progress<T> {
         let coverage = c::<T>(f64::from(self.covered)) / c(CELLS as f64);
-        let field_directions = (c::<T>(READY_COVERAGE) - coverage).max(T::zero());
+        let field_directions = at_least(c::<T>(READY_COVERAGE) - coverage, T::zero());
         let mut gravity = [false; 6];
         if self.given.is_none() {
             let seen = self.labelled_faces | self.gravity_faces;
