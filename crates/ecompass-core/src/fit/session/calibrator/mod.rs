@@ -152,21 +152,45 @@ impl<T: Real> Pose<T> {
 }
 
 /// The running range of the raw field: its midpoint estimates the hard iron, its half-widths the
-/// axes' scales, until the fit knows better.
+/// axes' scales, until the fit knows better. The midpoint and the half-widths' reciprocals are
+/// kept, since the range stops growing within seconds while every sample reads them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Extent<T> {
     min: Vector3<T>,
     max: Vector3<T>,
+    centre: Vector3<T>,
+    /// `1 / half-width` per axis (1 where the range has no width yet).
+    inv_half: Vector3<T>,
 }
 
 impl<T: Real> Extent<T> {
+    /// The range of one finite reading.
+    fn new(m: &Vector3<T>) -> Self {
+        Extent {
+            min: *m,
+            max: *m,
+            centre: *m,
+            inv_half: Vector3::repeat(T::one()),
+        }
+    }
     /// Widens the range to a finite `m`.
     fn add(&mut self, m: &Vector3<T>) {
-        self.min = self.min.zip_map(m, at_most);
-        self.max = self.max.zip_map(m, at_least);
+        let (min, max) = (self.min.zip_map(m, at_most), self.max.zip_map(m, at_least));
+        if min != self.min || max != self.max {
+            self.min = min;
+            self.max = max;
+            self.centre = (min + max) * c::<T>(0.5);
+            self.inv_half = ((max - min) * c::<T>(0.5)).map(|h| {
+                if h > T::zero() {
+                    T::one() / h
+                } else {
+                    T::one()
+                }
+            });
+        }
     }
     fn centre(&self) -> Vector3<T> {
-        (self.min + self.max) * c::<T>(0.5)
+        self.centre
     }
     /// Mean half-width over the axes.
     fn radius(&self) -> T {
@@ -174,8 +198,7 @@ impl<T: Real> Extent<T> {
     }
     /// `m` relative to the centre, each axis scaled by its half-width (where it has one).
     fn normalised(&self, m: &Vector3<T>) -> Vector3<T> {
-        let half = (self.max - self.min) * c::<T>(0.5);
-        (m - self.centre()).zip_map(&half, |x, h| if h > T::zero() { x / h } else { x })
+        (m - self.centre).component_mul(&self.inv_half)
     }
 }
 
@@ -462,10 +485,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
             match self.extent.as_mut() {
                 Some(e) => e.add(&s.mag),
                 None => {
-                    self.extent = Some(Extent {
-                        min: s.mag,
-                        max: s.mag,
-                    })
+                    self.extent = Some(Extent::new(&s.mag))
                 }
             }
             let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
