@@ -484,9 +484,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         if s.mag.iter().all(|x| x.is_finite()) {
             match self.extent.as_mut() {
                 Some(e) => e.add(&s.mag),
-                None => {
-                    self.extent = Some(Extent::new(&s.mag))
-                }
+                None => self.extent = Some(Extent::new(&s.mag)),
             }
             let relative = self.extent.map_or(s.mag, |e| s.mag - e.centre());
             let length = relative.norm_squared().fast_sqrt();
@@ -670,7 +668,7 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         };
         if self.since_centre >= interval {
             self.since_centre = 0;
-            let sphere = sphere_centre(&self.reservoir);
+            let sphere = sphere_centre(&self.reservoir, extent.centre());
             self.centre_known |= sphere.is_some();
             let centre = sphere.unwrap_or_else(|| extent.centre());
             // The hard-iron estimate moved: the kept blocks' cells are stale.
@@ -733,42 +731,44 @@ const RECENTRE_BLOCKS: usize = 32;
 const RECENTRE_SHARE: usize = 8;
 
 /// The centre of the least-squares sphere `|m − c|² = r²` through the kept blocks' fields (the
-/// linear form `2 m·c + k = |m|²`, about their mean for conditioning): far better than the
-/// range's midpoint while the rotation has swept only arcs. `None` with fewer than ten blocks
-/// or a singular system (all fields in one plane).
-fn sphere_centre<T: Real, const N: usize>(reservoir: &Reservoir<T, N>) -> Option<Vector3<T>> {
-    let (mut sum, mut n) = (Vector3::zeros(), 0usize);
+/// linear form `2 m·c + k = |m|²`, about `reference`, the range's midpoint, for conditioning):
+/// far better than the midpoint while the rotation has swept only arcs. `None` with fewer than
+/// ten blocks or a singular system (all fields in one plane). One pass over the blocks: the
+/// fit's residual comes from the same sums.
+fn sphere_centre<T: Real, const N: usize>(
+    reservoir: &Reservoir<T, N>,
+    reference: Vector3<T>,
+) -> Option<Vector3<T>> {
+    let mut n = 0usize;
+    let mut normal = nalgebra::Matrix4::<T>::zeros();
+    let mut rhs = nalgebra::Vector4::<T>::zeros();
+    let mut sum_t2 = T::zero();
     reservoir.for_each(|e| {
-        sum += e.mag;
+        let m = e.mag - reference;
+        let x = nalgebra::Vector4::new(m.x + m.x, m.y + m.y, m.z + m.z, T::one());
+        let t = m.norm_squared();
+        normal += x * x.transpose();
+        rhs += x * t;
+        sum_t2 += t * t;
         n += 1;
     });
     if n < 10 {
         return None;
     }
-    let mean = sum / c::<T>(n as f64);
-    let mut normal = nalgebra::Matrix4::<T>::zeros();
-    let mut rhs = nalgebra::Vector4::<T>::zeros();
-    reservoir.for_each(|e| {
-        let m = e.mag - mean;
-        let x = nalgebra::Vector4::new(m.x + m.x, m.y + m.y, m.z + m.z, T::one());
-        normal += x * x.transpose();
-        rhs += x * m.norm_squared();
-    });
     let solution = normal.cholesky()?.solve(&rhs);
-    let centre = mean + Vector3::new(solution.x, solution.y, solution.z);
-    let r2 = solution.w + (centre - mean).norm_squared();
+    let offset = Vector3::new(solution.x, solution.y, solution.z);
+    let centre = reference + offset;
+    let r2 = solution.w + offset.norm_squared();
     if !(centre.iter().all(|x| x.is_finite()) && r2 > T::zero()) {
         return None;
     }
     // A sphere through a cluster of noise (the device held in one orientation) is no hard-iron
-    // estimate: the fields must lie on it within a tenth of its radius.
+    // estimate: the fields must lie on it within a tenth of its radius. The residual of the
+    // linear form at its least-squares solution is `Σt² − θ·rhs`; each is `|m − c|² − r²`,
+    // about `2r` times the distance from the sphere.
     let radius = r2.sqrt();
-    let mut sum2 = T::zero();
-    reservoir.for_each(|e| {
-        let d = (e.mag - centre).norm_squared().fast_sqrt() - radius;
-        sum2 += d * d;
-    });
-    let rms = (sum2 / c::<T>(n as f64)).sqrt();
+    let squares = (sum_t2 - solution.dot(&rhs)).max(T::zero());
+    let rms = (squares / c::<T>(n as f64)).sqrt() / (radius + radius);
     (rms < radius * c(0.1)).then_some(centre)
 }
 
