@@ -72,6 +72,7 @@ impl<T: Real> DipSteps<T> {
 
     /// Adds the next reading: gravity direction `a`, field `m` (any scale), weight `w`. A
     /// zero, non-finite or unweighted reading breaks the chain of consecutive pairs.
+    #[inline]
     pub(super) fn add(&mut self, a: &Vector3<T>, m: &Vector3<T>, w: T) {
         // Square roots by `Real::fast_sqrt` (correctly rounded like nalgebra's: the same bits;
         // the FPU's instruction on a Cortex-M4F, where this runs once a sample).

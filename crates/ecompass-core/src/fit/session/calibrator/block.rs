@@ -66,6 +66,7 @@ impl<T: Real> Block<T> {
     }
 
     /// Adds sample number `index`.
+    #[inline]
     pub(super) fn add(
         &mut self,
         index: usize,
