@@ -13,7 +13,7 @@ use ecompass_sim::{angle_diff_deg, circular_mean_deg, rms, Scenario, ScenarioDat
 /// The capacity the command-line tool uses (enough to keep every block of a few minutes).
 const HOST: usize = 4096;
 
-type Recorded<T> = (Sample<T>, Option<Position>);
+pub(super) type Recorded<T> = (Sample<T>, Option<Position>);
 
 fn to_sample<T: Real>(s: &ecompass_sim::Sample) -> Recorded<T> {
     let v = |x: [i16; 3]| Vector3::from(x.map(|c| T::from_subset(&f64::from(c))));
@@ -26,7 +26,7 @@ fn to_sample<T: Real>(s: &ecompass_sim::Sample) -> Recorded<T> {
     )
 }
 
-fn session<T: Real>(data: &ScenarioData) -> Vec<Recorded<T>> {
+pub(super) fn session<T: Real>(data: &ScenarioData) -> Vec<Recorded<T>> {
     data.positions
         .iter()
         .chain(data.dance.iter())
@@ -35,7 +35,7 @@ fn session<T: Real>(data: &ScenarioData) -> Vec<Recorded<T>> {
 }
 
 /// RMS of the per-pose mean heading error on the simulator's static test poses, degrees.
-fn heading_error(data: &ScenarioData, calibration: Calibration<f64>) -> f64 {
+pub(super) fn heading_error(data: &ScenarioData, calibration: Calibration<f64>) -> f64 {
     let compass = Compass::new(calibration);
     let errors: Vec<f64> = data
         .test_poses

@@ -3,11 +3,12 @@
 //! written out here, and the calibration of such a recording against the same recording
 //! without repeats.
 
+use super::calibrator::{self, heading_error, Recorded};
 use ecompass_core::fit::field_hold::{repeats_field, FieldHold, Item, MAX_HELD};
 use ecompass_core::fit::session::{calibrate, AccelInput, Calibrator, SessionOptions};
 use ecompass_core::fit::{Position, Sample};
-use ecompass_core::{Calibration, Compass, Vector3};
-use ecompass_sim::{angle_diff_deg, circular_mean_deg, rms, Scenario, ScenarioData};
+use ecompass_core::Vector3;
+use ecompass_sim::{Scenario, ScenarioData};
 
 fn item(a: f64, m: [f64; 3]) -> Item<f64> {
     (
@@ -104,45 +105,17 @@ fn only_a_new_accelerometer_reading_with_an_old_field_is_held() {
     assert_eq!(hold.interpolated(), 0);
 }
 
-type Recorded = (Sample<f64>, Option<Position>);
-
 /// The session of `data` with every magnetometer reading repeated over `r` samples.
-fn session(data: &ScenarioData, r: usize) -> Vec<Recorded> {
-    let v = |x: [i16; 3]| Vector3::from(x.map(f64::from));
-    let all: Vec<&ecompass_sim::Sample> = data.positions.iter().chain(data.dance.iter()).collect();
-    all.iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let fresh = all[i - i % r];
-            (
-                Sample {
-                    accel: v(s.accel),
-                    mag: v(fresh.mag),
-                },
-                s.position.and_then(Position::from_number),
-            )
-        })
-        .collect()
-}
-
-/// RMS of the per-pose mean heading error on the simulator's static test poses, degrees.
-fn heading_error(data: &ScenarioData, calibration: Calibration<f64>) -> f64 {
-    let compass = Compass::new(calibration);
-    let v = |x: [i16; 3]| Vector3::from(x.map(f64::from));
-    let errors: Vec<f64> = data
-        .test_poses
-        .iter()
-        .map(|pose| {
-            let headings: Vec<f64> = pose
-                .samples
-                .iter()
-                .filter_map(|s| compass.attitude(&v(s.accel), &v(s.mag)).ok())
-                .map(|a| a.heading_deg())
-                .collect();
-            angle_diff_deg(circular_mean_deg(&headings), pose.truth.heading_deg)
-        })
-        .collect();
-    rms(&errors)
+fn session(data: &ScenarioData, r: usize) -> Vec<Recorded<f64>> {
+    let mut samples = calibrator::session::<f64>(data);
+    let mut held = Vector3::zeros();
+    for (i, (sample, _)) in samples.iter_mut().enumerate() {
+        if i % r == 0 {
+            held = sample.mag;
+        }
+        sample.mag = held;
+    }
+    samples
 }
 
 #[test]
