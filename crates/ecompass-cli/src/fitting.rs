@@ -638,6 +638,15 @@ fn finish_session(
     })?;
     let mut result = outcome(report, scales, settings);
     result.accel_fitted = accel_fitted;
+    let interpolated = calibrator.interpolated();
+    if interpolated * 10 >= calibrator.samples() && interpolated > 0 {
+        result.text.push_str(&format!(
+            "note: {interpolated} of {} samples repeated the magnetometer reading before them \
+             (a magnetometer read more slowly than the accelerometer): their field was \
+             interpolated to the next reading\n",
+            calibrator.samples()
+        ));
+    }
     let mut kept = Vec::with_capacity(CALIBRATOR_CAPACITY);
     calibrator.kept().for_each(|s| kept.push(*s));
     result.kept = kept;

@@ -274,3 +274,48 @@ fn a_decimal_comma_in_a_semicolon_file_is_named() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn a_magnetometer_read_at_a_fifth_of_the_rate_is_named_and_calibrated() {
+    let dir = Tmp::new("slow-mag");
+    let plain = tumble_csv(4, false);
+    // Each magnetometer reading held over five rows, as a sketch logging a 10 Hz magnetometer
+    // at 50 Hz writes it.
+    let mut held = String::new();
+    let mut mag = String::new();
+    for (i, line) in plain.lines().enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        if i == 0 || (i - 1) % 5 == 0 {
+            mag = cells[4..7].join(",");
+        }
+        writeln!(held, "{},{mag}", cells[..4].join(",")).unwrap();
+    }
+    let fit = |name: &str, text: &str| {
+        let input = dir.write(name, text);
+        let out = dir.path(&format!("{name}.json"));
+        let o = cli(&[
+            "fit",
+            "--mag",
+            s(&input),
+            "--accel",
+            s(&input),
+            "-o",
+            s(&out),
+        ]);
+        assert_eq!(o.code, Some(0), "{name}: {o:#?}");
+        format!("{}{}", o.stdout, o.stderr)
+    };
+    let note = "samples repeated the magnetometer reading before them";
+    let text = fit("held.csv", &held);
+    // Four of every five rows repeat a reading (but the last few, which have no next reading).
+    let rows = plain.lines().count() - 1;
+    let line = text.lines().find(|l| l.contains(note)).expect("the note");
+    let count: usize = line
+        .strip_prefix("note: ")
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .expect("a count");
+    assert!(line.contains(&format!(" of {rows} ")), "{line}");
+    assert!((rows * 4 / 5 - 8..=rows * 4 / 5).contains(&count), "{line}");
+    assert!(!fit("plain.csv", &plain).contains(note));
+}
