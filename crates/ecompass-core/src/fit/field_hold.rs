@@ -5,11 +5,13 @@
 //! takes for a misalignment. [`FieldHold`] holds such samples back until the next new reading
 //! and gives them the field interpolated linearly between the two readings.
 //!
-//! Measured on the simulator's continuous rotation (50 Hz, the magnetometer repeating each
-//! reading 5 times), 8 seeds through `ecompass-cli fit`: heading error median 0.49° and up to
-//! 1.10° with the repeats taken as they are, 0.41° (up to 0.76°) interpolated; the same
-//! recording without repeats gives 0.40° (up to 0.72°). Dropping the repeated samples instead
-//! gave 0.66°: they still carry the orientations between readings.
+//! Measured on the simulator's continuous rotation with each magnetometer reading repeated over
+//! 5 samples (`cargo bench -p ecompass-core --bench accuracy -- 10 continuous-slow-mag`, 10
+//! seeds, the whole-recording fit): heading error 0.33-1.05° (median 0.59°) with the repeats
+//! taken as they came, 0.19-0.66° (median 0.38°) interpolated; the same rotation without
+//! repeats gives 0.36°. Leaving the repeated samples out instead (8 seeds through
+//! `ecompass-cli fit`) gave a median of 0.66°: they still carry the orientations between
+//! readings.
 
 use super::alignment::Run;
 use super::{Position, Sample};
