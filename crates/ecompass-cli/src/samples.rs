@@ -252,16 +252,36 @@ const TIME_COLUMNS: [(&str, f64); 14] = [
     ("micros", 1e6),
 ];
 
-/// The time column of a header: its index, its name as written and how many of its unit make a
-/// second (the first of [`TIME_COLUMNS`] the header has).
-fn time_column(headers: &[String]) -> Option<(usize, String, f64)> {
-    TIME_COLUMNS.iter().find_map(|&(name, per_second)| {
-        let col = headers
-            .iter()
-            .position(|h| h.trim().eq_ignore_ascii_case(name))?;
-        let written = headers.get(col).map_or(name, |h| h.trim());
-        Some((col, written.to_string(), per_second))
-    })
+/// The time column of a file ([`time_column`]).
+#[derive(Debug, Clone)]
+struct TimeColumn {
+    col: usize,
+    /// Its name as the header writes it.
+    label: String,
+    /// How many of its unit make a second.
+    per_second: f64,
+    /// `t` or `t_s`, this format's own: a cell that is no number is a bad row. Other loggers'
+    /// time columns may hold clock times or dates: such a cell leaves the row without a time.
+    strict: bool,
+}
+
+/// The time column of a header: the first of [`TIME_COLUMNS`] it has.
+fn time_column(headers: &[String]) -> Option<TimeColumn> {
+    TIME_COLUMNS
+        .iter()
+        .enumerate()
+        .find_map(|(i, &(name, per_second))| {
+            let col = headers
+                .iter()
+                .position(|h| h.trim().eq_ignore_ascii_case(name))?;
+            let label = headers.get(col).map_or(name, |h| h.trim()).to_string();
+            Some(TimeColumn {
+                col,
+                label,
+                per_second,
+                strict: i < 2,
+            })
+        })
 }
 
 /// The refusal of a cell that is not a number; a decimal comma (`1,5` in a file whose columns
@@ -1148,8 +1168,8 @@ struct Layout {
     mag_only: bool,
     /// How many magnetometer columns there are (0 or 3).
     mag_present: usize,
-    /// The time column, its name and how many of its unit make a second ([`time_column`]).
-    time: Option<(usize, String, f64)>,
+    /// The time column ([`time_column`]).
+    time: Option<TimeColumn>,
     position_col: Option<usize>,
     run_col: Option<usize>,
     accel_factor: f64,
@@ -1365,7 +1385,10 @@ impl Layout {
         Ok(Row {
             line,
             t: match &self.time {
-                Some((col, label, per_second)) => Some(number(*col, label)? / per_second),
+                Some(time) if time.strict => Some(number(time.col, &time.label)? / time.per_second),
+                Some(time) => decimal::parse(cell(time.col))
+                    .filter(|v| v.is_finite())
+                    .map(|v| v / time.per_second),
                 None => None,
             },
             accel: if self.mag_only {
@@ -1572,10 +1595,12 @@ mod tests {
             let r = read(&format!("{header},ax,ay,az\n2.5,1,2,3\n")).unwrap();
             assert_eq!(r.rows[0].t, Some(t), "{header}");
         }
-        let e = read("time_ms,ax,ay,az\nnow,1,2,3\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("column time_ms"), "{e}");
+        // Another logger's time column may hold clock times: such a row has no time. This
+        // format's own `t` must be a number.
+        let r = read("timestamp,ax,ay,az\n12:00:01.5,1,2,3\n").unwrap();
+        assert_eq!(r.rows[0].t, None);
+        let e = read("t,ax,ay,az\nnow,1,2,3\n").unwrap_err().to_string();
+        assert!(e.contains("column t: \"now\" is not a number"), "{e}");
         let e = read("# logged by a sketch\nax,ay,az\n1,2,3\n")
             .unwrap_err()
             .to_string();

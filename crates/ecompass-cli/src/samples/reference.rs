@@ -346,7 +346,14 @@ pub(super) fn read_samples_limited<R: Read>(
             Ok(Row {
                 line,
                 t: match &time {
-                    Some((col, label, per_second)) => Some(number(*col, label)? / per_second),
+                    Some(time) if time.strict => {
+                        Some(number(time.col, &time.label)? / time.per_second)
+                    }
+                    Some(time) => cell(time.col)
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|v| v.is_finite())
+                        .map(|v| v / time.per_second),
                     None => None,
                 },
                 accel: if mag_only {
