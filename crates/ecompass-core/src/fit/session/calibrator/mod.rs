@@ -414,14 +414,14 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
     /// Adds one recorded sample with its labels (a Table 1 position, a run). A sample that
     /// repeats the magnetometer's reading of the one before (a magnetometer read more slowly
     /// than the accelerometer) waits for the next reading, which gives it an interpolated
-    /// field ([`field_hold`](crate::fit::field_hold)); the progress counts the samples taken.
+    /// field ([`field_hold`](crate::fit::field_hold)); the progress counts it all the same.
     pub fn push_recorded<R: Recorded<T> + ?Sized>(&mut self, recorded: &R) -> Progress<T> {
         let item = (*recorded.sample(), recorded.position(), recorded.run());
         if let Some(held) = self.hold.push(&item) {
             self.take_held(held);
             // `recorded` itself, not `item`: a source without runs (or positions) keeps its
-            // label checks folded away (measured: a Cortex-M4F `push` costs a twentieth more
-            // through the tuple).
+            // label checks folded away (measured: a Cortex-M4F `push` costs 3 % more through
+            // the tuple).
             self.take(recorded);
         }
         self.progress()
