@@ -2,7 +2,7 @@
 //! hand-held tumble with no six positions and no pause (the sensors' own axes, a limitation
 //! stated), with and without a flipped magnetometer axis; survey shots logged with times.
 
-use crate::common::{cli, s, shot_means, Tmp};
+use crate::common::{cli, s, shot_means, Outcome, Tmp};
 use ecompass_sim::{Rng, Scenario, ShotOptions, TruePose};
 use std::fmt::Write;
 
@@ -193,6 +193,24 @@ fn heading_names_an_accelerometer_unit_the_calibration_does_not_expect() {
     assert!(ok * 2 > rows, "{ok} of {rows} ok");
 }
 
+/// `fit` of `text`, written to `name` in `dir` and given as both files: accepted; what it printed
+/// and the calibration file.
+fn fit_accepted(dir: &Tmp, name: &str, text: &str) -> (Outcome, std::path::PathBuf) {
+    let input = dir.write(name, text);
+    let out = dir.path(&format!("{name}.json"));
+    let o = cli(&[
+        "fit",
+        "--mag",
+        s(&input),
+        "--accel",
+        s(&input),
+        "-o",
+        s(&out),
+    ]);
+    assert_eq!(o.code, Some(0), "{name}: {o:#?}");
+    (o, out)
+}
+
 /// `csv` (comma-separated, `t` in seconds with three decimals) with its columns split by
 /// `separator` and its time in milliseconds under `time_ms`.
 fn other_logger(csv: &str, separator: &str) -> String {
@@ -220,18 +238,7 @@ fn semicolon_and_tab_files_with_milliseconds_calibrate_as_their_comma_form() {
     let dir = Tmp::new("separators");
     let comma = tumble_csv(3, false);
     let fit = |name: &str, text: &str| {
-        let input = dir.write(name, text);
-        let out = dir.path(&format!("{name}.json"));
-        let o = cli(&[
-            "fit",
-            "--mag",
-            s(&input),
-            "--accel",
-            s(&input),
-            "-o",
-            s(&out),
-        ]);
-        assert_eq!(o.code, Some(0), "{name}: {o:#?}");
+        let (_, out) = fit_accepted(&dir, name, text);
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         (json["accel"].clone(), json["mag"].clone())
@@ -291,18 +298,7 @@ fn a_magnetometer_read_at_a_fifth_of_the_rate_is_named_and_calibrated() {
         writeln!(held, "{},{mag}", cells[..4].join(",")).unwrap();
     }
     let fit = |name: &str, text: &str| {
-        let input = dir.write(name, text);
-        let out = dir.path(&format!("{name}.json"));
-        let o = cli(&[
-            "fit",
-            "--mag",
-            s(&input),
-            "--accel",
-            s(&input),
-            "-o",
-            s(&out),
-        ]);
-        assert_eq!(o.code, Some(0), "{name}: {o:#?}");
+        let (o, _) = fit_accepted(&dir, name, text);
         format!("{}{}", o.stdout, o.stderr)
     };
     let note = "samples repeated the magnetometer reading before them";
