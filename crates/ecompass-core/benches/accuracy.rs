@@ -239,20 +239,6 @@ fn scenario(name: &str, seed: u64) -> Scenario {
 /// How many samples each magnetometer reading lasts in the `continuous-slow-mag` row.
 const SLOW_MAG: usize = 5;
 
-/// The session of `data` as logged with a magnetometer read every `r`-th sample: each reading
-/// repeated until the next (the test poses, scored per pose mean, are left alone).
-fn hold_mag(data: &mut ScenarioData, r: usize) {
-    for samples in [&mut data.positions, &mut data.dance] {
-        let mut held = [0i16; 3];
-        for (i, s) in samples.iter_mut().enumerate() {
-            if i % r == 0 {
-                held = s.mag;
-            }
-            s.mag = held;
-        }
-    }
-}
-
 /// The simulator's true parameters as a calibration.
 fn truth_of(t: &TrueCalibration) -> Calibration<f64> {
     Calibration::new(
@@ -366,7 +352,7 @@ fn session_row(name: &str, seeds: u64) -> Row {
     for seed in 1..=seeds {
         let mut data = scenario(name, seed).generate();
         if name == "continuous-slow-mag" {
-            hold_mag(&mut data, SLOW_MAG);
+            data.hold_mag(SLOW_MAG);
         }
         let truth = score(&data.test_poses, truth_of(&data.truth));
         let floor = score(&data.test_poses, six_face_floor(&data));
@@ -504,15 +490,7 @@ fn shots_row(seeds: u64) -> Row {
     for seed in 1..=seeds {
         let mut sim = Scenario::clean(seed).simulator();
         let mut rng = Rng::new(seed ^ 0x5_4075);
-        let poses: Vec<TruePose> = (0..SHOTS)
-            .map(|_| {
-                TruePose::new(
-                    rng.uniform_range(-180.0, 180.0),
-                    rng.uniform_range(-1.0, 1.0).asin().to_degrees(),
-                    rng.uniform_range(0.0, 360.0),
-                )
-            })
-            .collect();
+        let poses: Vec<TruePose> = (0..SHOTS).map(|_| TruePose::uniform(&mut rng)).collect();
         let shots: Vec<Shot<f64>> = sim
             .static_poses(&poses, &shot_options())
             .iter()

@@ -36,6 +36,23 @@ pub struct ScenarioData {
     pub truth: TrueCalibration,
 }
 
+impl ScenarioData {
+    /// The recording as logged with the magnetometer read on every `every`-th sample only:
+    /// each reading repeated until the next (a 10 Hz magnetometer under a 50 Hz loop), in the
+    /// positions and the dance; the test poses are left alone.
+    pub fn hold_mag(&mut self, every: usize) {
+        for samples in [&mut self.positions, &mut self.dance] {
+            let mut held = [0i16; 3];
+            for (i, s) in samples.iter_mut().enumerate() {
+                if i % every.max(1) == 0 {
+                    held = s.mag;
+                }
+                s.mag = held;
+            }
+        }
+    }
+}
+
 impl Scenario {
     /// Exact placement, 2° magnetometer-accelerometer misalignment, full coverage, LSM303AGR-like
     /// noise ([`SensorParams::lsm303agr_like`]); six positions of 100 samples with 2 s

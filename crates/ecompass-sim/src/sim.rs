@@ -26,6 +26,16 @@ impl TruePose {
         }
     }
 
+    /// An orientation uniformly distributed over all of them (heading and roll uniform, the
+    /// sine of pitch uniform), drawn from `rng`.
+    pub fn uniform(rng: &mut Rng) -> Self {
+        TruePose::new(
+            rng.uniform_range(-180.0, 180.0),
+            rng.uniform_range(-1.0, 1.0).asin().to_degrees(),
+            rng.uniform_range(0.0, 360.0),
+        )
+    }
+
     /// C = Rγ·Rρ·Rψ (earth NED → body), row-major.
     pub fn dcm(&self) -> [[f64; 3]; 3] {
         math::dcm(

@@ -3,13 +3,17 @@
 //! stated), with and without a flipped magnetometer axis; survey shots logged with times.
 
 use crate::common::{cli, s, shot_means, Outcome, Tmp};
-use ecompass_sim::{Rng, Scenario, ShotOptions, TruePose};
+use ecompass_sim::{Rng, Scenario, ScenarioData, ShotOptions, TruePose};
 use std::fmt::Write;
 
 /// The rotation of `Scenario::continuous(seed, 0.03)` alone as raw counts (`t,ax,…,mz`), with
 /// the magnetometer's y negated when `flip_y`.
 fn tumble_csv(seed: u64, flip_y: bool) -> String {
-    let data = Scenario::continuous(seed, 0.03).generate();
+    tumble_csv_of(&Scenario::continuous(seed, 0.03).generate(), flip_y)
+}
+
+/// [`tumble_csv`] of a scenario's `data`.
+fn tumble_csv_of(data: &ScenarioData, flip_y: bool) -> String {
     let mut csv = String::from("t,ax,ay,az,mx,my,mz\n");
     for r in &data.dance {
         let my = if flip_y { -r.mag[1] } else { r.mag[1] };
@@ -100,15 +104,7 @@ fn a_tumble_with_a_flipped_magnetometer_axis_names_the_map_and_auto_axes_applies
 fn timed_shots_csv(seed: u64, interval: f64) -> String {
     let mut sim = Scenario::clean(seed).simulator();
     let mut rng = Rng::new(seed);
-    let poses: Vec<TruePose> = (0..24)
-        .map(|_| {
-            TruePose::new(
-                rng.uniform_range(-180.0, 180.0),
-                rng.uniform_range(-1.0, 1.0).asin().to_degrees(),
-                rng.uniform_range(0.0, 360.0),
-            )
-        })
-        .collect();
+    let poses: Vec<TruePose> = (0..24).map(|_| TruePose::uniform(&mut rng)).collect();
     let options = ShotOptions {
         samples: 100,
         rate_hz: 50.0,
@@ -285,18 +281,12 @@ fn a_decimal_comma_in_a_semicolon_file_is_named() {
 #[test]
 fn a_magnetometer_read_at_a_fifth_of_the_rate_is_named_and_calibrated() {
     let dir = Tmp::new("slow-mag");
-    let plain = tumble_csv(4, false);
+    let mut data = Scenario::continuous(4, 0.03).generate();
+    let plain = tumble_csv_of(&data, false);
     // Each magnetometer reading held over five rows, as a sketch logging a 10 Hz magnetometer
     // at 50 Hz writes it.
-    let mut held = String::new();
-    let mut mag = String::new();
-    for (i, line) in plain.lines().enumerate() {
-        let cells: Vec<&str> = line.split(',').collect();
-        if i == 0 || (i - 1) % 5 == 0 {
-            mag = cells[4..7].join(",");
-        }
-        writeln!(held, "{},{mag}", cells[..4].join(",")).unwrap();
-    }
+    data.hold_mag(5);
+    let held = tumble_csv_of(&data, false);
     let fit = |name: &str, text: &str| {
         let (o, _) = fit_accepted(&dir, name, text);
         format!("{}{}", o.stdout, o.stderr)

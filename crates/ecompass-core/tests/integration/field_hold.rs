@@ -3,12 +3,12 @@
 //! written out here, and the calibration of such a recording against the same recording
 //! without repeats.
 
-use super::calibrator::{self, heading_error, Recorded};
+use super::calibrator::{self, heading_error};
 use ecompass_core::fit::field_hold::{repeats_field, FieldHold, Item, MAX_HELD};
 use ecompass_core::fit::session::{calibrate, AccelInput, Calibrator, SessionOptions};
 use ecompass_core::fit::{Position, Sample};
 use ecompass_core::Vector3;
-use ecompass_sim::{Scenario, ScenarioData};
+use ecompass_sim::Scenario;
 
 fn item(a: f64, m: [f64; 3]) -> Item<f64> {
     (
@@ -105,29 +105,17 @@ fn only_a_new_accelerometer_reading_with_an_old_field_is_held() {
     assert_eq!(hold.interpolated(), 0);
 }
 
-/// The session of `data` with every magnetometer reading repeated over `r` samples.
-fn session(data: &ScenarioData, r: usize) -> Vec<Recorded<f64>> {
-    let mut samples = calibrator::session::<f64>(data);
-    let mut held = Vector3::zeros();
-    for (i, (sample, _)) in samples.iter_mut().enumerate() {
-        if i % r == 0 {
-            held = sample.mag;
-        }
-        sample.mag = held;
-    }
-    samples
-}
-
 #[test]
 fn a_magnetometer_at_a_fifth_of_the_rate_calibrates_as_one_at_the_full_rate() {
     // Measured (`Calibrator<f64, 4096>`, as the CLI): repeats taken as they came gave 0.98° and
     // 1.10° on seeds 3 and 4 against 0.27° and 0.45° without repeats; interpolated, every seed
     // within 0.2° of its own no-repeat error. Margin: 0.25°.
     for seed in 1..=4 {
-        let data = Scenario::continuous(seed, 0.03).generate();
         let mut errors = Vec::new();
         for r in [1, 5] {
-            let samples = session(&data, r);
+            let mut data = Scenario::continuous(seed, 0.03).generate();
+            data.hold_mag(r);
+            let samples = calibrator::session::<f64>(&data);
             let mut calibrator: Box<Calibrator<f64, 4096>> =
                 Box::new(Calibrator::new(SessionOptions::default()));
             for s in &samples {
