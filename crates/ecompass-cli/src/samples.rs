@@ -141,6 +141,25 @@ const ACCEL_COLUMNS_HINT: &str = "accelerometer columns are ax,ay,az (or acc_x, 
 const MAG_COLUMNS_HINT: &str =
     "magnetometer columns are mx,my,mz (or mag_x, magX), optionally with a unit suffix such as mx_uT";
 
+/// The note for a file read without a header ([`headerless_names`]), from its first rows: the
+/// first row of such a file is on line 1, which is the header's in any other.
+pub fn headerless_note(name: &str, first: &[Row], options: &ReadOptions) -> Option<String> {
+    let axes = if options.require_mag {
+        "mx,my,mz"
+    } else {
+        "ax,ay,az"
+    };
+    first.first().filter(|row| row.line == 1).map(|_| {
+        format!(
+            "note: {name} has no header: its three columns are read as {axes}, in the file's unit"
+        )
+    })
+}
+
+/// The hint of a file without a header that is not three numbers a row.
+const NO_HEADER_HINT: &str = "add a first line naming the columns, e.g. ax,ay,az,mx,my,mz \
+     (a file of three numbers a row is read without one: as mx,my,mz with --mag, else ax,ay,az)";
+
 /// The unit factor of a column name's suffix, for accelerometer (g) or magnetometer (µT).
 fn unit_factor(suffix: &str, accel: bool) -> Option<Option<f64>> {
     let s = suffix.to_ascii_lowercase();
@@ -224,14 +243,40 @@ fn find_column(headers: &[String], axis: &str) -> CliResult<Option<(usize, Optio
 /// line: commas, then semicolons (spreadsheets in locales with a decimal comma), then tabs.
 const SEPARATORS: [u8; 3] = [b',', b';', b'\t'];
 
+/// The separator of a file whose columns runs of spaces (or tabs, after the first line) split,
+/// as Magneto's `x y z` logs and many sketches' prints are written.
+const SPACES: u8 = b' ';
+
 /// The column separator of a file that starts with `start`: the first of [`SEPARATORS`] its
-/// first line holds, else a comma (one column, or columns split by spaces: refused by name).
+/// first line holds, else [`SPACES`] when spaces split that line into two words or more, else
+/// a comma (one column).
 fn separator_of(start: &[u8]) -> u8 {
     let first = start.split(|&b| b == b'\n').next().unwrap_or(&[]);
-    SEPARATORS
-        .into_iter()
-        .find(|s| first.contains(s))
-        .unwrap_or(b',')
+    if let Some(separator) = SEPARATORS.into_iter().find(|s| first.contains(s)) {
+        return separator;
+    }
+    let words = first
+        .split(|&b| b == SPACES)
+        .filter(|word| !trim_ascii(word).is_empty())
+        .count();
+    if words >= 2 {
+        SPACES
+    } else {
+        b','
+    }
+}
+
+/// The axes a file without a header holds, when its first line (`cells`) is three numbers: a
+/// magnetometer's (`mx,my,mz`, as Magneto and most sketches log it) in a file read for its
+/// magnetometer, else an accelerometer's.
+fn headerless_names(cells: &[String], options: &ReadOptions) -> Option<Vec<String>> {
+    let numbers = cells.iter().all(|c| c.trim().parse::<f64>().is_ok());
+    let axes = if options.require_mag {
+        AXES.get(3..)
+    } else {
+        AXES.get(..3)
+    }?;
+    (numbers && cells.len() == axes.len()).then(|| axes.iter().map(|a| a.to_string()).collect())
 }
 
 /// The time column's names (compared without case) and how many of each unit make a second.
@@ -702,6 +747,9 @@ const SEPARATOR: u8 = 1;
 const LF: u8 = 2;
 const CR: u8 = 3;
 const OTHER: u8 = 4;
+/// A space or a tab in a file whose columns [`SPACES`] split: runs of them are one separator,
+/// and those at the ends of a line are none.
+const BLANK: u8 = 5;
 
 /// The byte classes of a file whose columns `separator` splits.
 const fn classes(separator: u8) -> [u8; 256] {
@@ -721,12 +769,19 @@ const fn classes(separator: u8) -> [u8; 256] {
 static COMMA_CLASSES: [u8; 256] = classes(b',');
 static SEMICOLON_CLASSES: [u8; 256] = classes(b';');
 static TAB_CLASSES: [u8; 256] = classes(b'\t');
+static SPACE_CLASSES: [u8; 256] = {
+    let mut classes = classes(SPACES);
+    classes[SPACES as usize] = BLANK;
+    classes[b'\t' as usize] = BLANK;
+    classes
+};
 
 /// The byte classes of `separator` (one of [`SEPARATORS`]; a comma's for any other).
 fn classes_of(separator: u8) -> &'static [u8; 256] {
     match separator {
         b';' => &SEMICOLON_CLASSES,
         b'\t' => &TAB_CLASSES,
+        SPACES => &SPACE_CLASSES,
         _ => &COMMA_CLASSES,
     }
 }
@@ -749,8 +804,14 @@ fn next_line(
                 fields.push((start, i));
                 start = i + 1;
             }
+            BLANK => {
+                if i > start {
+                    fields.push((start, i));
+                }
+                start = i + 1;
+            }
             LF => {
-                fields.push((start, i));
+                push_last(fields, data, classes, start, i);
                 return NextLine::Plain {
                     len: i,
                     end: LineEnd::Lf,
@@ -764,7 +825,7 @@ fn next_line(
                     None => return NextLine::More,
                     Some(_) => return NextLine::Other,
                 };
-                fields.push((start, i));
+                push_last(fields, data, classes, start, i);
                 return NextLine::Plain {
                     len: i,
                     end,
@@ -775,7 +836,7 @@ fn next_line(
         }
     }
     if eof && !data.is_empty() {
-        fields.push((start, data.len()));
+        push_last(fields, data, classes, start, data.len());
         NextLine::Plain {
             len: data.len(),
             end: LineEnd::Eof,
@@ -783,6 +844,25 @@ fn next_line(
         }
     } else {
         NextLine::More
+    }
+}
+
+/// Pushes the last field of the line in `data`, `start..end`: an empty one after blanks
+/// ([`BLANK`]) only when the line has no other (a blank line is one empty field, in every
+/// separator's file).
+fn push_last(
+    fields: &mut Vec<(usize, usize)>,
+    data: &[u8],
+    classes: &[u8; 256],
+    start: usize,
+    end: usize,
+) {
+    let after_blank = start
+        .checked_sub(1)
+        .and_then(|i| data.get(i))
+        .is_some_and(|&b| classes[usize::from(b)] == BLANK);
+    if end > start || !after_blank || fields.is_empty() {
+        fields.push((start, end));
     }
 }
 
@@ -917,17 +997,30 @@ fn read_rows<R: Read>(
     input.fill();
     let separator = separator_of(input.unread());
     let classes = classes_of(separator);
-    let Some((headers, header_end)) = plain_header(&mut input, classes, &mut fields) else {
+    let Some(header) = plain_header(&mut input, classes, &mut fields) else {
+        if separator == SPACES {
+            return Err(not_plain(name, 1));
+        }
         input.hand_over(false);
         return read_with_csv(input, separator, name, options, max_rows, rows);
     };
-    let layout = Layout::new(headers, name, options)?;
-    let mut skipped = Vec::new();
+    input.pos += header.bom;
     // `line`: the file's line at `input.pos`; `record_line`: the `csv` crate's line number of
     // the next record, the line where the record before it ended (blank lines between do not
     // count; a record ended by `\r\n` ends at its `\r`, on its own line).
-    let mut line: u64 = if header_end == LineEnd::Eof { 1 } else { 2 };
-    let mut record_line: u64 = if header_end == LineEnd::Lf { 2 } else { 1 };
+    let (layout, mut line, mut record_line) = match headerless_names(&header.names, options) {
+        // The first line is the first row.
+        Some(names) => (Layout::new(names, name, options)?, 1, 1),
+        None => {
+            input.pos += header.len;
+            (
+                Layout::new(header.names, name, options)?,
+                if header.end == LineEnd::Eof { 1 } else { 2 },
+                if header.end == LineEnd::Lf { 2 } else { 1 },
+            )
+        }
+    };
+    let mut skipped = Vec::new();
     loop {
         let eof = matches!(input.state, InputState::Eof);
         let data = input.unread();
@@ -962,6 +1055,9 @@ fn read_rows<R: Read>(
             }
             NextLine::More if matches!(input.state, InputState::Open) => input.fill(),
             NextLine::More if eof => break,
+            NextLine::Other | NextLine::More if separator == SPACES => {
+                return Err(not_plain(name, line));
+            }
             NextLine::Other | NextLine::More => {
                 let map = LineMap {
                     first: Some(record_line),
@@ -986,13 +1082,37 @@ fn read_rows<R: Read>(
     Ok((layout.scales, skipped))
 }
 
-/// The header, when its line is plain (after a UTF-8 byte order mark, which is dropped), and
-/// how it ends; `None` leaves the file to the `csv` crate.
+/// The refusal of a line the byte-level path does not read (a quote, other text than ASCII, a
+/// lone `\r`, a failed read) in a file whose columns [`SPACES`] split: the `csv` crate, which
+/// reads such lines in the other files, takes every space for a column.
+fn not_plain(name: &str, line: u64) -> CliError {
+    cli_err!(
+        Input,
+        "{name} line {line}: the columns are split by spaces, and this line is not plain \
+         ASCII text (a quote, another character or a lone carriage return), or could not be read"
+    )
+    .hint("write the file with commas between the columns (CSV), which may quote cells")
+}
+
+/// The first line of a file, read as a header by [`plain_header`].
+struct PlainHeader {
+    /// Its cells, trimmed.
+    names: Vec<String>,
+    /// How it ends.
+    end: LineEnd,
+    /// The length of the byte order mark before it (0 or 3).
+    bom: usize,
+    /// Its length, with its line end.
+    len: usize,
+}
+
+/// The first line (after a UTF-8 byte order mark), when it is plain; the input is left at the
+/// start of the file. `None` leaves the file to the `csv` crate.
 fn plain_header<R: Read>(
     input: &mut Input<R>,
     classes: &[u8; 256],
     fields: &mut Vec<(usize, usize)>,
-) -> Option<(Vec<String>, LineEnd)> {
+) -> Option<PlainHeader> {
     const BOM: &[u8] = b"\xef\xbb\xbf";
     loop {
         let eof = matches!(input.state, InputState::Eof);
@@ -1006,12 +1126,16 @@ fn plain_header<R: Read>(
         match next_line(data, eof, classes, fields) {
             NextLine::Plain { len, end, next } if len > 0 => {
                 let text = std::str::from_utf8(data.get(..len)?).ok()?;
-                let headers = fields
+                let names = fields
                     .iter()
                     .map(|&(start, end)| text.get(start..end).unwrap_or("").trim().to_string())
                     .collect();
-                input.pos += next + if bom { BOM.len() } else { 0 };
-                return Some((headers, end));
+                return Some(PlainHeader {
+                    names,
+                    end,
+                    bom: if bom { BOM.len() } else { 0 },
+                    len: next,
+                });
             }
             NextLine::More if matches!(input.state, InputState::Open) => input.fill(),
             // Blank lines first, quotes, other text than ASCII, no line end yet at a failed
@@ -1042,9 +1166,11 @@ fn read_with_csv<R: Read>(
     rows: &mut RowSink<'_>,
 ) -> CliResult<(Scales, Vec<SkippedRow>)> {
     let mut csv = csv_reader(true, separator, input);
-    let headers: Vec<String> = csv
+    let first = csv
         .headers()
-        .map_err(|e| csv_error(name, &e, |line| line))?
+        .map_err(|e| csv_error(name, &e, |line| line))?;
+    let first_line = first.position().map_or(1, |p| p.line());
+    let headers: Vec<String> = first
         .iter()
         .enumerate()
         .map(|(i, h)| {
@@ -1055,8 +1181,24 @@ fn read_with_csv<R: Read>(
             }
         })
         .collect();
-    let layout = Layout::new(headers, name, options)?;
     let mut skipped = Vec::new();
+    let layout = match headerless_names(&headers, options) {
+        Some(names) => {
+            // The first line is the first row.
+            let layout = Layout::new(names, name, options)?;
+            let parsed = layout.row(name, first_line, &csv::StringRecord::from(headers));
+            keep(
+                parsed,
+                first_line,
+                options,
+                layout.scales,
+                rows,
+                &mut skipped,
+            )?;
+            layout
+        }
+        None => Layout::new(headers, name, options)?,
+    };
     read_csv_rows(
         &mut csv,
         LineMap::WHOLE_FILE,
@@ -1184,10 +1326,12 @@ impl Layout {
                 .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
         }
         if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
-            return Err(
-                cli_err!(Input, "{name} has no header: its first line is numbers")
-                    .hint("add a first line naming the columns, e.g. ax,ay,az,mx,my,mz"),
-            );
+            return Err(cli_err!(
+                Input,
+                "{name} has no header: its first line is {} numbers",
+                headers.len()
+            )
+            .hint(NO_HEADER_HINT));
         }
         let mut columns = [None; 6];
         for (slot, axis) in columns.iter_mut().zip(AXES) {
@@ -1425,7 +1569,7 @@ fn not_a_header(headers: &[String], name: &str) -> Option<CliError> {
         );
     }
     let [only] = headers else { return None };
-    let (_, what) = [(';', "semicolons"), ('\t', "tabs"), (' ', "spaces")]
+    let (_, what) = [(';', "semicolons"), ('\t', "tabs")]
         .into_iter()
         .find(|(c, _)| only.contains(*c))?;
     Some(
@@ -1560,8 +1704,8 @@ mod tests {
         assert!(e.contains("no data rows"), "{e}");
         let e = read("").unwrap_err().to_string();
         assert!(e.contains("empty"), "{e}");
-        let e = read("1,2,3\n4,5,6\n").unwrap_err().to_string();
-        assert!(e.contains("no header"), "{e}");
+        let e = read("1,2,3,4\n4,5,6,7\n").unwrap_err().to_string();
+        assert!(e.contains("no header: its first line is 4 numbers"), "{e}");
         let e = read("ax,ay,az\n1,2\n").unwrap_err().to_string();
         assert!(e.contains("2 fields"), "{e}");
         let e = read("ax,ay,az,mx,my\n1,2,3,4,5\n").unwrap_err().to_string();
@@ -1577,11 +1721,11 @@ mod tests {
             e.contains("\"1,5\" is not a number (a decimal comma"),
             "{e}"
         );
-        let e = read("t ax ay az\n0 1 2 3\n").unwrap_err().to_string();
-        assert!(
-            e.contains("not comma-separated") && e.contains("split by spaces"),
-            "{e}"
-        );
+        // Columns split by runs of spaces or tabs; a quote there is refused by name.
+        let r = read("  t ax  ay  az \n0 1  2\t 3\t\n").unwrap();
+        assert_eq!(r.rows[0].accel, [1.0, 2.0, 3.0]);
+        let e = read("t ax ay az\n0 1 \"2\" 3\n").unwrap_err().to_string();
+        assert!(e.contains("line 2: the columns are split by spaces"), "{e}");
         // Blank lines before the header: its separator is not looked for there.
         let e = read("\nt;ax;ay;az\n0;1;2;3\n").unwrap_err().to_string();
         assert!(e.contains("split by semicolons"), "{e}");
@@ -1618,6 +1762,53 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("position 1-6"), "{e}");
+    }
+
+    /// `text` with its commas replaced by `blank`, and blanks before and after every line.
+    fn with_blanks(text: &str, blank: &str) -> String {
+        text.lines()
+            .map(|l| format!("{blank}{}{blank}\n", l.replace(',', blank)))
+            .collect()
+    }
+
+    #[test]
+    fn reads_files_split_by_spaces_as_their_comma_form() {
+        let comma =
+            "t,ax,ay,az,mx,my,mz,position\n0,1,-2.5,3,20,-4,40,1\n0.02,1e-3,0,-1,21,-4,41,2\n";
+        // Spaces first on the first line: tabs alone there make a tab-separated file.
+        for blank in [" ", "   ", " \t ", " \t\t"] {
+            let spaced = with_blanks(comma, blank);
+            assert_eq!(outcome(read(&spaced)), outcome(read(comma)), "{spaced:?}");
+        }
+    }
+
+    #[test]
+    fn reads_three_numbers_a_row_without_a_header_as_one_sensor() {
+        let text = "20.5,-3,41\n21,-2.5,40\n";
+        let mag = ReadOptions {
+            require_mag: true,
+            ..ReadOptions::default()
+        };
+        for form in [text.to_string(), with_blanks(text, " ")] {
+            // A file read for its magnetometer: mx,my,mz, the first line its first row.
+            let r = read_samples_from(form.as_bytes(), "m.txt", &mag).unwrap();
+            assert_eq!(r.rows.len(), 2);
+            assert_eq!((r.rows[0].line, r.rows[1].line), (1, 2));
+            assert_eq!(r.rows[0].mag, Some([20.5, -3.0, 41.0]));
+            assert!(r.rows[0].accel.iter().all(|a| a.is_nan()));
+            // Else an accelerometer's.
+            let r = read(&form).unwrap();
+            assert_eq!(r.rows[1].accel, [21.0, -2.5, 40.0]);
+            assert_eq!(r.rows[1].mag, None);
+        }
+        // A bad row is named by its line in the file.
+        let e = read("1,2,3\n4,x,6\n").unwrap_err().to_string();
+        assert!(e.contains("line 2, column ay"), "{e}");
+        // Six numbers a row: which sensor comes first is not guessed.
+        let e = read_samples_from("1,2,3,4,5,6\n".as_bytes(), "m.txt", &mag)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no header: its first line is 6 numbers"), "{e}");
     }
 
     #[test]

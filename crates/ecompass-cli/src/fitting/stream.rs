@@ -15,7 +15,9 @@ use super::{
 };
 use crate::cli_err;
 use crate::error::CliResult;
-use crate::samples::{stream_samples, ReadOptions, Recording, Row, Scales, Streamed};
+use crate::samples::{
+    headerless_note, stream_samples, ReadOptions, Recording, Row, Scales, Streamed,
+};
 use ecompass_core::{AccelCalibration, Matrix3, Vector3};
 use std::path::Path;
 use std::sync::mpsc::sync_channel;
@@ -36,7 +38,14 @@ pub fn fit_file(
     std::thread::scope(|scope| {
         let (chunks, arrivals) = sync_channel::<(Scales, Vec<Row>)>(CHUNKS_AHEAD);
         let reader = scope.spawn(move || {
+            let mut first = true;
             stream_samples(path, options, &mut |scales, rows| {
+                if std::mem::take(&mut first) {
+                    let name = path.display().to_string();
+                    if let Some(note) = headerless_note(&name, &rows, options) {
+                        crate::output::note(&note);
+                    }
+                }
                 // The fit stopped (its error is the one reported).
                 chunks
                     .send((scales, rows))

@@ -3,9 +3,9 @@
 //! their messages, which it shares with the reader (`find_column`, `not_a_header`, the hints).
 
 use super::{
-    find_column, marker_value, not_a_header, not_a_number, separator_of, short, time_column,
-    BadRow, LineTooLong, ReadOptions, Recording, Row, Scales, SkippedRow, ACCEL_COLUMNS_HINT, AXES,
-    MAG_COLUMNS_HINT, MAX_LINE_BYTES,
+    find_column, headerless_names, marker_value, not_a_header, not_a_number, separator_of, short,
+    time_column, BadRow, LineTooLong, ReadOptions, Recording, Row, Scales, SkippedRow,
+    ACCEL_COLUMNS_HINT, AXES, MAG_COLUMNS_HINT, MAX_LINE_BYTES, NO_HEADER_HINT,
 };
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
@@ -128,9 +128,9 @@ pub(super) fn read_samples_limited<R: Read>(
         .flexible(true)
         .trim(csv::Trim::All)
         .from_reader(reader);
-    let headers: Vec<String> = csv
-        .headers()
-        .map_err(|e| csv_error(name, &e))?
+    let first = csv.headers().map_err(|e| csv_error(name, &e))?;
+    let first_line = first.position().map_or(1, |p| p.line());
+    let mut headers: Vec<String> = first
         .iter()
         .enumerate()
         .map(|(i, h)| {
@@ -141,15 +141,22 @@ pub(super) fn read_samples_limited<R: Read>(
             }
         })
         .collect();
+    // A file of three numbers a row without a header: its first line is the first row.
+    let mut pending = headerless_names(&headers, options).map(|names| {
+        let first = csv::StringRecord::from(std::mem::replace(&mut headers, names));
+        (first, first_line)
+    });
     if headers.iter().all(|h| h.is_empty()) {
         return Err(cli_err!(Input, "{name} is empty: no header line")
             .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
     }
     if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
-        return Err(
-            cli_err!(Input, "{name} has no header: its first line is numbers")
-                .hint("add a first line naming the columns, e.g. ax,ay,az,mx,my,mz"),
-        );
+        return Err(cli_err!(
+            Input,
+            "{name} has no header: its first line is {} numbers",
+            headers.len()
+        )
+        .hint(NO_HEADER_HINT));
     }
     let mut columns = [None; 6];
     for (slot, axis) in columns.iter_mut().zip(AXES) {
@@ -245,12 +252,20 @@ pub(super) fn read_samples_limited<R: Read>(
     let mut skipped = Vec::new();
     let mut record = csv::StringRecord::new();
     loop {
-        match csv.read_record(&mut record) {
-            Ok(true) => {}
-            Ok(false) => break,
-            Err(e) => return Err(csv_error(name, &e)),
-        }
-        let line = record.position().map_or(0, |p| p.line());
+        let line = match pending.take() {
+            Some((first, line)) => {
+                record = first;
+                line
+            }
+            None => {
+                match csv.read_record(&mut record) {
+                    Ok(true) => {}
+                    Ok(false) => break,
+                    Err(e) => return Err(csv_error(name, &e)),
+                }
+                record.position().map_or(0, |p| p.line())
+            }
+        };
         if rows.len() + skipped.len() >= max_rows {
             return Err(cli_err!(
                 Input,

@@ -1,7 +1,7 @@
 //! Magnetometer-only logs (`mx,my,mz`, what Magneto, MotionCal and most Arduino sketches
 //! record): hard and soft iron are calibrated, and the report says what is not.
 
-use crate::common::{data, plain_settings};
+use crate::common::{cli, data, plain_settings, s, Tmp};
 use ecompass_cli::fitting::{fit, to_samples};
 use ecompass_cli::samples::{read_samples, ReadOptions};
 use ecompass_core::fit::seed::mag_plain_ellipsoid;
@@ -106,4 +106,39 @@ fn has_accel(recording: &ecompass_cli::samples::Recording) -> bool {
         .rows
         .iter()
         .any(|r| r.accel.iter().all(|x| x.is_finite()))
+}
+
+#[test]
+fn a_magneto_log_without_a_header_calibrates_as_its_csv_form() {
+    // Magneto's input: `x y z` a row, split by spaces, no header, CRLF line ends.
+    let full = std::fs::read_to_string(data("ck-explorer/acc_mag_log.csv")).unwrap();
+    let (mut csv, mut magneto) = (String::from("mx,my,mz\n"), String::new());
+    for line in full.lines().skip(1) {
+        let cells: Vec<&str> = line.split(',').collect();
+        csv.push_str(&format!("{}\n", cells[3..6].join(",")));
+        magneto.push_str(&format!(" {}\r\n", cells[3..6].join("  ")));
+    }
+    let tmp = Tmp::new("magneto");
+    let fit = |name: &str, text: &str| {
+        let input = tmp.write(name, text);
+        let output = tmp.path(&format!("{name}.json"));
+        let run = cli(&["fit", "--mag", s(&input), "-o", s(&output)]);
+        assert_eq!(run.code, Some(0), "{run:?}");
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap();
+        (run, json)
+    };
+    let (csv_run, csv_cal) = fit("mag.csv", &csv);
+    let (magneto_run, magneto_cal) = fit("magneto.txt", &magneto);
+    assert!(
+        magneto_run
+            .stderr
+            .contains("has no header: its three columns are read as mx,my,mz"),
+        "{}",
+        magneto_run.stderr
+    );
+    assert!(!csv_run.stderr.contains("no header"), "{}", csv_run.stderr);
+    // The same numbers, so the same calibration, bit for bit.
+    assert_eq!(magneto_cal["mag"], csv_cal["mag"]);
+    assert!(magneto_cal["mag"].is_object(), "{magneto_cal}");
 }

@@ -77,7 +77,7 @@ const GOOD_ROW: &str = "0.00,12,-30,1001,231,-12,455,1";
 fn csv_no_header() {
     let dir = Tmp::new("no-header");
     let csv = dir.write("s.csv", "1,2,3,4,5,6\n7,8,9,10,11,12\n");
-    fit_refused(&dir, &csv, &["has no header: its first line is numbers"]);
+    fit_refused(&dir, &csv, &["has no header: its first line is 6 numbers"]);
 }
 
 #[test]
