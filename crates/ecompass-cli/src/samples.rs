@@ -251,6 +251,7 @@ const SPACES: u8 = b' ';
 /// first line holds, else [`SPACES`] when spaces split that line into two words or more, else
 /// a comma (one column).
 fn separator_of(start: &[u8]) -> u8 {
+    let start = start.strip_prefix(b"\xef\xbb\xbf").unwrap_or(start);
     let first = start.split(|&b| b == b'\n').next().unwrap_or(&[]);
     if let Some(separator) = SEPARATORS.into_iter().find(|s| first.contains(s)) {
         return separator;
@@ -999,7 +1000,7 @@ fn read_rows<R: Read>(
     let classes = classes_of(separator);
     let Some(header) = plain_header(&mut input, classes, &mut fields) else {
         if separator == SPACES {
-            return Err(not_plain(name, 1));
+            return Err(failed_read(&mut input, name).unwrap_or_else(|| not_plain(name, 1)));
         }
         input.hand_over(false);
         return read_with_csv(input, separator, name, options, max_rows, rows);
@@ -1055,8 +1056,9 @@ fn read_rows<R: Read>(
             }
             NextLine::More if matches!(input.state, InputState::Open) => input.fill(),
             NextLine::More if eof => break,
-            NextLine::Other | NextLine::More if separator == SPACES => {
-                return Err(not_plain(name, line));
+            NextLine::Other if separator == SPACES => return Err(not_plain(name, line)),
+            NextLine::More if separator == SPACES => {
+                return Err(failed_read(&mut input, name).unwrap_or_else(|| not_plain(name, line)));
             }
             NextLine::Other | NextLine::More => {
                 let map = LineMap {
@@ -1092,6 +1094,14 @@ fn not_plain(name: &str, line: u64) -> CliError {
          ASCII text (a quote, another character or a lone carriage return), or could not be read"
     )
     .hint("write the file with commas between the columns (CSV), which may quote cells")
+}
+
+/// The refusal of the read that failed, when one did (it is given out once).
+fn failed_read<R>(input: &mut Input<R>, name: &str) -> Option<CliError> {
+    match &mut input.state {
+        InputState::Failed(e) => e.take().map(|e| io_error(name, &e)),
+        InputState::Open | InputState::Eof => None,
+    }
 }
 
 /// The first line of a file, read as a header by [`plain_header`].
@@ -1628,14 +1638,17 @@ fn csv_error(name: &str, e: &csv::Error, line: impl Fn(u64) -> u64) -> CliError 
             "{name} line {}: not valid UTF-8 text",
             pos.as_ref().map_or(0, |p| line(p.line()))
         ),
-        csv::ErrorKind::Io(io) => {
-            match io.get_ref().and_then(|e| e.downcast_ref::<LineTooLong>()) {
-                Some(long) => cli_err!(Input, "{name}: {long}; refused")
-                    .hint("a sample row is a few dozen characters: is this a sample file?"),
-                None => cli_err!(Input, "{name}: cannot read: {io}"),
-            }
-        }
+        csv::ErrorKind::Io(io) => io_error(name, io),
         _ => cli_err!(Input, "{name}: {e}"),
+    }
+}
+
+/// The refusal of a failed read (a line too long among them).
+fn io_error(name: &str, io: &std::io::Error) -> CliError {
+    match io.get_ref().and_then(|e| e.downcast_ref::<LineTooLong>()) {
+        Some(long) => cli_err!(Input, "{name}: {long}; refused")
+            .hint("a sample row is a few dozen characters: is this a sample file?"),
+        None => cli_err!(Input, "{name}: cannot read: {io}"),
     }
 }
 
