@@ -12,6 +12,7 @@ use crate::location::{compare_fitted, Comparison, FieldModel, Fitted, Judgement,
 use crate::quality::Quality;
 use crate::samples::{Recording, Row, Scales};
 use ecompass_core::fit::alignment::{Run, RunKind, MAX_RUNS};
+use ecompass_core::fit::axis_search::{rank_mag_axes, AxisCandidate};
 use ecompass_core::fit::session::{
     calibrate_shots, Acceptance, Calibrator, Problem, Report, SessionOptions, Shot, ShotOptions,
 };
@@ -256,12 +257,27 @@ fn conclude(
     let Some((accel_cal, unit)) = result.axes_suspect.as_ref() else {
         return Ok(result);
     };
-    let Some(found) = axis_suggestion(accel_cal, unit, &result.kept) else {
-        result.text.push_str(&format!(
-            "hint: the dip spread or the sensors' disagreement points at a wrong axis map: \
-             {CHECK_AXES}\n"
-        ));
-        return Ok(result);
+    let found = match axis_finding(accel_cal, unit, &result.kept) {
+        AxisFinding::Map(found) => found,
+        AxisFinding::NoneBetter(best) => {
+            // A wrong map would have one that makes the dip constant: the cause is elsewhere.
+            result.text.push_str(&format!(
+                "hint: no magnetometer axis map makes the dip constant (the most constant, \
+                 {}, leaves {:.2}° RMS): the axis map is likely right, and a magnet or steel \
+                 near some of the samples, or a field that changed while recording, the \
+                 likelier cause\n",
+                settings.axes.1.then(best.map),
+                best.spread.to_degrees()
+            ));
+            return Ok(result);
+        }
+        AxisFinding::Unknown => {
+            result.text.push_str(&format!(
+                "hint: the dip spread or the sensors' disagreement may point at a wrong axis \
+                 map: {CHECK_AXES}\n"
+            ));
+            return Ok(result);
+        }
     };
     let map = settings.axes.1.then(found.map);
     let found_text = format!(
@@ -536,18 +552,35 @@ fn accel_unit_error(median: f64, mag_norms: &[f64], labelled: bool) -> CliResult
     )))
 }
 
-/// The one magnetometer map (relative to the current) that makes the dip constant, when the
-/// session was refused for an inconsistent dip or disagreeing axes: its spread within the
-/// acceptance limit, the next best at least three times as spread, and not the current map.
-fn axis_suggestion(
+/// What the magnetometer axis maps (relative to the current) say of a session refused for an
+/// inconsistent dip or disagreeing axes.
+enum AxisFinding {
+    /// The one map that makes the dip constant: its spread within the acceptance limit, the
+    /// next best at least three times as spread, and not the current map.
+    Map(AxisCandidate<f64>),
+    /// None does (the most constant given): not the map.
+    NoneBetter(AxisCandidate<f64>),
+    /// The maps could not be ranked (too few samples), or more than one would do.
+    Unknown,
+}
+
+/// The [`AxisFinding`] of the samples under the unit calibration.
+fn axis_finding(
     accel: &AccelCalibration<f64>,
     unit: &MagCalibration<f64>,
     samples: &[Sample<f64>],
-) -> Option<ecompass_core::fit::axis_search::AxisCandidate<f64>> {
-    let [best, second] = ecompass_core::fit::axis_search::rank_mag_axes(samples, accel, unit)?;
+) -> AxisFinding {
+    let Some([best, second]) = rank_mag_axes(samples, accel, unit) else {
+        return AxisFinding::Unknown;
+    };
     let limit = SessionOptions::<f64>::default().acceptance.max_dip_spread;
-    (best.map != AxisMap::IDENTITY && best.spread <= limit && second.spread >= 3.0 * best.spread)
-        .then_some(best)
+    if best.spread > limit {
+        AxisFinding::NoneBetter(best)
+    } else if best.map != AxisMap::IDENTITY && second.spread >= 3.0 * best.spread {
+        AxisFinding::Map(best)
+    } else {
+        AxisFinding::Unknown
+    }
 }
 
 /// Whether a verdict's refusals point at a wrong axis map: the dip spread, or the axes'

@@ -305,3 +305,35 @@ fn a_magnetometer_read_at_a_fifth_of_the_rate_is_named_and_calibrated() {
     assert!((rows * 4 / 5 - 8..=rows * 4 / 5).contains(&count), "{line}");
     assert!(!fit("plain.csv", &plain).contains(note));
 }
+
+/// Shots where a magnet came near every fourth one (+150, 0, −100 in the file's unit, about
+/// half the field): refused, and the hint names the magnet, not the axis map (no signed
+/// permutation of the magnetometer makes such a dip constant; it said "points at a wrong axis
+/// map" before).
+#[test]
+fn shots_near_a_magnet_are_refused_naming_the_magnet_not_the_axis_map() {
+    let dir = Tmp::new("magnet-shots");
+    let out = dir.path("cal.json");
+    let mut text = String::new();
+    for (k, line) in timed_shots_csv(3, 5.0).lines().enumerate() {
+        let mut cells: Vec<String> = line.split(',').map(str::to_string).collect();
+        if k > 0 && k % 4 == 0 {
+            for (col, add) in [(4, 150.0), (6, -100.0)] {
+                cells[col] = (cells[col].parse::<f64>().unwrap() + add).to_string();
+            }
+        }
+        writeln!(text, "{}", cells.join(",")).unwrap();
+    }
+    let shots = dir.write("shots.csv", text);
+    let o = cli(&["fit", "--mag", s(&shots), "-o", s(&out)]);
+    assert_eq!(o.code, Some(1), "{o:?}");
+    assert!(!out.exists());
+    assert!(o.stdout.contains("the dip angle varies"), "{}", o.stdout);
+    assert!(
+        o.stdout.contains("no magnetometer axis map makes the dip constant")
+            && o.stdout.contains("a magnet or steel near some of the samples"),
+        "{}",
+        o.stdout
+    );
+    assert!(!o.stdout.contains("--mag-axes"), "{}", o.stdout);
+}
