@@ -31,6 +31,20 @@ pub fn run(args: &HeadingArgs) -> CliResult<()> {
         Some(input) => {
             let axes = input_axes(&file, args.input_args.explicit_axes()?)?;
             let recording = read_samples(input, &args.input_args.read_options(true))?;
+            // A magnetometer-only log (its accelerometer read as NaN): no gravity to level by.
+            let mag_only = recording
+                .rows
+                .iter()
+                .all(|r| r.accel.iter().any(|a| a.is_nan()));
+            if mag_only && !recording.rows.is_empty() {
+                return Err(cli_err!(
+                    Input,
+                    "{} has no accelerometer columns: a tilt-compensated heading needs the \
+                     accelerometer's gravity with every magnetometer reading",
+                    input.display()
+                )
+                .hint("record ax,ay,az with mx,my,mz (a magnetometer-only log can be fitted, not headed)"));
+            }
             if !recording.skipped.is_empty() {
                 let lines: Vec<u64> = recording.skipped.iter().map(|r| r.line).collect();
                 crate::output::note(&format!(

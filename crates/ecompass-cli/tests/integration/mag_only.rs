@@ -141,4 +141,20 @@ fn a_magneto_log_without_a_header_calibrates_as_its_csv_form() {
     // The same numbers, so the same calibration, bit for bit.
     assert_eq!(magneto_cal["mag"], csv_cal["mag"]);
     assert!(magneto_cal["mag"].is_object(), "{magneto_cal}");
+    // Such a log has no gravity to level a heading by: `heading` says so, and prints no row.
+    let calibration = tmp.path("magneto.txt.json");
+    let heading = cli(&[
+        "heading",
+        "--calibration",
+        s(&calibration),
+        "--input",
+        s(&tmp.path("magneto.txt")),
+    ]);
+    assert_eq!(heading.code, Some(1), "{heading:?}");
+    assert!(
+        heading.stderr.contains("has no accelerometer columns"),
+        "{}",
+        heading.stderr
+    );
+    assert_eq!(heading.stdout, "");
 }

@@ -330,8 +330,10 @@ fn shots_near_a_magnet_are_refused_naming_the_magnet_not_the_axis_map() {
     assert!(!out.exists());
     assert!(o.stdout.contains("the dip angle varies"), "{}", o.stdout);
     assert!(
-        o.stdout.contains("no magnetometer axis map makes the dip constant")
-            && o.stdout.contains("a magnet or steel near some of the samples"),
+        o.stdout
+            .contains("no magnetometer axis map makes the dip constant")
+            && o.stdout
+                .contains("a magnet or steel near some of the samples"),
         "{}",
         o.stdout
     );
