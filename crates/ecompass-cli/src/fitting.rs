@@ -154,18 +154,9 @@ pub struct FitOutcome {
     pub kept: Vec<Sample<f64>>,
 }
 
-/// Rows as core samples in body axes, with their Table 1 labels.
+/// Rows as core samples in body axes, with their Table 1 labels ([`recorded`]).
 pub fn to_samples(rows: &[Row], axes: (AxisMap, AxisMap)) -> Vec<(Sample<f64>, Option<Position>)> {
-    rows.iter()
-        .map(|row| {
-            let accel = axes.0.apply(&Vector3::from(row.accel));
-            let mag = axes.1.apply(&Vector3::from(row.mag.unwrap_or([0.0; 3])));
-            (
-                Sample { accel, mag },
-                row.position.and_then(Position::from_number),
-            )
-        })
-        .collect()
+    rows.iter().map(|row| recorded(row, axes)).collect()
 }
 
 /// The sample rate of a recording from its `t` column (median step), else 50 Hz.
