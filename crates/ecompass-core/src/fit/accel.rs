@@ -274,6 +274,11 @@ pub struct SphereFit<T> {
     /// Conditioning ratio of the 9-parameter normal matrix at the solution (Jacobi-scaled:
     /// about 0.4 on the whole sphere, towards 0 for a partial one).
     pub rcond: T,
+    /// Standard deviation of a calibrated gravity direction (radians) from the fit's
+    /// covariance, as the magnetometer's ellipsoid gives it (the centre's, relative to the
+    /// radius, and the matrix's), with the poses counted as their distinct directions: the
+    /// blocks of a hand-held rotation share its hand accelerations.
+    pub direction_std: T,
     /// Poses rejected as outliers by the robust fit.
     pub rejected: usize,
     /// Passes of the geometric refinement.
@@ -1045,6 +1050,10 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             add(&p.mean);
         }
         each_block(&mut |b| add(&b.mean));
+        let conditioning = fitted.conditioning;
+        let centre_std = conditioning.centre_std.norm() / e.field_scale();
+        let per_pose =
+            (centre_std * centre_std + conditioning.matrix_std * conditioning.matrix_std).sqrt();
         Ok(SphereFit {
             symmetric: e.matrix,
             centre: e.centre,
@@ -1054,6 +1063,7 @@ impl<T: Real, const POSES: usize> AccelCalibrator<T, POSES> {
             distinct,
             spread,
             rcond,
+            direction_std: per_pose,
             iterations: fitted.iterations,
         })
     }

@@ -58,6 +58,54 @@ pub(super) fn heading_error(data: &ScenarioData, calibration: Calibration<f64>) 
     rms(&errors)
 }
 
+/// The same tumble logged at 5 Hz (every tenth sample, 300 in all): each sample is 0.2 s from
+/// the next, so the quasi-static weights cannot see the hand accelerations, and the streaming
+/// calibrator's sphere fit takes a few dozen two-sample blocks. Their offset alone promised
+/// 1.6-1.8° of heading, which the verdict accepted, for errors of 2.0-4.9°; the sphere's
+/// covariance (centre and matrix) says 2.5-3.7°, and the verdict refuses all four.
+/// (The batch pipeline finds some 150 blocks in the same samples and still accepts them,
+/// estimating 1.4-1.6° for 2.2-4.3°: its hand accelerations are not in any estimate.)
+#[test]
+fn a_tumble_logged_at_five_hertz_is_refused_for_its_tilt() {
+    let mut refused = 0;
+    for seed in 1..=4 {
+        let data = Scenario::continuous(seed, 0.03).generate();
+        let tumble: Vec<Recorded<f64>> = data.dance.iter().step_by(10).map(to_sample).collect();
+        assert_eq!(tumble.len(), 300);
+        let mut calibrator: Calibrator<f64, HOST> = Calibrator::new(SessionOptions::for_rate(5.0));
+        for r in &tumble {
+            calibrator.push_recorded(r);
+        }
+        let report = calibrator.finish().expect("a calibration");
+        // The truth says the refusal is deserved: measured 2.0-4.9° with the body rotation
+        // removed; limit the best seed less a quarter.
+        let e = heading_error(&data, body_rotation_removed(&data, report.calibration));
+        let estimate = report.quality.heading_uncertainty.to_degrees();
+        println!("5 Hz tumble seed {seed}: {e:.3}° with the body rotation removed, estimated {estimate:.3}°");
+        assert!(e > 1.5, "seed {seed}: {e:.3}°");
+        let uncertain = report.verdict.refusals().any(|p| {
+            matches!(
+                p,
+                ecompass_core::fit::session::Problem::HeadingUncertainty { .. }
+            )
+        });
+        if uncertain && !report.verdict.accepted() {
+            refused += 1;
+        }
+        // The estimate follows the error: measured error / estimate 0.55-1.88 (the offset
+        // alone: 1.2-2.7); limits a fifth beyond.
+        let ratio = e / estimate;
+        assert!(
+            (0.45..=2.25).contains(&ratio),
+            "seed {seed}: {e:.3}° / {estimate:.3}°"
+        );
+    }
+    assert_eq!(
+        refused, 4,
+        "refused {refused} of 4 for their heading uncertainty"
+    );
+}
+
 fn truth(data: &ScenarioData) -> Calibration<f64> {
     let t = &data.truth;
     Calibration::new(

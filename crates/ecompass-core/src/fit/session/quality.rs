@@ -128,11 +128,15 @@ pub(super) fn heading_uncertainty<T: Real>(
     let tilt = accel.map_or(T::zero(), |fit| {
         if fit.method == AccelMethod::SphereOnly {
             // No positions: the sphere's offset, known to about σ·√(3/n) per axis over n
-            // directions with |A| noise σ. The blocks of a hand-held rotation share its
-            // hand accelerations, so n counts the distinct directions, not the blocks.
+            // directions with |A| noise σ (the blocks of a hand-held rotation share its hand
+            // accelerations, so n counts the distinct directions, not the blocks); or, when
+            // larger, the direction error its covariance gives, centre and matrix (few poses
+            // far apart: a rotation sampled at a few hertz, 2-5° off where the offset alone
+            // promised 1.6-1.8°).
             return fit.sphere.as_ref().map_or(T::zero(), |sphere| {
                 let n = c::<T>(sphere.distinct.max(1) as f64);
-                sphere.rms * (c::<T>(3.0) / n).sqrt()
+                let offset = sphere.rms * (c::<T>(3.0) / n).sqrt();
+                at_least(sphere.direction_std, offset)
             });
         }
         let n = fit.positions().count();
