@@ -18,11 +18,13 @@
 //! the true calibration's own pairs: the rotation it finds where the identity is right is the
 //! noise the hand's accelerations put into any dip-based misalignment.
 //!
-//! Four rows for other recording shapes follow, each on the clean scenario's device:
+//! Five rows for other recording shapes follow, each on the clean scenario's device:
 //! - `tumble`: the continuous row's rotation alone (no six positions, never still), through
 //!   `calibrate`: the accelerometer from its quasi-static blocks, in the sensors' own frame,
 //!   scored as the shots are (below); the "other" column gives the report's own heading
 //!   uncertainty.
+//! - `tumble-5hz`: the same rotation logged at 5 Hz (every tenth sample): too slow a log for
+//!   the quasi-static weights to see the hand's accelerations.
 //! - `shots`: 24 static survey shots at uniformly random orientations (no runs, no six
 //!   positions) through `calibrate_shots`. Without a body-axis reference that calibration is in
 //!   the sensors' own frame, so it is scored, as the alignment tests score it, after removing
@@ -534,31 +536,59 @@ fn shots_row(seeds: u64) -> Row {
 /// The continuous scenario's rotation alone (no six positions, no pause, white jitter and
 /// smooth hand accelerations on every sample), through `calibrate`; scored, as the shots are,
 /// after removing the body rotation the tumble cannot show.
-fn tumble_row(seeds: u64) -> Row {
-    let mut row = Row::new(
-        "tumble: the continuous rotation alone, no positions (heading error after removing the body rotation)",
-    );
-    let mut estimates = Vec::new();
+fn tumble_row(seeds: u64, step: usize) -> Row {
+    let mut row = Row::new(&if step == 1 {
+        "tumble: the continuous rotation alone, no positions (heading error after removing the body rotation)".to_string()
+    } else {
+        format!(
+            "tumble at {} Hz: the same, every {step}th sample ({} in all)",
+            50 / step,
+            3000 / step
+        )
+    });
+    let rate = 50.0 / step as f64;
+    let options = SessionOptions::for_rate(rate);
+    let (mut estimates, mut streamed_estimates) = (Vec::new(), Vec::new());
+    let (mut streamed, mut streamed_host) = (Vec::new(), Vec::new());
+    let mut streamed_refused = 0;
     for seed in 1..=seeds {
         let data = Scenario::continuous(seed, 0.03).generate();
         let truth = truth_of(&data.truth);
         row.truth.push(score(&data.test_poses, truth));
         let tumble: Vec<(Sample<f64>, Option<Position>)> =
-            data.dance.iter().map(to_sample).collect();
+            data.dance.iter().step_by(step).map(to_sample).collect();
         let result = calibrate(
             AccelInput::Fit(tumble.as_slice()),
             tumble.as_slice(),
-            &SessionOptions::default(),
+            &options,
         );
+        let scored = |report: &Report<f64>| {
+            frame_removed(&truth, &report.calibration)
+                .map(|(calibration, _)| score(&data.test_poses, calibration))
+        };
         let ours = match &result {
             Ok(r) if r.verdict.accepted() => {
                 estimates.push(r.quality.heading_uncertainty.to_degrees());
-                frame_removed(&truth, &r.calibration)
+                scored(r)
             }
             _ => None,
         };
-        let ours = ours.map(|(calibration, _)| score(&data.test_poses, calibration));
         row.push_ours(ours);
+        let mut small: Calibrator<f64> = Calibrator::new(options);
+        let mut host: Box<Calibrator<f64, 4096>> = Box::new(Calibrator::new(options));
+        for r in &tumble {
+            small.push_recorded(r);
+            host.push_recorded(r);
+        }
+        let accepted = |r: Result<Report<f64>, _>| r.ok().filter(|r| r.verdict.accepted());
+        streamed.push(accepted(small.finish()).and_then(|r| scored(&r)));
+        let host = accepted(host.finish());
+        if let Some(r) = &host {
+            streamed_estimates.push(r.quality.heading_uncertainty.to_degrees());
+        } else {
+            streamed_refused += 1;
+        }
+        streamed_host.push(host.and_then(|r| scored(&r)));
         if verbose() {
             match &result {
                 Ok(r) => println!("{r}"),
@@ -566,12 +596,17 @@ fn tumble_row(seeds: u64) -> Row {
             }
         }
     }
-    if !estimates.is_empty() {
-        row.other = format!(
-            "the report's own heading uncertainty: {}°",
-            range(&mut estimates, 2)
-        );
-    }
+    row.streamed = Some(streamed);
+    row.streamed_host = Some(streamed_host);
+    let host_estimates = if streamed_estimates.is_empty() {
+        String::new()
+    } else {
+        format!("{}°, ", range(&mut streamed_estimates, 2))
+    };
+    row.other = format!(
+        "the report's own heading uncertainty: {}° (4096 blocks: {host_estimates}refused {streamed_refused} of {seeds})",
+        range(&mut estimates, 2),
+    );
     row
 }
 
@@ -738,7 +773,7 @@ fn flipped_row(seeds: u64) -> Row {
 }
 
 /// Row names on the command line: the session scenarios, then the other recording shapes.
-const SCENARIOS: [&str; 13] = [
+const SCENARIOS: [&str; 14] = [
     "clean",
     "placement",
     "harsh",
@@ -749,6 +784,7 @@ const SCENARIOS: [&str; 13] = [
     "continuous-white-placement",
     "continuous-slow-mag",
     "tumble",
+    "tumble-5hz",
     "shots",
     "mag-only",
     "flipped-axis",
@@ -773,7 +809,8 @@ fn main() {
     let started = Instant::now();
     for name in names {
         let row = match name {
-            "tumble" => tumble_row(seeds),
+            "tumble" => tumble_row(seeds, 1),
+            "tumble-5hz" => tumble_row(seeds, 10),
             "shots" => shots_row(seeds),
             "mag-only" => mag_only_row(seeds),
             "flipped-axis" => flipped_row(seeds),
