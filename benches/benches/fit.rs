@@ -10,6 +10,8 @@
 //! - `session/N`: `fit::session::calibrate` of a whole session, the six positions (1100 samples
 //!   with transitions) and a rotation dance, N samples in all (10k and up): accelerometer,
 //!   ellipsoid, misalignment, quality.
+//! - `calibrator_4096_still_tail/300k`: the streaming calibrator at the CLI's capacity over the
+//!   six positions, 10 000 samples of the dance, then the device lying still to 300 000 samples.
 //! - `fit_command/300k`: `ecompass-cli fit --accel positions.csv --mag rotation.csv -o
 //!   calibration.json`, run in process through `ecompass_cli::run` (the binary's whole main):
 //!   parse both CSV files (1100 + 300000 rows), fit, print the quality text, write the JSON.
@@ -160,6 +162,37 @@ fn bench(c: &mut Criterion) {
             },
         );
     }
+
+    // The same session with the device left lying still after 10 000 samples of the rotation
+    // (a logger left running on the desk): one orientation cell takes nearly every block.
+    let mut still_tail: Vec<(Sample<f64>, Option<Position>)> = whole[..six.len() + 10_000].to_vec();
+    let rest = 300_000 - still_tail.len();
+    let level = ecompass_sim::TruePose::new(0.0, 0.0, 30.0);
+    let shot = ecompass_sim::ShotOptions {
+        samples: rest,
+        rate_hz: RATE_HZ,
+        tremor: None,
+    };
+    for pose in Scenario::clean(SEED)
+        .simulator()
+        .static_poses(&[level], &shot)
+    {
+        still_tail.extend(pose.samples.iter().map(|s| (sample(s).0, None)));
+    }
+    group.bench_with_input(
+        BenchmarkId::new("calibrator_4096_still_tail", still_tail.len()),
+        &still_tail,
+        |b, samples| {
+            b.iter(|| {
+                let mut calibrator: Box<Calibrator<f64, 4096>> =
+                    Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
+                for r in samples {
+                    calibrator.push_recorded(r);
+                }
+                black_box(calibrator.finish().unwrap())
+            })
+        },
+    );
 
     // The fit command on files: six positions, and a 300k-sample rotation.
     let dir = std::env::temp_dir().join(format!("ecompass-bench-fit-{}", std::process::id()));

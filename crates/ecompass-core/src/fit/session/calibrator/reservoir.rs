@@ -92,6 +92,11 @@ pub(super) struct Reservoir<T, const N: usize> {
     next: [u16; N],
     /// Entries replaced or turned away since the start.
     pub(super) replaced: usize,
+    /// The least still entry of one key, while known: `(key, index)`. A still device fills one
+    /// key, whose chain then holds nearly every entry: each offer replaced its least still
+    /// entry after reading all `N` (at 4096 entries, two thirds of a 300 000-sample fit whose
+    /// device lay still for most of it); this keeps the answer of the last search.
+    least: Option<(u16, u16)>,
 }
 
 /// The end of a chain of entries.
@@ -119,6 +124,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
             heads: [END; CELLS],
             next: [END; N],
             replaced: 0,
+            least: None,
         }
     }
 
@@ -204,6 +210,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
         if let Some(slot) = self.entries.get_mut(self.len) {
             *slot = Some(entry);
             self.link(self.len, entry.key);
+            self.keep_least(self.len, None, &entry);
             self.len += 1;
             self.bump(entry.key, true);
             return;
@@ -229,24 +236,67 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
                 entry.key
             }
         };
-        let Some((index, before, still)) = self.least_still(target) else {
+        // Within its own field cell the entry replaced stays on the same chain: no search for
+        // its predecessor, and the last search's answer serves while it holds.
+        let same_cell = cell(target) == own_cell;
+        let known = self
+            .least
+            .filter(|&(k, _)| same_cell && k == target)
+            .and_then(|(_, i)| {
+                let e = self.entries.get(usize::from(i)).copied().flatten()?;
+                Some((usize::from(i), END, e.still))
+            });
+        let Some((index, before, still)) = known.or_else(|| self.least_still(target)) else {
             return;
         };
+        self.least = u16::try_from(index).ok().map(|i| (target, i));
         if target == entry.key && still > entry.still {
             return;
         }
-        self.unlink(index, before, cell(target));
-        if let Some(slot) = self.entries.get_mut(index) {
-            if let Some(old) = slot.replace(entry) {
-                self.bump(old.key, false);
-            }
-            self.bump(entry.key, true);
+        if !same_cell {
+            self.unlink(index, before, cell(target));
         }
-        self.link(index, entry.key);
+        let old = self
+            .entries
+            .get_mut(index)
+            .and_then(|slot| slot.replace(entry));
+        if let Some(old) = &old {
+            self.bump(old.key, false);
+        }
+        self.bump(entry.key, true);
+        if !same_cell {
+            self.link(index, entry.key);
+        }
+        self.keep_least(index, old.as_ref(), &entry);
+    }
+
+    /// Keeps [`least`](Self::least) true once entry `index`, which held `old`, holds `new`.
+    fn keep_least(&mut self, index: usize, old: Option<&Entry<T>>, new: &Entry<T>) {
+        let Some((key, at)) = self.least else { return };
+        let at = usize::from(at);
+        if index == at {
+            // The least entry itself: still the least when as still and of the same key.
+            let least = old.is_some_and(|o| new.key == key && new.still <= o.still);
+            if !least {
+                self.least = None;
+            }
+            return;
+        }
+        let Some(Some(current)) = self.entries.get(at) else {
+            self.least = None;
+            return;
+        };
+        // An entry of the key less still than the least (or as still, before it) is the least;
+        // one leaving the key was no less still than it.
+        let before = new.still < current.still || (new.still == current.still && index < at);
+        if new.key == key && before {
+            self.least = u16::try_from(index).ok().map(|i| (key, i));
+        }
     }
 
     /// Recomputes every entry's cell with `key` (after the hard-iron estimate moved).
     pub(super) fn rekey(&mut self, key: impl Fn(&Entry<T>) -> Option<u16>) {
+        self.least = None;
         self.counts = [0; KEYS];
         self.cells = [0; CELLS];
         self.heads = [END; CELLS];
@@ -382,8 +432,14 @@ mod tests {
         let mut plain: Vec<Entry<f64>> = Vec::new();
         let mut replaced = 0;
         for step in 0..20_000 {
-            // Few cells, so that they crowd; weights on a coarse grid, so that they tie.
+            // Few cells, so that they crowd; weights on a coarse grid, so that they tie. For a
+            // while one key only, as a device lying still gives.
             let key = (rng.next() % 5 * 6 * 7 + rng.next() % 6) as u16;
+            let key = if (5_000..8_000).contains(&step) {
+                3
+            } else {
+                key
+            };
             let still = (rng.next() % 5) as f64 / 4.0;
             let new = entry(key, still);
             if plain.len() < N {
