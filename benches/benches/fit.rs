@@ -18,7 +18,8 @@
 //! - `read_samples/300k`: `ecompass_cli::samples::read_samples` of that 300k-row rotation file
 //!   alone (as `fit --mag` reads it): the host input path, parse only.
 //!
-//! `cargo bench -p ecompass-benches --bench fit`; short measurements (sample size 10, 2 s)
+//! `cargo bench -p ecompass-benches --bench fit`; `ECOMPASS_BENCH_KEEP=1` keeps the CSV files
+//! (their folder is printed) for the peer; short measurements (sample size 10, 2 s)
 //! because the benchmark machine is shared.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -232,7 +233,12 @@ fn bench(c: &mut Criterion) {
         })
     });
     group.finish();
-    std::fs::remove_dir_all(&dir).ok();
+    // ECOMPASS_BENCH_KEEP=1 keeps the files, for the numpy peer (`benches/peer/numpy_peer.py`).
+    if std::env::var_os("ECOMPASS_BENCH_KEEP").is_some() {
+        eprintln!("kept {}", dir.display());
+    } else {
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
 
 criterion_group! {
