@@ -70,6 +70,18 @@ fn session(dance: usize) -> (Vec<ecompass_sim::Sample>, Vec<ecompass_sim::Sample
     (data.positions, data.dance)
 }
 
+/// `samples` pushed one at a time into a `Calibrator` of `N` blocks, then `finish`.
+fn streamed<const N: usize>(
+    samples: &[(Sample<f64>, Option<Position>)],
+) -> ecompass_core::fit::session::Report<f64> {
+    let mut calibrator: Box<Calibrator<f64, N>> =
+        Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
+    for r in samples {
+        calibrator.push_recorded(r);
+    }
+    calibrator.finish().unwrap()
+}
+
 fn write_csv(path: &Path, rows: &[ecompass_sim::Sample]) {
     let mut out = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     writeln!(out, "t,ax,ay,az,mx,my,mz,position").unwrap();
@@ -137,30 +149,12 @@ fn bench(c: &mut Criterion) {
         group.bench_with_input(
             BenchmarkId::new("calibrator_256", n),
             samples,
-            |b, samples| {
-                b.iter(|| {
-                    let mut calibrator: Box<Calibrator<f64, 256>> =
-                        Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
-                    for r in samples {
-                        calibrator.push_recorded(r);
-                    }
-                    black_box(calibrator.finish().unwrap())
-                })
-            },
+            |b, samples| b.iter(|| black_box(streamed::<256>(samples))),
         );
         group.bench_with_input(
             BenchmarkId::new("calibrator_4096", n),
             samples,
-            |b, samples| {
-                b.iter(|| {
-                    let mut calibrator: Box<Calibrator<f64, 4096>> =
-                        Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
-                    for r in samples {
-                        calibrator.push_recorded(r);
-                    }
-                    black_box(calibrator.finish().unwrap())
-                })
-            },
+            |b, samples| b.iter(|| black_box(streamed::<4096>(samples))),
         );
     }
 
@@ -183,16 +177,7 @@ fn bench(c: &mut Criterion) {
     group.bench_with_input(
         BenchmarkId::new("calibrator_4096_still_tail", still_tail.len()),
         &still_tail,
-        |b, samples| {
-            b.iter(|| {
-                let mut calibrator: Box<Calibrator<f64, 4096>> =
-                    Box::new(Calibrator::new(SessionOptions::for_rate(RATE_HZ)));
-                for r in samples {
-                    calibrator.push_recorded(r);
-                }
-                black_box(calibrator.finish().unwrap())
-            })
-        },
+        |b, samples| b.iter(|| black_box(streamed::<4096>(samples))),
     );
 
     // The fit command on files: six positions, and a 300k-sample rotation.
