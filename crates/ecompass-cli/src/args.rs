@@ -207,7 +207,8 @@ pub struct FitArgs {
     #[arg(long, value_name = "FILE")]
     pub(crate) accel: Option<PathBuf>,
     /// Magnetometer file: a rotation through many orientations (its accelerometer columns serve
-    /// the misalignment step).
+    /// the misalignment step; a magnetometer-only log, `mx,my,mz` or Magneto's headerless
+    /// `x y z`, gives hard and soft iron alone).
     #[arg(long, value_name = "FILE")]
     pub(crate) mag: PathBuf,
     /// Take the accelerometer calibration from this file instead of fitting it.
