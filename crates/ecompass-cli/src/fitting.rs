@@ -154,7 +154,7 @@ pub struct FitOutcome {
     pub kept: Vec<Sample<f64>>,
 }
 
-/// Rows as core samples in body axes, with their Table 1 labels ([`recorded`]).
+/// Rows as core samples in body axes, with their Table 1 labels (`recorded` for each row).
 pub fn to_samples(rows: &[Row], axes: (AxisMap, AxisMap)) -> Vec<(Sample<f64>, Option<Position>)> {
     rows.iter().map(|row| recorded(row, axes)).collect()
 }

@@ -141,7 +141,7 @@ const ACCEL_COLUMNS_HINT: &str = "accelerometer columns are ax,ay,az (or acc_x, 
 const MAG_COLUMNS_HINT: &str =
     "magnetometer columns are mx,my,mz (or mag_x, magX), optionally with a unit suffix such as mx_uT";
 
-/// The note for a file read without a header ([`headerless_names`]), from its first rows: the
+/// The note for a file read without a header (`headerless_names`), from its first rows: the
 /// first row of such a file is on line 1, which is the header's in any other.
 pub fn headerless_note(name: &str, first: &[Row], options: &ReadOptions) -> Option<String> {
     let axes = if options.require_mag {
