@@ -141,19 +141,16 @@ const ACCEL_COLUMNS_HINT: &str = "accelerometer columns are ax,ay,az (or acc_x, 
 const MAG_COLUMNS_HINT: &str =
     "magnetometer columns are mx,my,mz (or mag_x, magX), optionally with a unit suffix such as mx_uT";
 
-/// The note for a file read without a header (`headerless_names`), from its first rows: the
-/// first row of such a file is on line 1, which is the header's in any other.
-pub fn headerless_note(name: &str, first: &[Row], options: &ReadOptions) -> Option<String> {
-    let axes = if options.require_mag {
-        "mx,my,mz"
-    } else {
-        "ax,ay,az"
-    };
-    first.first().filter(|row| row.line == 1).map(|_| {
-        format!(
-            "note: {name} has no header: its three columns are read as {axes}, in the file's unit"
-        )
-    })
+/// Notes a file read without a header (`headerless_axes`), from its first rows: the first
+/// row of such a file is on line 1, which is the header's in any other.
+pub fn note_if_headerless(path: &Path, first: &[Row], options: &ReadOptions) {
+    if first.first().is_some_and(|row| row.line == 1) {
+        crate::output::note(&format!(
+            "note: {} has no header: its three columns are read as {}, in the file's unit",
+            path.display(),
+            headerless_axes(options).join(",")
+        ));
+    }
 }
 
 /// The hint of a file without a header that is not three numbers a row.
@@ -267,17 +264,47 @@ fn separator_of(start: &[u8]) -> u8 {
     }
 }
 
-/// The axes a file without a header holds, when its first line (`cells`) is three numbers: a
-/// magnetometer's (`mx,my,mz`, as Magneto and most sketches log it) in a file read for its
-/// magnetometer, else an accelerometer's.
-fn headerless_names(cells: &[String], options: &ReadOptions) -> Option<Vec<String>> {
-    let numbers = cells.iter().all(|c| c.trim().parse::<f64>().is_ok());
-    let axes = if options.require_mag {
-        AXES.get(3..)
+/// The axes of a file without a header: a magnetometer's (`mx,my,mz`, as Magneto and most
+/// sketches log it) in a file read for its magnetometer, else an accelerometer's.
+fn headerless_axes(options: &ReadOptions) -> &'static [&'static str] {
+    let (accel, mag) = AXES.split_at(3);
+    if options.require_mag {
+        mag
     } else {
-        AXES.get(..3)
-    }?;
-    (numbers && cells.len() == axes.len()).then(|| axes.iter().map(|a| a.to_string()).collect())
+        accel
+    }
+}
+
+/// Whether every cell is a number.
+fn all_numbers(cells: &[String]) -> bool {
+    cells.iter().all(|c| c.trim().parse::<f64>().is_ok())
+}
+
+/// The column names of a file without a header whose first line (`cells`) is three numbers
+/// ([`headerless_axes`]); `None` for any other first line.
+fn headerless_names(cells: &[String], options: &ReadOptions) -> Option<Vec<String>> {
+    let axes = headerless_axes(options);
+    (all_numbers(cells) && cells.len() == axes.len())
+        .then(|| axes.iter().map(|a| a.to_string()).collect())
+}
+
+/// The refusal of a first line that is no header: empty, or numbers (after
+/// [`headerless_names`] declined them).
+fn no_header(headers: &[String], name: &str) -> Option<CliError> {
+    if headers.iter().all(|h| h.is_empty()) {
+        return Some(
+            cli_err!(Input, "{name} is empty: no header line")
+                .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"),
+        );
+    }
+    all_numbers(headers).then(|| {
+        cli_err!(
+            Input,
+            "{name} has no header: its first line is {} numbers",
+            headers.len()
+        )
+        .hint(NO_HEADER_HINT)
+    })
 }
 
 /// The time column's names (compared without case) and how many of each unit make a second.
@@ -1331,17 +1358,8 @@ struct Layout {
 
 impl Layout {
     fn new(headers: Vec<String>, name: &str, options: &ReadOptions) -> CliResult<Layout> {
-        if headers.iter().all(|h| h.is_empty()) {
-            return Err(cli_err!(Input, "{name} is empty: no header line")
-                .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
-        }
-        if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
-            return Err(cli_err!(
-                Input,
-                "{name} has no header: its first line is {} numbers",
-                headers.len()
-            )
-            .hint(NO_HEADER_HINT));
+        if let Some(e) = no_header(&headers, name) {
+            return Err(e);
         }
         let mut columns = [None; 6];
         for (slot, axis) in columns.iter_mut().zip(AXES) {

@@ -5,7 +5,7 @@ use crate::calfile;
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::fitting::{fit_file, AccelSource};
-use crate::samples::{headerless_note, read_samples};
+use crate::samples::{note_if_headerless, read_samples};
 
 /// Runs `fit`: reads the files (the magnetometer file streamed into the fit), fits, prints the quality report (text or `--json`) and writes
 /// the calibration when the verdict accepts it.
@@ -31,10 +31,7 @@ pub fn run(args: &FitArgs) -> CliResult<()> {
         Some(path) => {
             let options = args.input_args.read_options(false);
             let accel = read_samples(path, &options)?;
-            let name = path.display().to_string();
-            if let Some(note) = headerless_note(&name, &accel.rows, &options) {
-                crate::output::note(&note);
-            }
+            note_if_headerless(path, &accel.rows, &options);
             Some(accel)
         }
         None => None,

@@ -16,7 +16,7 @@ use super::{
 use crate::cli_err;
 use crate::error::CliResult;
 use crate::samples::{
-    headerless_note, stream_samples, ReadOptions, Recording, Row, Scales, Streamed,
+    note_if_headerless, stream_samples, ReadOptions, Recording, Row, Scales, Streamed,
 };
 use ecompass_core::{AccelCalibration, Matrix3, Vector3};
 use std::path::Path;
@@ -41,10 +41,7 @@ pub fn fit_file(
             let mut first = true;
             stream_samples(path, options, &mut |scales, rows| {
                 if std::mem::take(&mut first) {
-                    let name = path.display().to_string();
-                    if let Some(note) = headerless_note(&name, &rows, options) {
-                        crate::output::note(&note);
-                    }
+                    note_if_headerless(path, &rows, options);
                 }
                 // The fit stopped (its error is the one reported).
                 chunks

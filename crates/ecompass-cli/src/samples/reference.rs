@@ -1,11 +1,12 @@
 //! The sample reader as it was before the byte-level fast path (the `csv` crate for every
 //! row): the oracle of the differential tests, kept verbatim but for the column names and
-//! their messages, which it shares with the reader (`find_column`, `not_a_header`, the hints).
+//! their messages, which it shares with the reader (`find_column`, `not_a_header`,
+//! `no_header`, the hints).
 
 use super::{
-    find_column, headerless_names, marker_value, not_a_header, not_a_number, separator_of, short,
-    time_column, BadRow, LineTooLong, ReadOptions, Recording, Row, Scales, SkippedRow,
-    ACCEL_COLUMNS_HINT, AXES, MAG_COLUMNS_HINT, MAX_LINE_BYTES, NO_HEADER_HINT,
+    find_column, headerless_names, marker_value, no_header, not_a_header, not_a_number,
+    separator_of, short, time_column, BadRow, LineTooLong, ReadOptions, Recording, Row, Scales,
+    SkippedRow, ACCEL_COLUMNS_HINT, AXES, MAG_COLUMNS_HINT, MAX_LINE_BYTES,
 };
 use crate::cli_err;
 use crate::error::{CliError, CliResult};
@@ -146,17 +147,8 @@ pub(super) fn read_samples_limited<R: Read>(
         let first = csv::StringRecord::from(std::mem::replace(&mut headers, names));
         (first, first_line)
     });
-    if headers.iter().all(|h| h.is_empty()) {
-        return Err(cli_err!(Input, "{name} is empty: no header line")
-            .hint("the first line must name the columns, e.g. t,ax,ay,az,mx,my,mz"));
-    }
-    if headers.iter().all(|h| h.trim().parse::<f64>().is_ok()) {
-        return Err(cli_err!(
-            Input,
-            "{name} has no header: its first line is {} numbers",
-            headers.len()
-        )
-        .hint(NO_HEADER_HINT));
+    if let Some(e) = no_header(&headers, name) {
+        return Err(e);
     }
     let mut columns = [None; 6];
     for (slot, axis) in columns.iter_mut().zip(AXES) {
