@@ -100,8 +100,8 @@ impl Scenario {
     /// The device of [`clean`](Self::clean) (same for the same seed), held in the hand
     /// throughout: six positions, then a *continuous* rotation that never pauses, with white
     /// hand jitter of `jitter_g` per earth axis on every sample (positions included) and, during
-    /// the rotation, smooth hand accelerations of 0.07 g RMS per axis (peaks about 0.2 g) with
-    /// 0.3 s correlation. No window of the recording is still by the default detector's 10 mg
+    /// the rotation, smooth hand accelerations of 0.03 g RMS per earth axis (peaks about 0.1 g)
+    /// with 0.3 s correlation. No window of the recording is still by the default detector's 10 mg
     /// test once `jitter_g` exceeds about 0.01 g.
     pub fn continuous(seed: u64, jitter_g: f64) -> Self {
         let mut s = Self::clean(seed);
