@@ -18,7 +18,7 @@ use crate::{c, radians, AccelCalibration, Calibration, MagCalibration, Real};
 use block::{Block, Pending};
 use core::fmt;
 use nalgebra::Vector3;
-use reservoir::{dominant_axis, key_of, Entry, Reservoir};
+use reservoir::{dominant_axis, key_in, key_of, Entry, Reservoir};
 
 /// Blocks a [`Calibrator`] keeps by default: 256 (a `Calibrator<f32>` is then about 15 KiB).
 pub const DEFAULT_CAPACITY: usize = 256;
@@ -692,12 +692,10 @@ impl<T: Real, const N: usize> Calibrator<T, N> {
         // A field at the hard-iron estimate itself has no direction (every reading so far the
         // same): the block is kept all the same, in the first cell, so the ellipsoid step sees
         // the points and names what is wrong with them instead of finding none.
-        entry.key = key_of(&entry.accel, &(entry.mag - self.keyed_centre)).unwrap_or(0);
+        let cell = coverage::cell_of(&(entry.mag - self.keyed_centre));
+        entry.key = cell.and_then(|c| key_in(c, &entry.accel)).unwrap_or(0);
         // Field directions count once the hard iron is known from a sphere through the blocks.
-        if let (true, Some(cell)) = (
-            self.centre_known,
-            coverage::cell_of(&(entry.mag - self.keyed_centre)),
-        ) {
+        if let (true, Some(cell)) = (self.centre_known, cell) {
             self.field_cells |= 1u128 << cell;
         }
         if still >= c(0.5) {

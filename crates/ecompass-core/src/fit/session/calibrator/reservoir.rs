@@ -47,7 +47,11 @@ impl<T: Real> Entry<T> {
 /// The orientation cell of a block: `mag` relative to the current estimate of the hard iron,
 /// `accel` raw (zero: no reading). `None` for a zero or non-finite `mag`.
 pub(super) fn key_of<T: Real>(accel: &Vector3<T>, mag: &Vector3<T>) -> Option<u16> {
-    let cell = coverage::cell_of(mag)?;
+    key_in(coverage::cell_of(mag)?, accel)
+}
+
+/// The orientation cell of a block whose field lies in [`coverage`] cell `cell`.
+pub(super) fn key_in<T: Real>(cell: usize, accel: &Vector3<T>) -> Option<u16> {
     // No accelerometer reading (a magnetometer-only log): the field cell alone.
     let face = dominant_axis(accel).map_or(0, |(axis, negative)| 2 * axis + usize::from(negative));
     u16::try_from(cell * 6 + face).ok()
@@ -97,6 +101,10 @@ pub(super) struct Reservoir<T, const N: usize> {
     /// entry after reading all `N` (at 4096 entries, two thirds of a 300 000-sample fit whose
     /// device lay still for most of it); this keeps the answer of the last search.
     least: Option<(u16, u16)>,
+    /// The most crowded field cell (the first of equals) and its count, while known: every
+    /// offer to a full reservoir asks for it, and a scan of the [`CELLS`] counts was a tenth of
+    /// an offer; a count that grows keeps it known, a count of it that shrinks forgets it.
+    crowded: Option<(usize, u16)>,
 }
 
 /// The end of a chain of entries.
@@ -125,6 +133,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
             next: [END; N],
             replaced: 0,
             least: None,
+            crowded: None,
         }
     }
 
@@ -147,9 +156,30 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
         if let Some(n) = self.counts.get_mut(usize::from(key)) {
             step(n);
         }
-        if let Some(n) = self.cells.get_mut(cell(key)) {
+        let c = cell(key);
+        if let Some(n) = self.cells.get_mut(c) {
             step(n);
+            self.crowded = match self.crowded {
+                Some((i, most)) if up && (*n > most || (*n == most && c < i)) => Some((c, *n)),
+                Some((i, _)) if !up && i == c => None,
+                known => known,
+            };
         }
+    }
+
+    /// The most crowded field cell (the first of equals) and its count.
+    fn most_crowded(&mut self) -> (usize, u16) {
+        let known = self.crowded.unwrap_or_else(|| {
+            self.cells
+                .iter()
+                .enumerate()
+                .fold(
+                    (0usize, 0u16),
+                    |(k, m), (i, n)| if *n > m { (i, *n) } else { (k, m) },
+                )
+        });
+        self.crowded = Some(known);
+        known
     }
 
     /// Puts entry `index` (holding `key`) at the head of its field cell's chain.
@@ -218,14 +248,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
         self.replaced += 1;
         let own_cell = cell(entry.key);
         let own = self.cells.get(own_cell).copied().unwrap_or(0);
-        let (crowded, most) =
-            self.cells
-                .iter()
-                .enumerate()
-                .fold(
-                    (0usize, 0u16),
-                    |(k, m), (i, n)| if *n > m { (i, *n) } else { (k, m) },
-                );
+        let (crowded, most) = self.most_crowded();
         let target = if most > own.saturating_add(1) {
             self.crowded_key(crowded).0
         } else {
@@ -299,6 +322,7 @@ impl<T: Real, const N: usize> Reservoir<T, N> {
         self.least = None;
         self.counts = [0; KEYS];
         self.cells = [0; CELLS];
+        self.crowded = None;
         self.heads = [END; CELLS];
         for i in 0..self.len {
             let Some(Some(e)) = self.entries.get_mut(i) else {
