@@ -1069,39 +1069,32 @@ fn read_rows<R: Read>(
     loop {
         let eof = matches!(input.state, InputState::Eof);
         let data = input.unread();
+        // A line of the common shape comes read whole; any other is split here and read by
+        // `layout.row`.
         let fast = plan
             .as_ref()
             .and_then(|plan| plan.row(data, &layout, record_line));
-        if let Some((row, end, next)) = fast {
-            check_row_limit(rows, &skipped, max_rows, name, record_line)?;
-            if let (Some(size), 0) = (size, rows.len()) {
-                rows.reserve(reserved(size, next, max_rows));
-            }
-            keep(
-                Ok(row),
-                record_line,
-                options,
-                layout.scales,
-                rows,
-                &mut skipped,
-            )?;
-            record_line = if end == LineEnd::Lf { line + 1 } else { line };
-            line += 1;
-            input.pos += next;
-            continue;
-        }
-        match next_line(data, eof, classes, &mut fields) {
+        let (step, fast_row) = match fast {
+            Some((row, len, end, next)) => (NextLine::Plain { len, end, next }, Some(row)),
+            None => (next_line(data, eof, classes, &mut fields), None),
+        };
+        match step {
             NextLine::Plain { len, end, next } => {
                 if len > 0 {
                     check_row_limit(rows, &skipped, max_rows, name, record_line)?;
                     if let (Some(size), 0) = (size, rows.len()) {
                         rows.reserve(reserved(size, len + 1, max_rows));
                     }
-                    let cells = PlainCells {
-                        text: data.get(..len).unwrap_or(&[]),
-                        fields: &fields,
+                    let parsed = match fast_row {
+                        Some(row) => Ok(row),
+                        None => {
+                            let cells = PlainCells {
+                                text: data.get(..len).unwrap_or(&[]),
+                                fields: &fields,
+                            };
+                            layout.row(name, record_line, &cells)
+                        }
                     };
-                    let parsed = layout.row(name, record_line, &cells);
                     keep(
                         parsed,
                         record_line,

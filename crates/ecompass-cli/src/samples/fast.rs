@@ -76,15 +76,16 @@ impl Plan {
         Some(Plan { slots, separator })
     }
 
-    /// The row of the line at the start of `data` (the record at `line`), how the line ends
-    /// and where the next starts, when the line ends with `\n` (or `\r\n`) within `data` and
-    /// has the common shape; `None` leaves the line to the general path.
+    /// The row of the line at the start of `data` (the record at `line`), the line's length
+    /// (without its end), how it ends and where the next starts, when the line ends with `\n`
+    /// (or `\r\n`) within `data` and has the common shape; `None` leaves the line to the
+    /// general path.
     pub(super) fn row(
         &self,
         data: &[u8],
         layout: &Layout,
         line: u64,
-    ) -> Option<(Row, LineEnd, usize)> {
+    ) -> Option<(Row, usize, LineEnd, usize)> {
         let lf = memchr::memchr(b'\n', data)?;
         let text = data.get(..lf)?;
         let (text, end) = match text.strip_suffix(b"\r") {
@@ -153,7 +154,7 @@ impl Plan {
             position,
             run: None,
         };
-        Some((row, end, lf + 1))
+        Some((row, text.len(), end, lf + 1))
     }
 
     /// The number at the start of `text`, up to the separator or the end, and its length: only
@@ -276,9 +277,10 @@ mod tests {
         for line in taken.iter().chain(&left) {
             let plan = Plan::new(&full, b',').unwrap();
             let data = line.as_bytes();
-            if let Some((row, end, next)) = plan.row(data, &full, 2) {
+            if let Some((row, len, end, next)) = plan.row(data, &full, 2) {
                 assert_eq!(Ok(&row), general(&full, data).as_ref(), "{line:?}");
                 assert_eq!(next, line.len(), "{line:?}");
+                assert_eq!(len, line.trim_end_matches(['\r', '\n']).len(), "{line:?}");
                 assert_eq!(end == LineEnd::CrLf, line.ends_with("\r\n"), "{line:?}");
                 count += 1;
             }
@@ -297,7 +299,7 @@ mod tests {
         let mag = layout("mx,my,mz", &options);
         let plan = Plan::new(&mag, b',').unwrap();
         let data = b"-52,-75,237\n";
-        let (row, _, _) = plan.row(data, &mag, 2).unwrap();
+        let (row, _, _, _) = plan.row(data, &mag, 2).unwrap();
         let expected = general(&mag, data).unwrap();
         // NaN accelerometer readings: compared as bits.
         assert_eq!(format!("{row:?}"), format!("{expected:?}"));
