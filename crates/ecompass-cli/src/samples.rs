@@ -823,8 +823,8 @@ fn classes_of(separator: u8) -> &'static [u8; 256] {
 /// a separator or a [`BLANK`]: a `\n` ends the line; a `\r` ends it when a `\n` or the end of
 /// the input follows (more is needed when the data ends there), anything else is
 /// [`NextLine::Other`]. It finds the line end with `memchr` (a vector search), checks the line's
-/// bytes without a branch per byte, then splits it: a byte-class match per byte mispredicts at
-/// most fields, and was 29 % of the `fit` command's reading.
+/// bytes without a branch per byte, then splits it (a `match` on each byte's class mispredicted
+/// at most fields: 29 % of the `fit` command's time).
 fn next_line(
     data: &[u8],
     eof: bool,
@@ -838,7 +838,13 @@ fn next_line(
         (None, Some(i)) => (i, LineEnd::Lf, i + 1),
         (None, None) if eof && !data.is_empty() => (data.len(), LineEnd::Eof, data.len()),
         (None, None) => return NextLine::More,
-        (Some(i), _) if classes[usize::from(scanned[i])] != CR => return NextLine::Other,
+        (Some(i), _)
+            if scanned
+                .get(i)
+                .is_some_and(|b| classes[usize::from(*b)] != CR) =>
+        {
+            return NextLine::Other
+        }
         // A `\r` before the `\n`.
         (Some(i), Some(j)) if i + 1 == j => (i, LineEnd::CrLf, j + 1),
         (Some(i), None) if i + 1 == data.len() && eof => (i, LineEnd::Eof, data.len()),

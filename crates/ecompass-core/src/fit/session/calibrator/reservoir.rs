@@ -102,8 +102,9 @@ pub(super) struct Reservoir<T, const N: usize> {
     /// device lay still for most of it); this keeps the answer of the last search.
     least: Option<(u16, u16)>,
     /// The most crowded field cell (the first of equals) and its count, while known: every
-    /// offer to a full reservoir asks for it, and a scan of the [`CELLS`] counts was a tenth of
-    /// an offer; a count that grows keeps it known, a count of it that shrinks forgets it.
+    /// offer to a full reservoir asks for it, and scanning the [`CELLS`] counts each time was
+    /// 11 % of a 256-block calibrator's host time. A count that grows keeps it known; a count
+    /// of it that shrinks forgets it.
     crowded: Option<(usize, u16)>,
 }
 
