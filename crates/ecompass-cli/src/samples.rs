@@ -838,13 +838,8 @@ fn next_line(
         (None, Some(i)) => (i, LineEnd::Lf, i + 1),
         (None, None) if eof && !data.is_empty() => (data.len(), LineEnd::Eof, data.len()),
         (None, None) => return NextLine::More,
-        (Some(i), _)
-            if scanned
-                .get(i)
-                .is_some_and(|b| classes[usize::from(*b)] != CR) =>
-        {
-            return NextLine::Other
-        }
+        // A quote or a byte beyond ASCII.
+        (Some(i), _) if scanned.get(i) != Some(&b'\r') => return NextLine::Other,
         // A `\r` before the `\n`.
         (Some(i), Some(j)) if i + 1 == j => (i, LineEnd::CrLf, j + 1),
         (Some(i), None) if i + 1 == data.len() && eof => (i, LineEnd::Eof, data.len()),
