@@ -770,9 +770,9 @@ enum NextLine {
     More,
 }
 
-/// Byte classes of [`next_line`].
+/// Byte classes of [`next_line`]: what may stand in a plain line ([`PLAIN`], [`BLANK`]) and
+/// what stops it. The separator itself is plain: [`split_fields`] finds it.
 const PLAIN: u8 = 0;
-const SEPARATOR: u8 = 1;
 const LF: u8 = 2;
 const CR: u8 = 3;
 const OTHER: u8 = 4;
@@ -780,8 +780,8 @@ const OTHER: u8 = 4;
 /// and those at the ends of a line are none.
 const BLANK: u8 = 5;
 
-/// The byte classes of a file whose columns `separator` splits.
-const fn classes(separator: u8) -> [u8; 256] {
+/// The byte classes of a file whose columns one of [`SEPARATORS`] splits.
+static CLASSES: [u8; 256] = {
     let mut classes = [PLAIN; 256];
     let mut b = 0x80;
     while b < 256 {
@@ -789,35 +789,30 @@ const fn classes(separator: u8) -> [u8; 256] {
         b += 1;
     }
     classes[b'"' as usize] = OTHER;
-    classes[separator as usize] = SEPARATOR;
     classes[b'\n' as usize] = LF;
     classes[b'\r' as usize] = CR;
     classes
-}
+};
 
-static COMMA_CLASSES: [u8; 256] = classes(b',');
-static SEMICOLON_CLASSES: [u8; 256] = classes(b';');
-static TAB_CLASSES: [u8; 256] = classes(b'\t');
 static SPACE_CLASSES: [u8; 256] = {
-    let mut classes = classes(SPACES);
+    let mut classes = CLASSES;
     classes[SPACES as usize] = BLANK;
     classes[b'\t' as usize] = BLANK;
     classes
 };
 
-/// The byte classes of `separator` (one of [`SEPARATORS`]; a comma's for any other).
+/// The byte classes of a file whose columns `separator` splits.
 fn classes_of(separator: u8) -> &'static [u8; 256] {
-    match separator {
-        b';' => &SEMICOLON_CLASSES,
-        b'\t' => &TAB_CLASSES,
-        SPACES => &SPACE_CLASSES,
-        _ => &COMMA_CLASSES,
+    if separator == SPACES {
+        &SPACE_CLASSES
+    } else {
+        &CLASSES
     }
 }
 
 /// Splits the first line of `data` into fields (their ranges pushed on `fields`, cleared
-/// first), if it is a plain line; `eof` when no byte follows `data`; `classes` from
-/// [`classes_of`] the file's separator.
+/// first), if it is a plain line of a file whose columns `separator` splits (one of
+/// [`SEPARATORS`] or [`SPACES`]); `eof` when no byte follows `data`.
 ///
 /// What it gives is that of reading the bytes in order until the first that is not [`PLAIN`],
 /// a separator or a [`BLANK`]: a `\n` ends the line; a `\r` ends it when a `\n` or the end of
@@ -825,13 +820,9 @@ fn classes_of(separator: u8) -> &'static [u8; 256] {
 /// [`NextLine::Other`]. It finds the line end with `memchr` (a vector search), checks the line's
 /// bytes without a branch per byte, then splits it (a `match` on each byte's class mispredicted
 /// at most fields: 29 % of the `fit` command's time).
-fn next_line(
-    data: &[u8],
-    eof: bool,
-    classes: &[u8; 256],
-    fields: &mut Vec<(usize, usize)>,
-) -> NextLine {
+fn next_line(data: &[u8], eof: bool, separator: u8, fields: &mut Vec<(usize, usize)>) -> NextLine {
     fields.clear();
+    let classes = classes_of(separator);
     let lf = memchr::memchr(b'\n', data);
     let scanned = data.get(..lf.unwrap_or(data.len())).unwrap_or(&[]);
     let (len, end, next) = match (first_stop(scanned, classes), lf) {
@@ -848,7 +839,7 @@ fn next_line(
         (Some(_), _) => return NextLine::Other,
     };
     let line = data.get(..len).unwrap_or(&[]);
-    split_fields(line, classes, fields);
+    split_fields(line, separator, classes, fields);
     NextLine::Plain { len, end, next }
 }
 
@@ -868,9 +859,9 @@ fn first_stop(line: &[u8], classes: &[u8; 256]) -> Option<usize> {
 
 /// Splits a line that has no stop ([`first_stop`]) into fields: at each separator, or (a file
 /// split by [`SPACES`]) at each run of blanks, none at its ends.
-fn split_fields(line: &[u8], classes: &[u8; 256], fields: &mut Vec<(usize, usize)>) {
+fn split_fields(line: &[u8], separator: u8, classes: &[u8; 256], fields: &mut Vec<(usize, usize)>) {
     let mut start = 0;
-    if classes[usize::from(SPACES)] == BLANK {
+    if separator == SPACES {
         for (i, &byte) in line.iter().enumerate() {
             if classes[usize::from(byte)] == BLANK {
                 if i > start {
@@ -880,10 +871,6 @@ fn split_fields(line: &[u8], classes: &[u8; 256], fields: &mut Vec<(usize, usize
             }
         }
     } else {
-        let separator = SEPARATORS
-            .into_iter()
-            .find(|s| classes[usize::from(*s)] == SEPARATOR)
-            .unwrap_or(b',');
         for i in memchr::memchr_iter(separator, line) {
             fields.push((start, i));
             start = i + 1;
@@ -1041,8 +1028,7 @@ fn read_rows<R: Read>(
     // The first fill holds the first line whole (or all there is of it).
     input.fill();
     let separator = separator_of(input.unread());
-    let classes = classes_of(separator);
-    let Some(header) = plain_header(&mut input, classes, &mut fields) else {
+    let Some(header) = plain_header(&mut input, separator, &mut fields) else {
         if separator == SPACES {
             return Err(failed_read(&mut input, name).unwrap_or_else(|| not_plain(name, 1)));
         }
@@ -1077,7 +1063,7 @@ fn read_rows<R: Read>(
             .and_then(|plan| plan.row(data, &layout, record_line));
         let (step, fast_row) = match fast {
             Some((row, len, end, next)) => (NextLine::Plain { len, end, next }, Some(row)),
-            None => (next_line(data, eof, classes, &mut fields), None),
+            None => (next_line(data, eof, separator, &mut fields), None),
         };
         match step {
             NextLine::Plain { len, end, next } => {
@@ -1184,7 +1170,7 @@ struct PlainHeader {
 /// start of the file. `None` leaves the file to the `csv` crate.
 fn plain_header<R: Read>(
     input: &mut Input<R>,
-    classes: &[u8; 256],
+    separator: u8,
     fields: &mut Vec<(usize, usize)>,
 ) -> Option<PlainHeader> {
     const BOM: &[u8] = b"\xef\xbb\xbf";
@@ -1197,7 +1183,7 @@ fn plain_header<R: Read>(
             Some(_) => return None,
             None => (false, data),
         };
-        match next_line(data, eof, classes, fields) {
+        match next_line(data, eof, separator, fields) {
             NextLine::Plain { len, end, next } if len > 0 => {
                 let text = std::str::from_utf8(data.get(..len)?).ok()?;
                 let names = fields

@@ -30,11 +30,19 @@ pub(super) fn parse(text: &[u8]) -> Option<f64> {
 /// the one multiplication or division rounds correctly (Clinger's fast path, also the first of
 /// `str::parse`). `None` for anything else, left to `str::parse`.
 pub(super) fn plain(s: &[u8]) -> Option<f64> {
-    let (negative, s) = match s.split_first() {
+    plain_prefix(s).and_then(|(value, used)| (used == s.len()).then_some(value))
+}
+
+/// [`plain`] of the longest start of `text` that its grammar reads, and that start's length:
+/// where a number ends at a separator, the line need not be split first. `None` when that
+/// start is no such number (no digit, an `e` without exponent digits, beyond the fast path).
+pub(super) fn plain_prefix(text: &[u8]) -> Option<(f64, usize)> {
+    let (negative, s) = match text.split_first() {
         Some((b'-', rest)) => (true, rest),
         Some((b'+', rest)) => (false, rest),
-        _ => (false, s),
+        _ => (false, text),
     };
+    let sign = text.len() - s.len();
     let len = s.len();
     let mut mantissa: u64 = 0;
     let mut i = 0;
@@ -67,10 +75,7 @@ pub(super) fn plain(s: &[u8]) -> Option<f64> {
         return None;
     }
     let mut exponent: i64 = 0;
-    if i < len {
-        if s[i] | 0x20 != b'e' {
-            return None;
-        }
+    if i < len && s[i] | 0x20 == b'e' {
         i += 1;
         let negative_exponent = match s.get(i) {
             Some(b'-') => {
@@ -83,19 +88,20 @@ pub(super) fn plain(s: &[u8]) -> Option<f64> {
             }
             _ => false,
         };
-        if i == len {
-            return None;
-        }
+        let start = i;
         while i < len {
             let d = s[i].wrapping_sub(b'0');
             if d > 9 {
-                return None;
+                break;
             }
             // Saturates far beyond the fast path's ±22 (which then refuses it).
             if exponent < 100_000 {
                 exponent = exponent * 10 + i64::from(d);
             }
             i += 1;
+        }
+        if i == start {
+            return None;
         }
         if negative_exponent {
             exponent = -exponent;
@@ -112,7 +118,7 @@ pub(super) fn plain(s: &[u8]) -> Option<f64> {
     } else {
         m / *POW10.get(usize::try_from(-exponent).ok()?)?
     };
-    Some(if negative { -value } else { value })
+    Some((if negative { -value } else { value }, sign + i))
 }
 
 #[cfg(test)]
@@ -145,6 +151,12 @@ mod tests {
         let expected = text.parse::<f64>().ok().map(f64::to_bits);
         let got = parse(text.as_bytes()).map(f64::to_bits);
         assert_eq!(got, expected, "{text:?}");
+        // Read as the start of a line, the number ends where the field does.
+        let line = format!("{text},7\n");
+        let prefix = plain_prefix(line.as_bytes())
+            .filter(|(_, used)| *used == text.len())
+            .map(|(value, _)| value.to_bits());
+        assert_eq!(prefix, plain(text.as_bytes()).map(f64::to_bits), "{text:?}");
         if let Some(fast) = plain(text.as_bytes()) {
             assert_eq!(Some(fast.to_bits()), expected, "fast path, {text:?}");
             true

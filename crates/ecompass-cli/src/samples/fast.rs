@@ -5,16 +5,15 @@
 //! ([`super::next_line`], then [`super::Layout::row`]) splits the line into fields, trims each,
 //! and parses it as `str::parse::<f64>` would, with every refusal's message; that was about
 //! 3 300 instructions a row of `t,ax,ay,az,mx,my,mz,position` (callgrind), twice the whole
-//! calibrator's. Here the line is read once, byte by byte, and only the shape that needs no
-//! message is taken: `-?digits[.digits]` of at most 19 digits and a mantissa ≤ 2^53 in the
-//! number columns (so one f64 division by an exact power of ten gives the correctly rounded
-//! value, the one of `str::parse`), a position of one digit 1-6 or nothing, an empty run, no
-//! blanks, no sign `+`, no exponent, no marker value, no quote, no text beyond ASCII. Any other
-//! line goes to the general path, which then reads it (or refuses it) as before: the rows are
-//! the same bit for bit either way (the reader's differential test checks both paths against an
-//! independent reference reader).
+//! calibrator's. Here the line is read once, field by field, and only the shape that needs no
+//! message is taken: in the number columns a decimal that one f64 operation gives exactly as
+//! `str::parse` does ([`decimal::plain`]: at most 19 digits, a mantissa ≤ 2^53, an exponent
+//! within ±22), no marker value; a position of one digit 1-6 or nothing; an empty run; no
+//! blanks, quotes or text beyond ASCII. Any other line goes to the general path, which then
+//! reads it (or refuses it) as before: the rows are the same bit for bit either way (the
+//! reader's differential test checks both paths against an independent reference reader).
 
-use super::{marker_value, Layout, LineEnd, Row, AXES};
+use super::{decimal, marker_value, Layout, LineEnd, Row, AXES};
 
 /// What one column of the header is, for [`Plan::row`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,15 +35,6 @@ pub(super) struct Plan {
     slots: Vec<Slot>,
     separator: u8,
 }
-
-/// 10^0 ..= 10^19: the divisors of a fraction of at most 19 digits, all exact f64s.
-const POW10: [f64; 20] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-    1e17, 1e18, 1e19,
-];
-
-/// Most digits of a mantissa that a u64 holds without overflow.
-const MAX_DIGITS: usize = 19;
 
 impl Plan {
     /// The plan of `layout`'s columns in a file `separator` splits; `None` when it takes no
@@ -157,39 +147,13 @@ impl Plan {
         Some((row, text.len(), end, lf + 1))
     }
 
-    /// The number at the start of `text`, up to the separator or the end, and its length: only
-    /// `-?digits[.digits]` with at most [`MAX_DIGITS`] digits and a mantissa ≤ 2^53 (exact in
-    /// an f64, as is 10^fraction: the one division rounds correctly).
+    /// The number at the start of `text`, up to the separator or the end, and its length, when
+    /// one f64 operation gives it exactly as `str::parse` does ([`decimal::plain`]).
     fn number(&self, text: &[u8]) -> Option<(f64, usize)> {
-        let negative = text.first() == Some(&b'-');
-        let mut at = usize::from(negative);
-        let mut mantissa: u64 = 0;
-        let mut digits = 0;
-        let mut fraction = 0;
-        let mut point = false;
-        while let Some(&byte) = text.get(at) {
-            let d = byte.wrapping_sub(b'0');
-            if d <= 9 {
-                // Wraps only past 19 digits, refused below.
-                mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(d));
-                digits += 1;
-                fraction += usize::from(point);
-            } else if byte == b'.' && !point && digits > 0 {
-                point = true;
-            } else {
-                break;
-            }
-            at += 1;
-        }
-        let ends = text.get(at).is_none_or(|b| *b == self.separator);
-        if !ends || digits == 0 || digits > MAX_DIGITS || (point && fraction == 0) {
-            return None;
-        }
-        if mantissa > 1 << 53 {
-            return None;
-        }
-        let value = mantissa as f64 / *POW10.get(fraction)?;
-        Some((if negative { -value } else { value }, at))
+        let (value, used) = decimal::plain_prefix(text)?;
+        text.get(used)
+            .is_none_or(|b| *b == self.separator)
+            .then_some((value, used))
     }
 
     /// The length of the ignored field at the start of `text`: up to the separator, any text
@@ -206,7 +170,7 @@ impl Plan {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{classes_of, next_line, NextLine, PlainCells, ReadOptions};
+    use super::super::{next_line, NextLine, PlainCells, ReadOptions};
     use super::*;
 
     fn layout(header: &str, options: &ReadOptions) -> Layout {
@@ -217,7 +181,7 @@ mod tests {
     /// The general path's row of the line at the start of `data`, or its refusal's message.
     fn general(layout: &Layout, data: &[u8]) -> Result<Row, String> {
         let mut fields = Vec::new();
-        match next_line(data, false, classes_of(b','), &mut fields) {
+        match next_line(data, false, b',', &mut fields) {
             NextLine::Plain { len, .. } => {
                 let cells = PlainCells {
                     text: &data[..len],
@@ -243,20 +207,23 @@ mod tests {
             "0,9007199254740992,-9007199254740992,1,2,3,4,6,,\n",
             "123.456789012345,1,2,3,4,5,6,1,,\n",
             "-0.5,00012,0.000000000000000001,4,5,6,7,,,\n",
+            // Signs, exponents and points without digits on one side: what `str::parse` reads
+            // the same.
+            "0.02,+27,1e3,.5,5.,-75,2.5E-2,,,\n",
         ];
         let left = [
-            // Blanks, signs, exponents, points without digits: the general path trims, reads
-            // or refuses them.
+            // Blanks, and what is no number: the general path trims, reads or refuses them.
             " 0.02,27,-45,1066,-52,-75,237,,,\n",
-            "0.02,+27,-45,1066,-52,-75,237,,,\n",
-            "0.02,27,1e3,1066,-52,-75,237,,,\n",
-            "0.02,.5,-45,1066,-52,-75,237,,,\n",
-            "0.02,5.,-45,1066,-52,-75,237,,,\n",
+            "0.02,27 ,-45,1066,-52,-75,237,,,\n",
             "0.02,-,-45,1066,-52,-75,237,,,\n",
             "0.02,1.2.3,-45,1066,-52,-75,237,,,\n",
-            // Too many digits, a mantissa past 2^53, marker values of raw counts.
+            "0.02,nan,-45,1066,-52,-75,237,,,\n",
+            "0.02,1e999,-45,1066,-52,-75,237,,,\n",
+            // Too many digits, a mantissa past 2^53, an exponent past 22, marker values of raw
+            // counts.
             "0.02,12345678901234567890,-45,1066,-52,-75,237,,,\n",
             "0.02,9007199254740993,-45,1066,-52,-75,237,,,\n",
+            "0.02,1e23,-45,1066,-52,-75,237,,,\n",
             "0.02,32767,-45,1066,-52,-75,237,,,\n",
             "0.02,27,-45,1066,-4096,-75,237,,,\n",
             // Positions other than one digit 1-6, a run, field counts, quotes, text beyond
